@@ -1,0 +1,1 @@
+"""Capture: from photographs to cameras, silhouettes and the macro-scale shape (thesis ch. 3)."""
