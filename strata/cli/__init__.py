@@ -14,7 +14,8 @@ import sys
 from strata import __version__
 from strata.errors import InputError
 
-COMMAND_MODULES = ("demo", "import_capture", "calibrate", "segment", "hull")
+# Each entry is a module strata/cli/<name>.py; a new command is one new module and one entry here.
+COMMAND_MODULES: tuple[str, ...] = ()
 
 
 def build_parser() -> argparse.ArgumentParser:
