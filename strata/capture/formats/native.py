@@ -1,6 +1,13 @@
-"""The native capture folder: ``images/``, optional ``masks/`` (same stems, 255 = object), ``cameras.json``
-(a list of ``{"file", "K", "R", "t", "width", "height"}`` in the OpenCV convention) and optional
-``lights.json`` (a list of ``{"file", "direction", "intensity"}``, directions in camera coordinates).
+"""The native capture folder, and the checks every importer shares.
+
+Layout: ``images/`` (PNG/JPEG), optional ``masks/`` (same stems, 255 = object), ``cameras.json`` (a list of
+``{"file", "K", "R", "t", "width", "height"}`` in Strata's OpenCV convention, see
+:mod:`strata.capture.camera`) and optional ``lights.json`` (a list of ``{"file", "direction", "intensity"}``,
+directions in camera coordinates). Nothing is converted here: the native folder *is* the convention, and
+numbers are written with Python's shortest round-tripping float repr, so write → read is exact.
+
+Every image in ``images/`` must have exactly one camera and every camera one image; the importers apply the
+same rule to their image folders (:func:`check_one_to_one`).
 """
 
 from __future__ import annotations
@@ -8,17 +15,20 @@ from __future__ import annotations
 import json
 import os
 import shutil
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
+from PIL import Image, UnidentifiedImageError
 
 from strata.capture.camera import Camera
 from strata.capture.capture import Capture, Light
-from strata.capture.images import IMAGE_SUFFIXES, mask_from_pixels, read_image, write_png
+from strata.capture.images import IMAGE_SUFFIXES, alpha_mask, write_png
 from strata.errors import InputError, atomic_path
 
 CAMERAS_FILE = "cameras.json"
 LIGHTS_FILE = "lights.json"
+COPIED_SUFFIXES = (".png", ".jpg", ".jpeg")  # written byte for byte; anything else is re-encoded as PNG
 
 
 def is_native(folder: Path) -> bool:
@@ -32,6 +42,31 @@ def read_json(path: Path) -> object:
         raise InputError(path, "file", "not found") from None
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise InputError(path, "JSON", f"not valid JSON ({exc})") from None
+
+
+def image_size(path: Path) -> tuple[int, int]:
+    """(width, height) from an image's header, without decoding its pixels."""
+    if not path.is_file():
+        raise InputError(path, "image", "file not found")
+    try:
+        with Image.open(path) as im:
+            return im.size
+    except (UnidentifiedImageError, OSError, SyntaxError, ValueError) as exc:
+        raise InputError(path, "image", f"unreadable ({exc})") from None
+
+
+def check_one_to_one(folder: Path, images: list[Path], source: str | os.PathLike, recursive: bool = False) -> None:
+    """Raise unless ``images`` lists every image file in ``folder`` exactly once (and nothing else)."""
+    counts = Counter(p.resolve() for p in images)
+    twice = [p for p in images if counts[p.resolve()] > 1]
+    if twice:
+        raise InputError(source, "cameras", f"{twice[0].name} has {counts[twice[0].resolve()]} cameras")
+    files = folder.rglob("*") if recursive else folder.iterdir()
+    present = {p.resolve() for p in files if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file()}
+    extra = sorted(present - set(counts))
+    if extra:
+        raise InputError(source, "cameras", f"{len(images)} cameras for {len(present)} images in {folder}: "
+                         f"{extra[0].name} has no camera")
 
 
 def _find_mask(folder: Path, stem: str) -> Path | None:
@@ -55,9 +90,7 @@ def read_native(folder: str | os.PathLike) -> Capture:
         if not cam.name or not p.is_file():
             raise InputError(cam_path, f"{cam.name or 'camera'}.file", f"no such image in {folder / 'images'}")
         images.append(p)
-    n_files = sum(1 for p in (folder / "images").iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
-    if n_files != len(cameras):
-        raise InputError(cam_path, "cameras", f"{len(cameras)} cameras for {n_files} images in images/")
+    check_one_to_one(folder / "images", images, cam_path)
     masks = None
     if (folder / "masks").is_dir():
         masks = []
@@ -79,10 +112,13 @@ def read_lights(path: Path, files: list[str]) -> list[Light]:
     for e in entries:
         if not isinstance(e, dict) or "file" not in e or "direction" not in e:
             raise InputError(path, "lights", "each entry needs 'file' and 'direction'")
-        d = np.asarray(e["direction"], dtype=np.float64)
+        try:
+            d = np.asarray(e["direction"], dtype=np.float64)
+            intensity = float(e.get("intensity", 1.0))
+        except (TypeError, ValueError) as exc:
+            raise InputError(path, f"{e['file']}", f"not numeric ({exc})") from None
         if d.shape != (3,) or not np.all(np.isfinite(d)) or np.linalg.norm(d) == 0:
             raise InputError(path, f"{e['file']}.direction", "expected a finite non-zero 3-vector")
-        intensity = float(e.get("intensity", 1.0))
         if not np.isfinite(intensity):
             raise InputError(path, f"{e['file']}.intensity", "not finite")
         by_file[e["file"]] = Light(e["file"], d / np.linalg.norm(d), intensity)
@@ -95,38 +131,60 @@ def read_lights(path: Path, files: list[str]) -> list[Light]:
 def write_native(capture: Capture, dest: str | os.PathLike, masks: list[np.ndarray] | None = None) -> Path:
     """Write ``capture`` as a native folder at ``dest`` (atomically: complete or absent).
 
-    Images are copied byte for byte when already PNG/JPEG, else re-encoded as PNG. Masks come from the
-    capture's mask files, from its alpha channels when the images have them, or from ``masks`` if given.
+    Every image is decoded in full and checked against its camera's size, so corrupt input fails here rather
+    than being copied; PNG/JPEG files are then copied byte for byte, others re-encoded as PNG. Masks come
+    from ``masks`` if given, else from the capture's mask files, else from the images' alpha channels when
+    they have one; a capture with none of these gets no ``masks/``.
     """
     dest = Path(dest)
+    names = [src.name if src.suffix.lower() in COPIED_SUFFIXES else src.stem + ".png" for src in capture.images]
+    counts = Counter(Path(n).stem for n in names)
+    clash = [n for n in names if counts[Path(n).stem] > 1]
+    if clash:
+        raise InputError(capture.source, "images", f"{counts[Path(clash[0]).stem]} images share the name "
+                         f"{Path(clash[0]).stem!r}; a native folder needs one image per name")
+    if masks is not None and len(masks) != len(capture):
+        raise InputError(capture.source, "masks", f"{len(masks)} masks for {len(capture)} images")
+    write_masks = masks is not None or capture.has_silhouettes
     with atomic_path(dest) as tmp:
         (tmp / "images").mkdir(parents=True)
-        entries = []
-        write_masks = masks is not None or capture.masks is not None or capture.has_silhouettes
         if write_masks:
             (tmp / "masks").mkdir()
-        for i, (src, cam) in enumerate(zip(capture.images, capture.cameras, strict=True)):
-            if src.suffix.lower() in (".png", ".jpg", ".jpeg"):
-                name = src.name
-                pixels = read_image(src)  # decode once to fail on corrupt input, not copy it
+        entries = []
+        for i, (src, name, cam) in enumerate(zip(capture.images, names, capture.cameras, strict=True)):
+            pixels = capture.image(i)
+            if src.suffix.lower() in COPIED_SUFFIXES:
                 shutil.copyfile(src, tmp / "images" / name)
             else:
-                name = src.stem + ".png"
-                pixels = read_image(src)
                 write_png(tmp / "images" / name, pixels)
             if write_masks:
-                if masks is not None:
-                    m = masks[i]
-                elif capture.masks is not None:
-                    m = mask_from_pixels(read_image(capture.masks[i]))
-                else:
-                    m = capture.mask(i)
-                write_png(tmp / "masks" / (Path(name).stem + ".png"), m)
-            del pixels
+                write_png(tmp / "masks" / (Path(name).stem + ".png"), _mask_to_write(capture, i, pixels, masks))
             entries.append(cam.with_name(name).to_dict())
-        (tmp / CAMERAS_FILE).write_text(json.dumps(entries, indent=1))
+        (tmp / CAMERAS_FILE).write_text(_json_lines(entries))
         if capture.lights is not None:
             lights = [{"file": e["file"], "direction": light.direction.tolist(), "intensity": light.intensity}
                       for e, light in zip(entries, capture.lights, strict=True)]
-            (tmp / LIGHTS_FILE).write_text(json.dumps(lights, indent=1))
+            (tmp / LIGHTS_FILE).write_text(_json_lines(lights))
     return dest
+
+
+def _json_lines(entries: list[dict]) -> str:
+    """A JSON list with one entry per line: compact, yet readable and diffable."""
+    return "[\n" + ",\n".join(json.dumps(e) for e in entries) + "\n]\n"
+
+
+def _mask_to_write(capture: Capture, i: int, pixels: np.ndarray, masks: list[np.ndarray] | None) -> np.ndarray:
+    """View i's mask: from ``masks`` if given, else the capture's mask file, else the decoded image's alpha."""
+    cam = capture.cameras[i]
+    if masks is not None:
+        m = np.asarray(masks[i], dtype=bool)
+        if m.shape != (cam.height, cam.width):
+            raise InputError(capture.source, f"masks[{i}]",
+                             f"is {m.shape[1]}×{m.shape[0]} but its camera says {cam.width}×{cam.height}")
+        return m
+    if capture.masks is not None:
+        return capture.mask(i)
+    m = alpha_mask(pixels)
+    if m is None:
+        raise InputError(capture.images[i], "alpha", "the first image has an alpha channel but this one has none")
+    return m

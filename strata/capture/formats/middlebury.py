@@ -1,0 +1,90 @@
+"""The Middlebury multi-view stereo layout: the photos and one ``<name>_par.txt`` in a single folder.
+
+The ``_par.txt`` file's first line is the number of views n; each of the next n lines is ::
+
+    imgname k11 k12 k13 k21 k22 k23 k31 k32 k33 r11 r12 r13 r21 r22 r23 r31 r32 r33 t1 t2 t3
+
+and the view's projection is P = K [R | t] with the image origin at the top left, x to the right and y down.
+That is Strata's camera (x_c = R X + t, u ~ K x_c) as it stands, so K, R and t are taken unchanged. The data
+set does not say where within a pixel its origin lies; we read its pixel coordinates as ours (pixel centres
+at integers), i.e. no half-pixel shift, which is below the accuracy of its calibration anyway. Image sizes
+come from the image headers. The layout has no masks (the dino and temple sets have dark backgrounds and
+get theirs from segmentation), so the capture's ``masks`` is None.
+
+Errors name the file and ``line N (imgname).FIELD``, N counting the file's lines from 1 (the count line is
+line 1), FIELD one of ``K``, ``R``, ``t``, ``imgname``.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from strata.capture.camera import Camera
+from strata.capture.capture import Capture
+from strata.capture.formats.native import check_one_to_one, image_size
+from strata.errors import InputError
+
+PAR_SUFFIX = "_par.txt"
+_FIELDS = (("K", slice(1, 10), (3, 3)), ("R", slice(10, 19), (3, 3)), ("t", slice(19, 22), (3,)))
+
+
+def par_files(folder: Path) -> list[Path]:
+    """The ``*_par.txt`` files in a folder, sorted by name."""
+    return sorted(p for p in folder.glob("*" + PAR_SUFFIX) if p.is_file())
+
+
+def find_par_file(path: Path) -> Path:
+    """``path`` itself if it is a file, else the one ``*_par.txt`` in the folder ``path``."""
+    if path.is_file():
+        return path
+    found = par_files(path)
+    if not found:
+        raise InputError(path, "*" + PAR_SUFFIX, "no Middlebury camera file in this folder")
+    if len(found) > 1:
+        raise InputError(path, "*" + PAR_SUFFIX, f"{len(found)} camera files ({', '.join(p.name for p in found)}): "
+                         "pass the one to use")
+    return found[0]
+
+
+def read_middlebury(path: str | os.PathLike) -> Capture:
+    """Read a Middlebury folder (or its ``_par.txt`` file) into a :class:`Capture` without masks."""
+    par = find_par_file(Path(path))
+    folder = par.parent
+    try:
+        text = par.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(par, "file", f"unreadable ({exc})") from None
+    lines = [(n, line.split()) for n, line in enumerate(text.splitlines(), start=1) if line.strip()]
+    if not lines:
+        raise InputError(par, "line 1 (count)", "the file is empty")
+    count_line, count_tokens = lines[0]
+    if len(count_tokens) != 1 or not count_tokens[0].isdigit():
+        raise InputError(par, f"line {count_line} (count)",
+                         f"expected the number of views, got {' '.join(count_tokens)!r}")
+    count = int(count_tokens[0])
+    if count != len(lines) - 1:
+        raise InputError(par, f"line {count_line} (count)", f"says {count} views but {len(lines) - 1} lines follow")
+    images, cameras = [], []
+    for n, tokens in lines[1:]:
+        if len(tokens) != 22:
+            raise InputError(par, f"line {n}", f"expected an image name and 21 numbers (K, R, t), got {len(tokens)} "
+                             "fields")
+        where = f"line {n} ({tokens[0]})"
+        arrays = {}
+        for key, columns, shape in _FIELDS:
+            try:
+                arrays[key] = np.array([float(v) for v in tokens[columns]]).reshape(shape)
+            except ValueError as exc:
+                raise InputError(par, f"{where}.{key}", f"not a number ({exc})") from None
+        image = folder / tokens[0]
+        if not image.is_file():
+            raise InputError(par, f"{where}.imgname", f"no such image in {folder}")
+        width, height = image_size(image)
+        camera = Camera(arrays["K"], arrays["R"], arrays["t"], width, height, where).validated(str(par))
+        images.append(image)
+        cameras.append(camera.with_name(image.name))
+    check_one_to_one(folder, images, par)
+    return Capture(images, cameras, None, None, str(par))

@@ -1,0 +1,1 @@
+"""Export: model files that other tools open."""
