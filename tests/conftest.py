@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 DATA = Path(os.environ.get("STRATA_DATA", Path(__file__).resolve().parents[2] / "shared" / "data"))
@@ -30,3 +31,25 @@ def dino_dir() -> Path:
 @pytest.fixture(scope="session")
 def chessboard_dir() -> Path:
     return _data_dir("opencv_chessboard_left")
+
+
+def sphere_mask(camera, centre: np.ndarray, radius: float) -> np.ndarray:
+    """Exact silhouette of a sphere: pixels whose viewing ray meets it."""
+    uv = np.stack(np.meshgrid(np.arange(camera.width), np.arange(camera.height)), -1).reshape(-1, 2)
+    origin, dirs = camera.pixel_to_ray(uv.astype(np.float64))
+    oc = origin - centre
+    b = dirs @ oc
+    return (b * b - (oc @ oc - radius * radius) > 0).reshape(camera.height, camera.width)
+
+
+@pytest.fixture(scope="session")
+def sphere_views():
+    """Twelve 320×240 views on a zig-zag ring around a unit sphere at the origin, with exact masks."""
+    from strata.capture.camera import intrinsics, look_at
+
+    cams = []
+    for k in range(12):
+        a, el = 2 * np.pi * k / 12, 0.3 * (-1) ** k
+        eye = 4 * np.array([np.cos(a) * np.cos(el), np.sin(a) * np.cos(el), np.sin(el)])
+        cams.append(look_at(eye, [0, 0, 0], [0, 0, 1], intrinsics(300, 320, 240), 320, 240))
+    return cams, [sphere_mask(c, np.zeros(3), 1.0) for c in cams]

@@ -90,3 +90,17 @@ class Capture:
     def subset(self, indices: list[int]) -> Capture:
         pick = lambda seq: None if seq is None else [seq[i] for i in indices]  # noqa: E731
         return Capture(pick(self.images), pick(self.cameras), pick(self.masks), pick(self.lights), self.source)
+
+
+def with_mask_folder(capture: Capture, folder: Path) -> Capture:
+    """The capture with its masks taken from ``folder`` (one file per image stem, as `strata segment` writes)."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise InputError(folder, "--masks", "not a folder")
+    masks = []
+    for image in capture.images:
+        candidates = sorted(folder.glob(image.stem + ".*"))
+        if not candidates:
+            raise InputError(folder, image.stem, f"no mask for image {image.name}")
+        masks.append(candidates[0])
+    return Capture(capture.images, capture.cameras, masks, capture.lights, capture.source)

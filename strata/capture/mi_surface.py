@@ -16,7 +16,8 @@ the two cubes sharing a face agree on its segments, so the surface is watertight
 edge shared by four cubes) has one disc of faces around it: a closed 2-manifold. Only cubes near the
 surface are visited: those touching an edge where some ray stores a crossing, grown across mixed faces
 until closed, so the work is O(surface), never O(N³). Samples outside the grid count as outside, so the
-surface is closed even where the object meets the box.
+surface is closed even where the object meets the box. Inner shells (cavities, which a visual hull cannot
+have) are removed.
 """
 
 from __future__ import annotations
@@ -26,6 +27,8 @@ from functools import cache
 
 import numpy as np
 from numba import njit, prange
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 
 from strata.capture.marching_intersections import MIHull
 
@@ -263,6 +266,7 @@ class HullSurface:
     faces: np.ndarray  # (F, 3) int64, outward-oriented
     cells_visited: int
     interpolated_vertices: int
+    cavities_removed: int
 
 
 def extract_surface(hull: MIHull) -> HullSurface:
@@ -294,11 +298,32 @@ def extract_surface(hull: MIHull) -> HullSurface:
     edge_ids, faces = np.unique(corner_edges, return_inverse=True)
     vertices, interpolated = _edge_vertices(edge_ids, n, lo, h, *rays)
     faces = faces.reshape(-1, 3)
-    if _signed_volume(vertices, faces) < 0:
+    if _signed_volumes(vertices, faces).sum() < 0:
         faces = faces[:, ::-1].copy()
-    return HullSurface(vertices, faces, len(cells), int(interpolated.sum()))
+    vertices, faces, cavities = _drop_cavities(vertices, faces)
+    return HullSurface(vertices, faces, len(cells), int(interpolated.sum()), cavities)
 
 
-def _signed_volume(vertices: np.ndarray, faces: np.ndarray) -> float:
+def _signed_volumes(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Per-face signed volume of the tetrahedron (origin, face): their sum is the enclosed volume."""
     v0, v1, v2 = vertices[faces[:, 0]], vertices[faces[:, 1]], vertices[faces[:, 2]]
-    return float(np.einsum("ij,ij->i", v0, np.cross(v1, v2)).sum() / 6.0)
+    return np.einsum("ij,ij->i", v0, np.cross(v1, v2)) / 6.0
+
+
+def _drop_cavities(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+    """Remove closed components of negative volume: inner shells around cavities.
+
+    A true visual hull has no cavity: a carved point lies on a background pixel's viewing ray, and the whole
+    ray is carved, so the point is joined to the outside. Cavities in the sampled hull are grid aliases of
+    carvings thinner than a cell (a tunnel seen at a grazing angle); dropping them keeps the outer surface.
+    """
+    incidence = coo_matrix((np.ones(faces.size), (np.repeat(np.arange(len(faces)), 3), faces.ravel())),
+                           shape=(len(faces), len(vertices))).tocsr()
+    n_comp, vertex_comp = connected_components(incidence.T @ incidence, directed=False)
+    face_comp = vertex_comp[faces[:, 0]]
+    volume = np.bincount(face_comp, weights=_signed_volumes(vertices, faces), minlength=n_comp)
+    keep_face = volume[face_comp] > 0
+    used = np.zeros(len(vertices), dtype=bool)
+    used[faces[keep_face].ravel()] = True
+    remap = np.cumsum(used) - 1
+    return vertices[used], remap[faces[keep_face]], int(np.count_nonzero(volume < 0))
