@@ -290,9 +290,3 @@ def mask_from_alpha(pixels: np.ndarray, source: str | os.PathLike = "segment") -
     if mask is None:
         raise InputError(source, "alpha", f"the image has {pixels.shape[2]} channels, no alpha channel")
     return mask
-
-
-def iou(a: np.ndarray, b: np.ndarray) -> float:
-    """Intersection over union of two boolean masks (1 when both are empty)."""
-    union = np.count_nonzero(a | b)
-    return 1.0 if union == 0 else np.count_nonzero(a & b) / union

@@ -15,13 +15,13 @@ from strata.capture.segment import (
     fill_holes,
     fit_background,
     fit_background_rects,
-    iou,
     keep_largest,
     mask_from_alpha,
     segment,
     threshold_recipe,
 )
 from strata.errors import InputError
+from strata.eval.silhouette import mask_iou
 
 LEGO_VIEWS = (0, 27, 42, 66)
 # Background of the dino photos, as a user would mark it: a black corner, the cloth strips at the left of
@@ -51,7 +51,7 @@ def test_lego_composite_matches_alpha(lego_dir, colour):
         rgba = read_image(lego_dir / "train" / f"r_{view}.png")
         image = composite(rgba, view, colour)
         model = fit_background_rects([(image, Rect(0, 0, 120, 120))])
-        scores.append(iou(segment(image, model), mask_from_alpha(rgba)))
+        scores.append(mask_iou(segment(image, model), mask_from_alpha(rgba)))
     print(f"lego composite {colour}: IoU mean {np.mean(scores):.4f} worst {np.min(scores):.4f}")
     assert min(scores) >= 0.98, scores
 
@@ -68,7 +68,7 @@ def test_dino_matches_readme_recipe(dino_images):
         assert not recipes[i][rect.y0:rect.y1, rect.x0:rect.x1].any()
     model = fit_background_rects([(dino_images[i], rect) for i, rect in DINO_RECTS])
     config = SegmentConfig(tau=DINO_TAU, **RECIPE_LIKE)
-    scores = [iou(segment(im, model, config), rec) for im, rec in zip(dino_images, recipes, strict=True)]
+    scores = [mask_iou(segment(im, model, config), rec) for im, rec in zip(dino_images, recipes, strict=True)]
     print(f"dino vs recipe: IoU mean {np.mean(scores):.4f} worst {np.min(scores):.4f}")
     assert min(scores) >= 0.98, np.round(scores, 4)
 
@@ -79,7 +79,7 @@ def test_dino_default_tau_errs_toward_the_object(dino_images):
     for image in dino_images[::3]:
         mask = segment(image, model)
         assert not (threshold_recipe(image, dilate=0, erode=0) & ~mask).any()
-        assert iou(mask, threshold_recipe(image)) > 0.9
+        assert mask_iou(mask, threshold_recipe(image)) > 0.9
 
 
 def test_recipe_is_threshold_plus_grown_closing(dino_images):
@@ -108,7 +108,7 @@ def test_whitened_distance_is_invariant_to_colour_scaling_and_mixing():
     assert model.variances.min() > model.noise_floor  # the floor is not involved
     base = model.distance(image)
     mask = segment(image, model)
-    assert iou(mask, truth) > 0.99
+    assert mask_iou(mask, truth) > 0.99
     mixing = np.array([[0.5, 0.2, 0.0], [0.1, 2.0, 0.3], [0.0, -0.4, 1.5]])
     for transformed in (2.5 * image, 0.7 * image + 20.0, image @ mixing.T + (5.0, -3.0, 8.0)):
         other = fit_background_rects([(transformed, rect)])
@@ -149,10 +149,10 @@ def test_rectangles_from_two_images_are_pooled():
     pooled = fit_background([np.concatenate([crop(first, r1), crop(second, r2)])])
     np.testing.assert_allclose(model.mean, pooled.mean)
     np.testing.assert_allclose(model.variances, pooled.variances)
-    assert iou(segment(first, model), truth1) > 0.99
-    assert iou(segment(second, model), truth2) > 0.99
+    assert mask_iou(segment(first, model), truth1) > 0.99
+    assert mask_iou(segment(second, model), truth2) > 0.99
     only_first = fit_background_rects([(first, r1)])
-    assert iou(segment(second, only_first), truth2) < 0.5  # one image's background does not cover the other
+    assert mask_iou(segment(second, only_first), truth2) < 0.5  # one image's background does not cover the other
 
 
 @pytest.mark.parametrize("rect, what", [(Rect(90, 0, 101, 30), "inside"), (Rect(10, 10, 5, 20), "inside"),
