@@ -156,20 +156,19 @@ def _frustum_range(h0, hd, k0, k1, width, height, zmin):
 
 
 @njit(cache=True)
-def _walk_line(h0, hd, k0, k1, mask, dist, zmin, out, write):
+def _walk_line(h0, hd, k0, k1, mask, dist, zmin, out, cap):
     """Inside intervals of [k0, k1] along one line: outside the frustum, or on silhouette pixels.
 
     ``dist`` is the chessboard distance from each pixel to the nearest pixel of the other value: from a
     pixel p with dist D ≥ 2 the line may jump to where it is D − 1 pixels from p (in the max norm), since
     every pixel it passes on the way has p's value. Near the silhouette (D = 1) it steps pixel by pixel
-    with exact crossings. Returns the number of intervals; writes them to ``out`` when ``write`` (the
-    caller sized it with a counting pass first).
+    with exact crossings. Returns the number of intervals and writes the first ``cap`` of them to ``out``.
     """
     height, width = mask.shape
     count = 0
     f0, f1 = _frustum_range(h0, hd, k0, k1, width, height, zmin)
     if f0 >= f1:
-        if write:
+        if cap > 0:
             out[0, 0] = k0
             out[0, 1] = k1
         return 1
@@ -192,7 +191,7 @@ def _walk_line(h0, hd, k0, k1, mask, dist, zmin, out, write):
         run_start = f0
         open_run = True
     elif not inside and open_run:
-        if write:
+        if count < cap:
             out[count, 0] = run_start
             out[count, 1] = f0
         count += 1
@@ -242,7 +241,7 @@ def _walk_line(h0, hd, k0, k1, mask, dist, zmin, out, write):
                 run_start = kappa
                 open_run = True
             else:
-                if write:
+                if count < cap:
                     out[count, 0] = run_start
                     out[count, 1] = kappa
                 count += 1
@@ -252,16 +251,20 @@ def _walk_line(h0, hd, k0, k1, mask, dist, zmin, out, write):
         if not open_run:
             run_start = f1
             open_run = True
-        if write:
+        if count < cap:
             out[count, 0] = run_start
             out[count, 1] = k1
         count += 1
     elif open_run:
-        if write:
+        if count < cap:
             out[count, 0] = run_start
             out[count, 1] = f1
         count += 1
     return count
+
+
+# Intervals a line's walk keeps in place; lines with more are walked again into an exact-size buffer.
+LINE_CAPACITY = 8
 
 
 @njit(cache=True, parallel=True)
@@ -269,13 +272,18 @@ def _walk_lines(h0s, hds, kranges, mask, dist, zmin):
     """Walk every line (parallel): compressed inside intervals in κ per line."""
     n_lines = len(h0s)
     counts = np.zeros(n_lines + 1, dtype=np.int64)
-    scratch = np.empty((1, 2))
+    buffer = np.empty((n_lines, LINE_CAPACITY, 2))
     for li in prange(n_lines):
-        counts[li + 1] = _walk_line(h0s[li], hds[li], kranges[li, 0], kranges[li, 1], mask, dist, zmin, scratch, False)
+        counts[li + 1] = _walk_line(h0s[li], hds[li], kranges[li, 0], kranges[li, 1], mask, dist, zmin,
+                                    buffer[li], LINE_CAPACITY)
     offsets = np.cumsum(counts)
     out = np.empty((offsets[-1], 2))
     for li in prange(n_lines):
-        _walk_line(h0s[li], hds[li], kranges[li, 0], kranges[li, 1], mask, dist, zmin, out[offsets[li]:], True)
+        c = offsets[li + 1] - offsets[li]
+        if c <= LINE_CAPACITY:
+            out[offsets[li]:offsets[li + 1]] = buffer[li, :c]
+        else:
+            _walk_line(h0s[li], hds[li], kranges[li, 0], kranges[li, 1], mask, dist, zmin, out[offsets[li]:], c)
     return offsets, out
 
 
@@ -325,7 +333,7 @@ def _intersect_rays(offsets, bounds, ray_ids, ray_line, ray_off, ray_scale, line
 # Building the lines of one view for one family.
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def _ray_lines(offsets, bounds, n, a, b, c, lo, h, C, M, P, dphi, near_rho):
     """Lines of one view for one family, and for each live ray its line and κ → s map.
 
@@ -333,12 +341,8 @@ def _ray_lines(offsets, bounds, n, a, b, c, lo, h, C, M, P, dphi, near_rho):
     cross-section; rays in one φ bin of width ``dphi`` share the line of the bin's central half-plane, with
     s = C_a + ρκ. Rays with ρ < ``near_rho`` (and every ray when ``dphi`` ≤ 0) walk their own line, κ = s.
     """
-    n_rays = len(offsets) - 1
-    live = 0
-    for r in range(n_rays):
-        if offsets[r + 1] > offsets[r]:
-            live += 1
-    ray_ids = np.empty(live, dtype=np.int64)
+    ray_ids = np.flatnonzero(offsets[1:] > offsets[:-1])
+    live = len(ray_ids)
     ray_bin = np.full(live, -1, dtype=np.int64)
     off = np.zeros(live)
     scale = np.ones(live)
@@ -347,14 +351,12 @@ def _ray_lines(offsets, bounds, n, a, b, c, lo, h, C, M, P, dphi, near_rho):
     pbs = np.empty(live)
     pcs = np.empty(live)
     n_bins = math.ceil(2 * math.pi / dphi) + 1 if dphi > 0 else 0
-    q = 0
-    for r in range(n_rays):
-        if offsets[r + 1] == offsets[r]:
-            continue
+    for q in prange(live):
+        r = ray_ids[q]
         pb = lo[b] + (r // n) * h[b]
         pc = lo[c] + (r % n) * h[c]
         s_lo, s_hi = bounds[offsets[r], 0], bounds[offsets[r + 1] - 1, 1]
-        ray_ids[q], pbs[q], pcs[q] = r, pb, pc
+        pbs[q], pcs[q] = pb, pc
         rho = math.hypot(pb - C[b], pc - C[c])
         if n_bins > 0 and rho >= near_rho:
             phi = math.atan2(pc - C[c], pb - C[b])
@@ -363,7 +365,6 @@ def _ray_lines(offsets, bounds, n, a, b, c, lo, h, C, M, P, dphi, near_rho):
             k_lo[q], k_hi[q] = (s_lo - C[a]) / rho, (s_hi - C[a]) / rho
         else:
             k_lo[q], k_hi[q] = s_lo, s_hi
-        q += 1
     # Number the occupied bins, then give every own-line ray a line after them.
     bin_line = np.full(max(n_bins, 1), -1, dtype=np.int64)
     n_lines = 0

@@ -22,13 +22,12 @@ have) are removed.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import cache
 
 import numpy as np
 from numba import njit, prange
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
 from strata.capture.marching_intersections import MIHull
 
@@ -37,6 +36,7 @@ CORNERS = np.array([[c & 1, (c >> 1) & 1, (c >> 2) & 1] for c in range(8)], dtyp
 EDGES = [(c, c | (1 << a), a) for a in range(3) for c in range(8) if not c & (1 << a)]
 EDGE_AXIS = np.array([a for _, _, a in EDGES], dtype=np.int64)
 EDGE_ORIGIN = np.array([CORNERS[c0] for c0, _, _ in EDGES], dtype=np.int64)
+EDGE_CORNERS = np.array([(c0, c1) for c0, c1, _ in EDGES], dtype=np.int64)
 
 
 def _faces() -> list[list[int]]:
@@ -123,48 +123,214 @@ def _occupied(i, j, k, n, lo, h, off0, b0, off1, b1, off2, b2):
     return votes >= 2
 
 
+@njit(cache=True, inline="always")
+def _cell_id(ci, cj, ck, m):
+    """Cells (ci, cj, ck) ∈ [-1, N-1]³ numbered slab by slab along x; m = N + 1."""
+    return ((ci + 1) * m + (cj + 1)) * m + (ck + 1)
+
+
+@njit(cache=True, inline="always")
+def _cell_coords(cell, m):
+    return cell // (m * m) - 1, (cell // m) % m - 1, cell % m - 1
+
+
 @njit(cache=True)
-def _cell_coords(cell, n):
+def _cell_config(ci, cj, ck, n, lo, h, off0, b0, off1, b1, off2, b2, corners):
+    cfg = 0
+    for c in range(8):
+        if _occupied(ci + corners[c, 0], cj + corners[c, 1], ck + corners[c, 2], n, lo, h,
+                     off0, b0, off1, b1, off2, b2):
+            cfg |= 1 << c
+    return cfg
+
+
+@njit(cache=True, inline="always")
+def _edge_cell(s, lo, h):
+    """Index i of the grid edge [lo + i h, lo + (i+1) h) holding parameter s."""
+    return math.floor((s - lo) / h)
+
+
+@njit(cache=True)
+def _bucket_x_crossings(n, lo, h, off0, b0):
+    """Rays of the x-family crossings, grouped by slab (the x index of the edge holding them, plus one)."""
+    counts = np.zeros(n + 2, dtype=np.int64)
+    for r in range(n * n):
+        for t in range(off0[r], off0[r + 1]):
+            for col in range(2):
+                ia = _edge_cell(b0[t, col], lo[0], h[0])
+                if -1 <= ia < n:
+                    counts[ia + 2] += 1
+    starts = np.cumsum(counts)
+    rays = np.empty(starts[-1], dtype=np.int64)
+    fill = starts.copy()
+    for r in range(n * n):
+        for t in range(off0[r], off0[r + 1]):
+            for col in range(2):
+                ia = _edge_cell(b0[t, col], lo[0], h[0])
+                if -1 <= ia < n:
+                    rays[fill[ia + 1]] = r
+                    fill[ia + 1] += 1
+    return starts, rays
+
+
+@njit(cache=True)
+def _slab_capacity(n, x_starts, off1, off2):
+    """Upper bound on the candidate cells of each slab (4 per x crossing, 2 per y or z crossing)."""
+    per_x1 = np.zeros(n, dtype=np.int64)  # crossings on y-rays at each x index
+    per_x2 = np.zeros(n, dtype=np.int64)  # crossings on z-rays at each x index
+    for r in range(n * n):
+        per_x1[r % n] += 2 * (off1[r + 1] - off1[r])  # y-ray r = z·N + x
+        per_x2[r // n] += 2 * (off2[r + 1] - off2[r])  # z-ray r = x·N + y
+    cap = np.empty(n + 1, dtype=np.int64)
+    for si in range(n + 1):
+        ci = si - 1
+        c = 4 * (x_starts[si + 1] - x_starts[si])
+        for x in (ci, ci + 1):
+            if 0 <= x < n:
+                c += 2 * (per_x1[x] + per_x2[x])
+        cap[si] = c
+    return np.concatenate((np.zeros(1, dtype=np.int64), np.cumsum(cap)))
+
+
+@njit(cache=True, inline="always")
+def _stamp(cj, ck, n, stamp, cand, base, count):
     m = n + 1
-    return cell % m - 1, (cell // m) % m - 1, cell // (m * m) - 1
+    if -1 <= cj < n and -1 <= ck < n:
+        code = (cj + 1) * m + (ck + 1)
+        if not stamp[code]:
+            stamp[code] = True
+            cand[base + count] = code
+            return count + 1
+    return count
+
+
+@njit(cache=True, parallel=True)
+def _slab_candidates(n, lo, h, off0, b0, off1, b1, off2, b2, corners, x_starts, x_rays, cap_off):
+    """Per slab, the sorted codes (cj, ck) of cells touching a stored crossing, and their configurations."""
+    m = n + 1
+    cand = np.empty(cap_off[-1], dtype=np.int32)
+    configs = np.zeros(cap_off[-1], dtype=np.uint8)
+    counts = np.zeros(n + 1, dtype=np.int64)
+    for si in prange(n + 1):
+        ci = si - 1
+        base = cap_off[si]
+        stamp = np.zeros(m * m, dtype=np.bool_)
+        count = 0
+        for q in range(x_starts[si], x_starts[si + 1]):
+            r = x_rays[q]
+            j, k = r // n, r % n
+            for dj in (-1, 0):
+                for dk in (-1, 0):
+                    count = _stamp(j + dj, k + dk, n, stamp, cand, base, count)
+        for x in (ci, ci + 1):
+            if x < 0 or x >= n:
+                continue
+            for z in range(n):  # y-rays through x: cells (ci, edge y index, z - 1 .. z)
+                r = z * n + x
+                for t in range(off1[r], off1[r + 1]):
+                    for col in range(2):
+                        ia = _edge_cell(b1[t, col], lo[1], h[1])
+                        count = _stamp(ia, z - 1, n, stamp, cand, base, count)
+                        count = _stamp(ia, z, n, stamp, cand, base, count)
+            for y in range(n):  # z-rays through x: cells (ci, y - 1 .. y, edge z index)
+                r = x * n + y
+                for t in range(off2[r], off2[r + 1]):
+                    for col in range(2):
+                        ia = _edge_cell(b2[t, col], lo[2], h[2])
+                        count = _stamp(y - 1, ia, n, stamp, cand, base, count)
+                        count = _stamp(y, ia, n, stamp, cand, base, count)
+        cand[base:base + count] = np.sort(cand[base:base + count])
+        for q in range(base, base + count):
+            cj, ck = cand[q] // m - 1, cand[q] % m - 1
+            configs[q] = _cell_config(ci, cj, ck, n, lo, h, off0, b0, off1, b1, off2, b2, corners)
+        counts[si] = count
+    return cand, configs, counts
+
+
+@njit(cache=True, inline="always")
+def _in_slab(code, cand, start, stop):
+    lo, hi = start, stop
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if cand[mid] < code:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo < stop and cand[lo] == code
+
+
+@njit(cache=True, parallel=True)
+def _missing_neighbours(n, cand, configs, counts, cap_off):
+    """Cells across a mixed face of a candidate that are not candidates themselves (global ids).
+
+    They exist only where the ray families disagree about a sample; growing into them keeps the surface
+    closed.
+    """
+    m = n + 1
+    found = np.zeros(n + 1, dtype=np.int64)
+    out = np.empty((n + 1, 64), dtype=np.int64)
+    for si in prange(n + 1):
+        ci = si - 1
+        for q in range(cap_off[si], cap_off[si] + counts[si]):
+            cfg = configs[q]
+            if cfg == 0 or cfg == 255:
+                continue
+            cj, ck = cand[q] // m - 1, cand[q] % m - 1
+            for a in range(3):
+                for side in range(2):
+                    bits = 0
+                    for c in range(8):
+                        if ((c >> a) & 1) == side:
+                            bits |= 1 << c
+                    if (cfg & bits) == 0 or (cfg & bits) == bits:
+                        continue
+                    ni, nj, nk = ci, cj, ck
+                    step = 1 if side == 1 else -1
+                    if a == 0:
+                        ni += step
+                    elif a == 1:
+                        nj += step
+                    else:
+                        nk += step
+                    if not (-1 <= ni < n and -1 <= nj < n and -1 <= nk < n):
+                        continue
+                    sj = ni + 1
+                    if not _in_slab((nj + 1) * m + (nk + 1), cand, cap_off[sj], cap_off[sj] + counts[sj]):
+                        if found[si] < 64:
+                            out[si, found[si]] = _cell_id(ni, nj, nk, m)
+                        found[si] += 1
+    return out, found
 
 
 @njit(cache=True, parallel=True)
 def _cell_configs(cells, n, lo, h, off0, b0, off1, b1, off2, b2, corners):
-    configs = np.zeros(len(cells), dtype=np.int64)
+    configs = np.zeros(len(cells), dtype=np.uint8)
     for q in prange(len(cells)):
-        i, j, k = _cell_coords(cells[q], n)
-        cfg = 0
-        for c in range(8):
-            if _occupied(i + corners[c, 0], j + corners[c, 1], k + corners[c, 2], n, lo, h,
-                         off0, b0, off1, b1, off2, b2):
-                cfg |= 1 << c
-        configs[q] = cfg
+        ci, cj, ck = _cell_coords(cells[q], n + 1)
+        configs[q] = _cell_config(ci, cj, ck, n, lo, h, off0, b0, off1, b1, off2, b2, corners)
     return configs
 
 
 @njit(cache=True)
 def _mixed_face_neighbours(cells, configs, n):
-    """Ids of the cells across every face of these cells whose four corners are not all alike."""
+    """Global ids of the cells across every mixed face of the given cells."""
     m = n + 1
     out = np.empty(6 * len(cells), dtype=np.int64)
     count = 0
-    # face masks: corners with bit a == side
     for q in range(len(cells)):
         cfg = configs[q]
         if cfg == 0 or cfg == 255:
             continue
-        i, j, k = _cell_coords(cells[q], n)
+        ci, cj, ck = _cell_coords(cells[q], m)
         for a in range(3):
             for side in range(2):
-                face_bits = 0
+                bits = 0
                 for c in range(8):
                     if ((c >> a) & 1) == side:
-                        face_bits |= 1 << c
-                vals = cfg & face_bits
-                if vals == 0 or vals == face_bits:
+                        bits |= 1 << c
+                if (cfg & bits) == 0 or (cfg & bits) == bits:
                     continue
-                ni, nj, nk = i, j, k
+                ni, nj, nk = ci, cj, ck
                 step = 1 if side == 1 else -1
                 if a == 0:
                     ni += step
@@ -173,91 +339,169 @@ def _mixed_face_neighbours(cells, configs, n):
                 else:
                     nk += step
                 if -1 <= ni < n and -1 <= nj < n and -1 <= nk < n:
-                    out[count] = (ni + 1) + m * ((nj + 1) + m * (nk + 1))
+                    out[count] = _cell_id(ni, nj, nk, m)
                     count += 1
     return out[:count]
 
 
-def _crossing_cells(hull: MIHull) -> np.ndarray:
-    """Cells around every grid edge that holds a stored crossing."""
-    grid = hull.grid
-    n, m = grid.n, grid.n + 1
-    cells = []
-    for family in hull.families:
-        a = family.axis
-        counts = np.diff(family.offsets)
-        rays = np.repeat(np.arange(n * n), counts)
-        for col in (0, 1):
-            s = family.bounds[:, col]
-            ia = np.floor((s - grid.lo[a]) / grid.spacing[a]).astype(np.int64)  # edge from sample ia to ia+1
-            ok = (ia >= -1) & (ia < n)
-            ia, r = ia[ok], rays[ok]
-            jb, kc = r // n, r % n
-            for db in (-1, 0):
-                for dc in (-1, 0):
-                    idx = [None, None, None]
-                    idx[a], idx[(a + 1) % 3], idx[(a + 2) % 3] = ia, jb + db, kc + dc
-                    keep = np.all([(v >= -1) & (v < n) for v in idx], axis=0)
-                    cells.append(((idx[0] + 1) + m * ((idx[1] + 1) + m * (idx[2] + 1)))[keep])
-    return np.unique(np.concatenate(cells))
+@njit(cache=True)
+def _mixed_cells(n, cand, configs, counts, cap_off):
+    """Global ids and configurations of every mixed candidate cell, slab by slab."""
+    m = n + 1
+    total = 0
+    for si in range(n + 1):
+        for q in range(cap_off[si], cap_off[si] + counts[si]):
+            if configs[q] != 0 and configs[q] != 255:
+                total += 1
+    ids = np.empty(total, dtype=np.int64)
+    cfgs = np.empty(total, dtype=np.uint8)
+    w = 0
+    for si in range(n + 1):
+        for q in range(cap_off[si], cap_off[si] + counts[si]):
+            if configs[q] != 0 and configs[q] != 255:
+                ids[w] = (si * m + cand[q] // m) * m + cand[q] % m
+                cfgs[w] = configs[q]
+                w += 1
+    return ids, cfgs
 
 
 @njit(cache=True, parallel=True)
-def _emit_edges(cells, configs, tri_counts, tri_edges, edge_axis, edge_origin, n, first):
-    """Global edge ids of every triangle corner (three per triangle)."""
-    m = n + 2
-    out = np.empty((first[-1], 3), dtype=np.int64)
+def _emit(cells, configs, tri_counts, tri_edges, edges, edge_axis, edge_origin, n, lo, h, first,
+          off0, b0, off1, b1, off2, b2, bases):
+    """Vertex keys of every triangle corner: a stored crossing's id (≥ 0), or −1 − (edge code) for an edge
+    whose own ray stores no crossing of the right kind (its vertex goes to the edge midpoint)."""
+    m = n + 1
+    me = n + 2
+    keys = np.empty((first[-1], 3), dtype=np.int64)
     for q in prange(len(cells)):
-        i, j, k = _cell_coords(cells[q], n)
+        ci, cj, ck = _cell_coords(cells[q], m)
         cfg = configs[q]
         for t in range(tri_counts[cfg]):
             for v in range(3):
                 e = tri_edges[cfg, t, v]
-                gi = i + edge_origin[e, 0] + 1
-                gj = j + edge_origin[e, 1] + 1
-                gk = k + edge_origin[e, 2] + 1
-                out[first[q] + t, v] = ((edge_axis[e] * m + gi) * m + gj) * m + gk
+                a = edge_axis[e]
+                gi, gj, gk = ci + edge_origin[e, 0], cj + edge_origin[e, 1], ck + edge_origin[e, 2]
+                start_inside = (cfg >> edges[e, 0]) & 1
+                key = -1 - (((a * me + gi + 1) * me + gj + 1) * me + gk + 1)
+                if a == 0:
+                    jb, kc, pa, offs, bnds = gj, gk, gi, off0, b0
+                elif a == 1:
+                    jb, kc, pa, offs, bnds = gk, gi, gj, off1, b1
+                else:
+                    jb, kc, pa, offs, bnds = gi, gj, gk, off2, b2
+                if 0 <= jb < n and 0 <= kc < n:
+                    r = jb * n + kc
+                    col = 1 if start_inside else 0  # leaving the object: an interval end; entering: a start
+                    s0 = lo[a] + pa * h[a]
+                    s1 = s0 + h[a]
+                    lo_t, hi_t = offs[r], offs[r + 1]
+                    while lo_t < hi_t:  # first bound of this kind beyond s0
+                        mid = (lo_t + hi_t) // 2
+                        if bnds[mid, col] <= s0:
+                            lo_t = mid + 1
+                        else:
+                            hi_t = mid
+                    if lo_t < offs[r + 1] and bnds[lo_t, col] <= s1:
+                        key = bases[a] + 2 * lo_t + col
+                keys[first[q] + t, v] = key
+    return keys
+
+
+@njit(cache=True)
+def _index_vertices(keys, n_crossings):
+    """Turn vertex keys into vertex indices, in place: used crossings first (by id), then edge midpoints."""
+    used = np.zeros(n_crossings, dtype=np.bool_)
+    n_mid = 0
+    for f in range(len(keys)):
+        for v in range(3):
+            if keys[f, v] >= 0:
+                used[keys[f, v]] = True
+            else:
+                n_mid += 1
+    mids = np.empty(n_mid, dtype=np.int64)
+    w = 0
+    for f in range(len(keys)):
+        for v in range(3):
+            if keys[f, v] < 0:
+                mids[w] = -1 - keys[f, v]
+                w += 1
+    mids = np.unique(mids)
+    remap = np.cumsum(used) - 1
+    n_used = remap[-1] + 1 if n_crossings else 0
+    for f in range(len(keys)):
+        for v in range(3):
+            k = keys[f, v]
+            keys[f, v] = remap[k] if k >= 0 else n_used + np.searchsorted(mids, -1 - k)
+    return keys, np.flatnonzero(used), mids
+
+
+@njit(cache=True)
+def _crossing_positions(ids, n, lo, h, off0, b0, off1, b1, off2, b2, bases):
+    """World positions of stored crossings, by id (family base + 2 · interval + column)."""
+    out = np.empty((len(ids), 3))
+    for q in range(len(ids)):
+        cid = ids[q]
+        a = 2 if cid >= bases[2] else (1 if cid >= bases[1] else 0)
+        t, col = (cid - bases[a]) // 2, (cid - bases[a]) % 2
+        offs, bnds = (off0, b0) if a == 0 else ((off1, b1) if a == 1 else (off2, b2))
+        lo_r, hi_r = 0, len(offs) - 1  # the ray owning interval t: offs[r] <= t < offs[r + 1]
+        while hi_r - lo_r > 1:
+            mid = (lo_r + hi_r) // 2
+            if offs[mid] <= t:
+                lo_r = mid
+            else:
+                hi_r = mid
+        b, c = (a + 1) % 3, (a + 2) % 3
+        out[q, a] = bnds[t, col]
+        out[q, b] = lo[b] + (lo_r // n) * h[b]
+        out[q, c] = lo[c] + (lo_r % n) * h[c]
     return out
 
 
-@njit(cache=True, parallel=True)
-def _edge_vertices(edge_ids, n, lo, h, off0, b0, off1, b1, off2, b2):
-    """Vertex position for each unique grid edge: the stored crossing of the edge's own ray, else midpoint."""
-    m = n + 2
-    verts = np.empty((len(edge_ids), 3))
-    interpolated = np.zeros(len(edge_ids), dtype=np.bool_)
-    for q in prange(len(edge_ids)):
-        e = edge_ids[q]
-        gk = e % m - 1
-        gj = (e // m) % m - 1
-        gi = (e // (m * m)) % m - 1
-        a = e // (m * m * m)
-        p = np.array([gi, gj, gk])
-        for d in range(3):
-            verts[q, d] = lo[d] + p[d] * h[d]
-        start_inside = _occupied(gi, gj, gk, n, lo, h, off0, b0, off1, b1, off2, b2)
-        s0 = lo[a] + p[a] * h[a]
-        s1 = s0 + h[a]
-        if a == 0:
-            jb, kc, offs, bnds = gj, gk, off0, b0
-        elif a == 1:
-            jb, kc, offs, bnds = gk, gi, off1, b1
-        else:
-            jb, kc, offs, bnds = gi, gj, off2, b2
-        found = False
-        if 0 <= jb < n and 0 <= kc < n:
-            r = jb * n + kc
-            col = 1 if start_inside else 0  # leaving the object: an interval end; entering: a start
-            for t in range(offs[r], offs[r + 1]):
-                s = bnds[t, col]
-                if s0 < s <= s1:
-                    verts[q, a] = s
-                    found = True
-                    break
-        if not found:
-            verts[q, a] = s0 + 0.5 * h[a]
-            interpolated[q] = True
-    return verts, interpolated
+@njit(cache=True)
+def _midpoints(codes, n, lo, h):
+    """Edge midpoints for the vertex keys −1 − code of edges without their own crossing."""
+    me = n + 2
+    out = np.empty((len(codes), 3))
+    for q in range(len(codes)):
+        e = codes[q]
+        gk = e % me - 1
+        gj = (e // me) % me - 1
+        gi = (e // (me * me)) % me - 1
+        a = e // (me * me * me)
+        out[q, 0] = lo[0] + gi * h[0]
+        out[q, 1] = lo[1] + gj * h[1]
+        out[q, 2] = lo[2] + gk * h[2]
+        out[q, a] += 0.5 * h[a]
+    return out
+
+
+@njit(cache=True)
+def _component_volumes(vertices, faces):
+    """Union-find components of the mesh (by shared vertices), and each component's signed volume."""
+    parent = np.arange(len(vertices))
+
+    def find(x):
+        while parent[x] != x:
+            parent[x] = parent[parent[x]]
+            x = parent[x]
+        return x
+
+    for f in range(len(faces)):
+        r0 = find(faces[f, 0])
+        for v in range(1, 3):
+            rv = find(faces[f, v])
+            if rv != r0:
+                parent[rv] = r0
+    face_root = np.empty(len(faces), dtype=np.int64)
+    volume = np.zeros(len(vertices))
+    for f in range(len(faces)):
+        root = find(faces[f, 0])
+        face_root[f] = root
+        a, b, c = vertices[faces[f, 0]], vertices[faces[f, 1]], vertices[faces[f, 2]]
+        volume[root] += (a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0])
+                         + a[2] * (b[0] * c[1] - b[1] * c[0])) / 6.0
+    return face_root, volume
 
 
 @dataclass
@@ -277,53 +521,46 @@ def extract_surface(hull: MIHull) -> HullSurface:
     fam = hull.families
     rays = (fam[0].offsets, fam[0].bounds, fam[1].offsets, fam[1].bounds, fam[2].offsets, fam[2].bounds)
     tri_counts, tri_edges = triangle_table()
-    cells = _crossing_cells(hull)
-    configs = _cell_configs(cells, n, lo, h, *rays, CORNERS)
-    frontier_cells, frontier_configs = cells, configs
-    while True:  # grow across mixed faces until every mixed cell is in the set
-        neigh = np.unique(_mixed_face_neighbours(frontier_cells, frontier_configs, n))
-        new = neigh[~np.isin(neigh, cells, assume_unique=True)]
-        if new.size == 0:
-            break
-        new_configs = _cell_configs(new, n, lo, h, *rays, CORNERS)
-        cells = np.concatenate([cells, new])
-        configs = np.concatenate([configs, new_configs])
-        order = np.argsort(cells)
-        cells, configs = cells[order], configs[order]
-        frontier_cells, frontier_configs = new, new_configs
-    mixed = (configs != 0) & (configs != 255)
-    cells, configs = cells[mixed], configs[mixed]
-    first = np.concatenate([[0], np.cumsum(tri_counts[configs])])
-    corner_edges = _emit_edges(cells, configs, tri_counts, tri_edges, EDGE_AXIS, EDGE_ORIGIN, n, first)
-    edge_ids, faces = np.unique(corner_edges, return_inverse=True)
-    vertices, interpolated = _edge_vertices(edge_ids, n, lo, h, *rays)
-    faces = faces.reshape(-1, 3)
-    if _signed_volumes(vertices, faces).sum() < 0:
-        faces = faces[:, ::-1].copy()
-    vertices, faces, cavities = _drop_cavities(vertices, faces)
-    return HullSurface(vertices, faces, len(cells), int(interpolated.sum()), cavities)
-
-
-def _signed_volumes(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Per-face signed volume of the tetrahedron (origin, face): their sum is the enclosed volume."""
-    v0, v1, v2 = vertices[faces[:, 0]], vertices[faces[:, 1]], vertices[faces[:, 2]]
-    return np.einsum("ij,ij->i", v0, np.cross(v1, v2)) / 6.0
-
-
-def _drop_cavities(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
-    """Remove closed components of negative volume: inner shells around cavities.
-
-    A true visual hull has no cavity: a carved point lies on a background pixel's viewing ray, and the whole
-    ray is carved, so the point is joined to the outside. Cavities in the sampled hull are grid aliases of
-    carvings thinner than a cell (a tunnel seen at a grazing angle); dropping them keeps the outer surface.
-    """
-    incidence = coo_matrix((np.ones(faces.size), (np.repeat(np.arange(len(faces)), 3), faces.ravel())),
-                           shape=(len(faces), len(vertices))).tocsr()
-    n_comp, vertex_comp = connected_components(incidence.T @ incidence, directed=False)
-    face_comp = vertex_comp[faces[:, 0]]
-    volume = np.bincount(face_comp, weights=_signed_volumes(vertices, faces), minlength=n_comp)
-    keep_face = volume[face_comp] > 0
-    used = np.zeros(len(vertices), dtype=bool)
-    used[faces[keep_face].ravel()] = True
-    remap = np.cumsum(used) - 1
-    return vertices[used], remap[faces[keep_face]], int(np.count_nonzero(volume < 0))
+    x_starts, x_rays = _bucket_x_crossings(n, lo, h, rays[0], rays[1])
+    cap_off = _slab_capacity(n, x_starts, rays[2], rays[4])
+    cand, configs, counts = _slab_candidates(n, lo, h, *rays, CORNERS, x_starts, x_rays, cap_off)
+    del x_rays
+    out, found = _missing_neighbours(n, cand, configs, counts, cap_off)
+    cells, cell_configs = _mixed_cells(n, cand, configs, counts, cap_off)
+    visited = int(counts.sum())
+    del cand, configs
+    if found.any():
+        # Rare: grow, with plain set operations, into cells that no stored crossing pointed at.
+        if found.max() > out.shape[1]:
+            extra = np.unique(_mixed_face_neighbours(cells, cell_configs, n))
+            extra = extra[~np.isin(extra, cells)]
+        else:
+            extra = np.unique(np.concatenate([out[s, :found[s]] for s in np.flatnonzero(found)]))
+        known = cells
+        while extra.size:
+            extra_configs = _cell_configs(extra, n, lo, h, *rays, CORNERS)
+            visited += extra.size
+            known = np.union1d(known, extra)
+            mixed = (extra_configs != 0) & (extra_configs != 255)
+            cells = np.concatenate([cells, extra[mixed]])
+            cell_configs = np.concatenate([cell_configs, extra_configs[mixed]])
+            nxt = np.unique(_mixed_face_neighbours(extra[mixed], extra_configs[mixed], n))
+            extra = nxt[~np.isin(nxt, known)]
+    first = np.concatenate([[0], np.cumsum(tri_counts[cell_configs])])
+    bases = np.array([0, 2 * len(rays[1]), 2 * (len(rays[1]) + len(rays[3]))], dtype=np.int64)
+    keys = _emit(cells, cell_configs, tri_counts, tri_edges, EDGE_CORNERS, EDGE_AXIS, EDGE_ORIGIN, n, lo, h,
+                 first, *rays, bases)
+    del cells, cell_configs
+    faces, crossing_ids, midpoint_codes = _index_vertices(keys, 2 * (len(rays[1]) + len(rays[3]) + len(rays[5])))
+    vertices = np.vstack([_crossing_positions(crossing_ids, n, lo, h, *rays, bases),
+                          _midpoints(midpoint_codes, n, lo, h)])
+    face_root, volume = _component_volumes(vertices, faces)
+    keep = volume[face_root] > 0
+    cavities = int(np.count_nonzero(volume < 0))
+    if not keep.all():
+        faces = faces[keep]
+        used = np.zeros(len(vertices), dtype=bool)
+        used[faces.ravel()] = True
+        remap = np.cumsum(used) - 1
+        vertices, faces = vertices[used], remap[faces]
+    return HullSurface(vertices, faces, visited, len(midpoint_codes), cavities)
