@@ -33,6 +33,19 @@ def test_mi_and_voxel_agree_and_mi_is_closed(synthetic):
     assert ious.min() > 0.97
 
 
+@pytest.mark.parametrize("reference_method", ["mi", "voxel"])
+def test_mi_is_closer_than_voxel_to_a_fine_hull(synthetic, reference_method):
+    """At the same N, MI's exact crossings beat voxel carving's edge midpoints against a 3× finer hull."""
+    cams, masks = synthetic
+    ref = visual_hull(cams, masks, HullConfig(resolution=240, method=reference_method))
+    box = (ref.grid.lo, ref.grid.hi)
+    mi = visual_hull(cams, masks, HullConfig(resolution=80, method="mi", bbox=box))
+    vox = visual_hull(cams, masks, HullConfig(resolution=80, method="voxel", bbox=box))
+    mi_iou = volume_iou(mi.vertices, mi.faces, ref.vertices, ref.faces)
+    vox_iou = volume_iou(vox.vertices, vox.faces, ref.vertices, ref.faces)
+    assert mi_iou > vox_iou + 0.003
+
+
 def test_hull_keeps_the_tunnel_that_the_silhouettes_show(synthetic):
     cams, masks = synthetic
     mi = visual_hull(cams, masks, HullConfig(resolution=128))
