@@ -259,47 +259,69 @@ def _in_slab(code, cand, start, stop):
     return lo < stop and cand[lo] == code
 
 
+@njit(cache=True)
+def _slab_missing(si, n, cand, configs, counts, cap_off, out, o, write):
+    """Cells across a mixed face of slab si's candidates that are not candidates themselves."""
+    m = n + 1
+    ci = si - 1
+    found = 0
+    for q in range(cap_off[si], cap_off[si] + counts[si]):
+        cfg = configs[q]
+        if cfg == 0 or cfg == 255:
+            continue
+        cj, ck = cand[q] // m - 1, cand[q] % m - 1
+        for a in range(3):
+            for side in range(2):
+                bits = 0
+                for c in range(8):
+                    if ((c >> a) & 1) == side:
+                        bits |= 1 << c
+                if (cfg & bits) == 0 or (cfg & bits) == bits:
+                    continue
+                ni, nj, nk = ci, cj, ck
+                step = 1 if side == 1 else -1
+                if a == 0:
+                    ni += step
+                elif a == 1:
+                    nj += step
+                else:
+                    nk += step
+                if not (-1 <= ni < n and -1 <= nj < n and -1 <= nk < n):
+                    continue
+                sj = ni + 1
+                if not _in_slab((nj + 1) * m + (nk + 1), cand, cap_off[sj], cap_off[sj] + counts[sj]):
+                    if write:
+                        out[o + found] = _cell_id(ni, nj, nk, m)
+                    found += 1
+    return found
+
+
 @njit(cache=True, parallel=True)
 def _missing_neighbours(n, cand, configs, counts, cap_off):
-    """Cells across a mixed face of a candidate that are not candidates themselves (global ids).
+    """Global ids of cells across a mixed face of a candidate that are not candidates (with repeats).
 
     They exist only where the ray families disagree about a sample; growing into them keeps the surface
     closed.
     """
-    m = n + 1
-    found = np.zeros(n + 1, dtype=np.int64)
-    out = np.empty((n + 1, 64), dtype=np.int64)
+    found = np.zeros(n + 2, dtype=np.int64)
+    dummy = np.empty(0, dtype=np.int64)
     for si in prange(n + 1):
-        ci = si - 1
-        for q in range(cap_off[si], cap_off[si] + counts[si]):
-            cfg = configs[q]
-            if cfg == 0 or cfg == 255:
-                continue
-            cj, ck = cand[q] // m - 1, cand[q] % m - 1
-            for a in range(3):
-                for side in range(2):
-                    bits = 0
-                    for c in range(8):
-                        if ((c >> a) & 1) == side:
-                            bits |= 1 << c
-                    if (cfg & bits) == 0 or (cfg & bits) == bits:
-                        continue
-                    ni, nj, nk = ci, cj, ck
-                    step = 1 if side == 1 else -1
-                    if a == 0:
-                        ni += step
-                    elif a == 1:
-                        nj += step
-                    else:
-                        nk += step
-                    if not (-1 <= ni < n and -1 <= nj < n and -1 <= nk < n):
-                        continue
-                    sj = ni + 1
-                    if not _in_slab((nj + 1) * m + (nk + 1), cand, cap_off[sj], cap_off[sj] + counts[sj]):
-                        if found[si] < 64:
-                            out[si, found[si]] = _cell_id(ni, nj, nk, m)
-                        found[si] += 1
-    return out, found
+        found[si + 1] = _slab_missing(si, n, cand, configs, counts, cap_off, dummy, 0, False)
+    starts = np.cumsum(found)
+    out = np.empty(starts[-1], dtype=np.int64)
+    for si in prange(n + 1):
+        _slab_missing(si, n, cand, configs, counts, cap_off, out, starts[si], True)
+    return out
+
+
+@njit(cache=True, parallel=True)
+def _are_candidates(cells, n, cand, counts, cap_off):
+    m = n + 1
+    out = np.empty(len(cells), dtype=np.bool_)
+    for q in prange(len(cells)):
+        si = cells[q] // (m * m)
+        out[q] = _in_slab(cells[q] % (m * m), cand, cap_off[si], cap_off[si] + counts[si])
+    return out
 
 
 @njit(cache=True, parallel=True)
@@ -525,27 +547,25 @@ def extract_surface(hull: MIHull) -> HullSurface:
     cap_off = _slab_capacity(n, x_starts, rays[2], rays[4])
     cand, configs, counts = _slab_candidates(n, lo, h, *rays, CORNERS, x_starts, x_rays, cap_off)
     del x_rays
-    out, found = _missing_neighbours(n, cand, configs, counts, cap_off)
+    extra = np.unique(_missing_neighbours(n, cand, configs, counts, cap_off))
     cells, cell_configs = _mixed_cells(n, cand, configs, counts, cap_off)
     visited = int(counts.sum())
+    # Rare: grow into cells that no stored crossing pointed at, until no mixed face leads outside the set.
+    grown, grown_configs, added = [cells], [cell_configs], np.empty(0, dtype=np.int64)
+    while extra.size:
+        extra_configs = _cell_configs(extra, n, lo, h, *rays, CORNERS)
+        visited += extra.size
+        added = np.union1d(added, extra)
+        mixed = (extra_configs != 0) & (extra_configs != 255)
+        grown.append(extra[mixed])
+        grown_configs.append(extra_configs[mixed])
+        nxt = np.unique(_mixed_face_neighbours(extra[mixed], extra_configs[mixed], n))
+        nxt = nxt[~_are_candidates(nxt, n, cand, counts, cap_off)]
+        extra = nxt[~np.isin(nxt, added)]
     del cand, configs
-    if found.any():
-        # Rare: grow, with plain set operations, into cells that no stored crossing pointed at.
-        if found.max() > out.shape[1]:
-            extra = np.unique(_mixed_face_neighbours(cells, cell_configs, n))
-            extra = extra[~np.isin(extra, cells)]
-        else:
-            extra = np.unique(np.concatenate([out[s, :found[s]] for s in np.flatnonzero(found)]))
-        known = cells
-        while extra.size:
-            extra_configs = _cell_configs(extra, n, lo, h, *rays, CORNERS)
-            visited += extra.size
-            known = np.union1d(known, extra)
-            mixed = (extra_configs != 0) & (extra_configs != 255)
-            cells = np.concatenate([cells, extra[mixed]])
-            cell_configs = np.concatenate([cell_configs, extra_configs[mixed]])
-            nxt = np.unique(_mixed_face_neighbours(extra[mixed], extra_configs[mixed], n))
-            extra = nxt[~np.isin(nxt, known)]
+    if len(grown) > 1:
+        cells, cell_configs = np.concatenate(grown), np.concatenate(grown_configs)
+    del grown, grown_configs
     first = np.concatenate([[0], np.cumsum(tri_counts[cell_configs])])
     bases = np.array([0, 2 * len(rays[1]), 2 * (len(rays[1]) + len(rays[3]))], dtype=np.int64)
     keys = _emit(cells, cell_configs, tri_counts, tri_edges, EDGE_CORNERS, EDGE_AXIS, EDGE_ORIGIN, n, lo, h,
