@@ -458,9 +458,8 @@ def _index_vertices(keys, n_crossings):
 
 
 @njit(cache=True)
-def _crossing_positions(ids, n, lo, h, off0, b0, off1, b1, off2, b2, bases):
-    """World positions of stored crossings, by id (family base + 2 · interval + column)."""
-    out = np.empty((len(ids), 3))
+def _crossing_positions(ids, n, lo, h, off0, b0, off1, b1, off2, b2, bases, out):
+    """World positions of stored crossings, by id (family base + 2 · interval + column), into ``out``."""
     for q in range(len(ids)):
         cid = ids[q]
         a = 2 if cid >= bases[2] else (1 if cid >= bases[1] else 0)
@@ -477,14 +476,12 @@ def _crossing_positions(ids, n, lo, h, off0, b0, off1, b1, off2, b2, bases):
         out[q, a] = bnds[t, col]
         out[q, b] = lo[b] + (lo_r // n) * h[b]
         out[q, c] = lo[c] + (lo_r % n) * h[c]
-    return out
 
 
 @njit(cache=True)
-def _midpoints(codes, n, lo, h):
-    """Edge midpoints for the vertex keys −1 − code of edges without their own crossing."""
+def _midpoints(codes, n, lo, h, out):
+    """Edge midpoints, into ``out``, for the vertex keys −1 − code of edges without their own crossing."""
     me = n + 2
-    out = np.empty((len(codes), 3))
     for q in range(len(codes)):
         e = codes[q]
         gk = e % me - 1
@@ -495,35 +492,61 @@ def _midpoints(codes, n, lo, h):
         out[q, 1] = lo[1] + gj * h[1]
         out[q, 2] = lo[2] + gk * h[2]
         out[q, a] += 0.5 * h[a]
-    return out
 
 
 @njit(cache=True)
-def _component_volumes(vertices, faces):
-    """Union-find components of the mesh (by shared vertices), and each component's signed volume."""
+def _drop_cavities(vertices, faces):
+    """Remove the closed components of negative volume (inner shells), compacting the arrays in place.
+
+    A true visual hull has no cavity: a carved point lies on a background pixel's viewing ray, and the whole
+    ray is carved, so the point is joined to the outside. Cavities in the sampled hull are grid aliases of
+    carvings thinner than a cell (a tunnel seen at a grazing angle). Components are found by union-find
+    over shared vertices; a component's volume is the sum of its faces' signed tetrahedra (origin, face).
+    """
     parent = np.arange(len(vertices))
-
-    def find(x):
-        while parent[x] != x:
-            parent[x] = parent[parent[x]]
-            x = parent[x]
-        return x
-
     for f in range(len(faces)):
-        r0 = find(faces[f, 0])
         for v in range(1, 3):
-            rv = find(faces[f, v])
-            if rv != r0:
-                parent[rv] = r0
-    face_root = np.empty(len(faces), dtype=np.int64)
+            a, b = faces[f, 0], faces[f, v]
+            while parent[a] != a:
+                parent[a] = parent[parent[a]]
+                a = parent[a]
+            while parent[b] != b:
+                parent[b] = parent[parent[b]]
+                b = parent[b]
+            if a != b:
+                parent[b] = a
+    for v in range(len(vertices)):
+        root = v
+        while parent[root] != root:
+            root = parent[root]
+        parent[v] = root
     volume = np.zeros(len(vertices))
     for f in range(len(faces)):
-        root = find(faces[f, 0])
-        face_root[f] = root
         a, b, c = vertices[faces[f, 0]], vertices[faces[f, 1]], vertices[faces[f, 2]]
-        volume[root] += (a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0])
-                         + a[2] * (b[0] * c[1] - b[1] * c[0])) / 6.0
-    return face_root, volume
+        volume[parent[faces[f, 0]]] += (a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0])
+                                        + a[2] * (b[0] * c[1] - b[1] * c[0])) / 6.0
+    cavities = 0
+    for v in range(len(vertices)):
+        if parent[v] == v and volume[v] < 0:
+            cavities += 1
+    if cavities == 0:
+        return vertices, faces, 0
+    used = np.zeros(len(vertices), dtype=np.bool_)
+    kept = 0
+    for f in range(len(faces)):
+        if volume[parent[faces[f, 0]]] > 0:
+            for v in range(3):
+                used[faces[f, v]] = True
+                faces[kept, v] = faces[f, v]
+            kept += 1
+    remap = np.cumsum(used) - 1
+    for v in range(len(vertices)):
+        if used[v]:
+            vertices[remap[v]] = vertices[v]
+    for f in range(kept):
+        for v in range(3):
+            faces[f, v] = remap[faces[f, v]]
+    return vertices[: remap[-1] + 1], faces[:kept], cavities
 
 
 @dataclass
@@ -572,15 +595,8 @@ def extract_surface(hull: MIHull) -> HullSurface:
                  first, *rays, bases)
     del cells, cell_configs
     faces, crossing_ids, midpoint_codes = _index_vertices(keys, 2 * (len(rays[1]) + len(rays[3]) + len(rays[5])))
-    vertices = np.vstack([_crossing_positions(crossing_ids, n, lo, h, *rays, bases),
-                          _midpoints(midpoint_codes, n, lo, h)])
-    face_root, volume = _component_volumes(vertices, faces)
-    keep = volume[face_root] > 0
-    cavities = int(np.count_nonzero(volume < 0))
-    if not keep.all():
-        faces = faces[keep]
-        used = np.zeros(len(vertices), dtype=bool)
-        used[faces.ravel()] = True
-        remap = np.cumsum(used) - 1
-        vertices, faces = vertices[used], remap[faces]
+    vertices = np.empty((len(crossing_ids) + len(midpoint_codes), 3))
+    _crossing_positions(crossing_ids, n, lo, h, *rays, bases, vertices[: len(crossing_ids)])
+    _midpoints(midpoint_codes, n, lo, h, vertices[len(crossing_ids):])
+    vertices, faces, cavities = _drop_cavities(vertices, faces)
     return HullSurface(vertices, faces, visited, len(midpoint_codes), cavities)
