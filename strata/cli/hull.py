@@ -2,8 +2,8 @@
 
 Silhouettes come from the capture's masks, the images' alpha channel, or ``--masks DIR`` (as written by
 ``strata segment``). The hull is computed by marching intersections (default) or dense voxel carving, then
-decimated to ``--faces`` with quadric error metrics. Prints one summary line: time, peak memory, faces,
-volume and whether the mesh is watertight.
+decimated to ``--faces`` by quadric edge collapse that keeps the mesh closed and manifold. Prints one
+summary line: time, peak memory, faces, volume and whether the mesh is watertight.
 """
 
 from __future__ import annotations
@@ -77,6 +77,7 @@ def run(args: argparse.Namespace) -> int:
     write_mesh(args.output, vertices, faces)
     mesh = trimesh.Trimesh(vertices, faces, process=False)
     print(f"hull {args.output}: {time.perf_counter() - start:.2f} s, peak {result.peak_rss_mb:.0f} MB, "
-          f"{len(faces)} faces (surface {full_faces}), volume {mesh.volume:.6g}, "
+          f"{len(faces)} faces (surface {full_faces}{'' if args.faces is None else f', target {args.faces}'}), "
+          f"volume {mesh.volume:.6g}, "
           f"watertight {'yes' if mesh.is_watertight else 'no'}")
     return 0

@@ -1,17 +1,30 @@
+"""Quadric edge collapse: reaches the target, keeps the shape, and keeps closed manifolds closed."""
+
 from __future__ import annotations
 
 import numpy as np
 import trimesh
 
-from strata.model.simplify import decimate, drop_folded_pairs
+from strata.capture.hull import HullConfig, visual_hull
+from strata.capture.synthetic import render_view, turntable_cameras
+from strata.eval.volume import volume_iou
+from strata.model.simplify import decimate
 
 
 def test_decimate_reaches_the_target_and_keeps_the_shape():
     s = trimesh.creation.icosphere(5)  # 20480 faces
     v, f = decimate(s.vertices, s.faces, 2000)
-    assert 1900 <= len(f) <= 2000
+    assert len(f) == 2000
     small = trimesh.Trimesh(v, f, process=False)
-    assert abs(small.volume - s.volume) < 0.02 * s.volume
+    assert small.is_watertight and small.euler_number == 2
+    assert abs(small.volume - s.volume) < 0.01 * s.volume
+
+
+def test_topology_is_kept_on_a_torus():
+    t = trimesh.creation.torus(1.0, 0.3, major_sections=96, minor_sections=48)
+    v, f = decimate(t.vertices, t.faces, 400)
+    small = trimesh.Trimesh(v, f, process=False)
+    assert len(f) <= 400 and small.is_watertight and small.euler_number == 0
 
 
 def test_small_meshes_come_back_unchanged():
@@ -20,11 +33,13 @@ def test_small_meshes_come_back_unchanged():
     assert len(f) == len(s.faces)
 
 
-def test_folded_pairs_are_removed_and_a_closed_mesh_stays_closed():
-    box = trimesh.creation.box((1, 1, 1))
-    flap = np.array([[0, 1, 2], [0, 2, 1]]) + len(box.vertices)  # two faces back to back on 3 new vertices
-    vertices = np.vstack([box.vertices, [[2, 0, 0], [3, 0, 0], [2, 1, 0]]])
-    faces = np.vstack([box.faces, flap])
-    v, f = drop_folded_pairs(vertices, faces)
-    assert len(f) == len(box.faces) and len(v) == len(box.vertices)
-    assert trimesh.Trimesh(v, f, process=False).is_watertight
+def test_a_visual_hull_stays_watertight_at_every_target():
+    cams = turntable_cameras(16, (200, 150))
+    hull = visual_hull(cams, [render_view(c)[:, :, 3] >= 128 for c in cams], HullConfig(resolution=96))
+    for target in (500, 3000, 20000):
+        v, f = decimate(hull.vertices, hull.faces, target)
+        mesh = trimesh.Trimesh(v, f, process=False)
+        assert mesh.is_watertight and mesh.is_winding_consistent, target
+        assert len(f) <= 1.1 * target  # the hull has small handles: a few collapses are refused
+        assert volume_iou(v, f, hull.vertices, hull.faces) > (0.985 if target >= 3000 else 0.97)
+    assert np.isfinite(v).all()
