@@ -8,7 +8,9 @@ erode 7):
 2. *agreement*: volume IoU of the MI and voxel-carving hulls at the same N (exact column lengths);
 3. *accuracy*: volume IoU of MI at N and of voxel carving at N against a finer hull (MI at 3N, and
    voxel carving at 2.5N as a second reference that does not favour MI). This tells which of the two
-   causes their disagreement.
+   causes their disagreement;
+4. *line cache* (``--tolerances``): MI carve time and hull against the exact mode (tolerance 0) for each
+   line-cache tolerance.
 
 Quality only; speed and memory are in bench/hull.py.
 """
@@ -61,17 +63,39 @@ def measure(name: str, n: int, data: Path, accuracy: bool) -> dict:
     return row
 
 
+def tolerance_sweep(name: str, n: int, data: Path, tolerances: list[float]) -> list[dict]:
+    cameras, masks = load(name, data)
+    exact = visual_hull(cameras, masks, HullConfig(resolution=n, line_tolerance=0.0))
+    box = (exact.grid.lo, exact.grid.hi)
+    rows = []
+    for tol in tolerances:
+        config = HullConfig(resolution=n, line_tolerance=tol, bbox=box)
+        hull = exact if tol == 0 else visual_hull(cameras, masks, config)
+        ious = reprojection_iou(hull.vertices, hull.faces, cameras, masks)
+        rows.append({"capture": name, "n": n, "line_tolerance": tol, "carve_s": round(hull.seconds["carve"], 2),
+                     "volume_iou_vs_exact": vol_iou(hull, exact), "reprojection_iou_mean": round(float(ious.mean()), 5),
+                     "interpolated_vertices": hull.interpolated_vertices})
+        print(f"{name} N={n} line tolerance {tol} px: carve {rows[-1]['carve_s']} s, volume IoU vs exact "
+              f"{rows[-1]['volume_iou_vs_exact']}, reprojection IoU mean {rows[-1]['reprojection_iou_mean']}, "
+              f"{hull.interpolated_vertices} interpolated vertices", flush=True)
+    return rows
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", type=Path, default=DATA, help="folder holding the shared data sets")
     parser.add_argument("--captures", default="dino,lego", help="comma-separated: dino, lego")
     parser.add_argument("--resolutions", default="256", help="comma-separated N")
     parser.add_argument("--accuracy", action="store_true", help="also compare both against finer hulls (slow)")
+    parser.add_argument("--tolerances", default=None, help="comma-separated line-cache tolerances to sweep instead")
     parser.add_argument("--json", type=Path, default=Path(__file__).parent / "out" / "hull_quality.json")
     args = parser.parse_args()
     rows = []
     for name in args.captures.split(","):
         for n in (int(v) for v in args.resolutions.split(",")):
+            if args.tolerances is not None:
+                rows += tolerance_sweep(name, n, args.data, [float(v) for v in args.tolerances.split(",")])
+                continue
             row = measure(name, n, args.data, args.accuracy)
             rows.append(row)
             print(f"{name} ({row['views']} views) N={n}: reprojection IoU mean {row['reprojection_iou_mean']}, "

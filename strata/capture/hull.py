@@ -32,7 +32,7 @@ class HullConfig:
     resolution: int = 256  # N: rays per axis (MI) or samples per axis (voxel)
     method: str = "mi"
     bbox: tuple[np.ndarray, np.ndarray] | None = None  # None: from the silhouettes
-    line_tolerance: float = 0.05  # MI line cache: pixels two rays' image lines may differ by (0 = exact)
+    line_tolerance: float = 0.1  # MI line cache: pixels two rays' image lines may differ by (0 = exact)
     padding: float = 0.03  # fraction of the box's extent added on each side of a computed box
 
 

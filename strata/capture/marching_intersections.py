@@ -30,9 +30,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 from numba import njit, prange
-from scipy.ndimage import distance_transform_cdt
 
 from strata.capture.camera import Camera
 
@@ -421,8 +421,10 @@ def carve_view(hull: MIHull, camera: Camera, mask: np.ndarray, line_tolerance: f
     """Intersect every ray of ``hull`` with the silhouette cone of one view (in place)."""
     zmin = NEAR_DEPTH_FRACTION * float(np.linalg.norm(hull.grid.hi - hull.grid.lo))
     mask = np.ascontiguousarray(mask, dtype=np.bool_)
-    dist = np.where(mask, distance_transform_cdt(mask, metric="chessboard"),
-                    distance_transform_cdt(~mask, metric="chessboard")).astype(np.int32)
+    as_u8 = mask.view(np.uint8)
+    # Exact chessboard distances; a uniform mask has none (infinite), and no jump needs more than W + H.
+    dist = np.where(mask, cv2.distanceTransform(as_u8, cv2.DIST_C, 3), cv2.distanceTransform(1 - as_u8, cv2.DIST_C, 3))
+    dist = np.minimum(dist, mask.shape[0] + mask.shape[1]).astype(np.int32)
     grid = hull.grid
     lo, h = grid.lo.astype(np.float64), grid.spacing.astype(np.float64)
     dphi = _angle_step(camera, line_tolerance)
@@ -442,7 +444,7 @@ def carve_view(hull: MIHull, camera: Camera, mask: np.ndarray, line_tolerance: f
         hull.rays_carved += len(ray_ids)
 
 
-def carve(grid: Grid, cameras: list[Camera], masks, line_tolerance: float = 0.05, progress=None) -> MIHull:
+def carve(grid: Grid, cameras: list[Camera], masks, line_tolerance: float = 0.1, progress=None) -> MIHull:
     """The marching-intersections visual hull of the given silhouettes over ``grid``.
 
     ``masks`` is a sequence (or a callable i → mask) of boolean H×W silhouettes; ``progress`` an optional
