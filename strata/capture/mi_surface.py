@@ -260,39 +260,43 @@ def _in_slab(code, cand, start, stop):
 
 
 @njit(cache=True)
+def _across_mixed_faces(ci, cj, ck, cfg, n, out):
+    """Cells (inside the grid) across each face of cell (ci, cj, ck) whose four corners are not alike."""
+    count = 0
+    for a in range(3):
+        for side in range(2):
+            bits = 0
+            for c in range(8):
+                if ((c >> a) & 1) == side:
+                    bits |= 1 << c
+            if (cfg & bits) == 0 or (cfg & bits) == bits:
+                continue
+            out[count, 0], out[count, 1], out[count, 2] = ci, cj, ck
+            out[count, a] += 1 if side == 1 else -1
+            if -1 <= out[count, a] < n:
+                count += 1
+    return count
+
+
+@njit(cache=True)
 def _slab_missing(si, n, cand, configs, counts, cap_off, out, o, write):
     """Cells across a mixed face of slab si's candidates that are not candidates themselves."""
     m = n + 1
     ci = si - 1
     found = 0
+    across = np.empty((6, 3), dtype=np.int64)
     for q in range(cap_off[si], cap_off[si] + counts[si]):
         cfg = configs[q]
         if cfg == 0 or cfg == 255:
             continue
         cj, ck = cand[q] // m - 1, cand[q] % m - 1
-        for a in range(3):
-            for side in range(2):
-                bits = 0
-                for c in range(8):
-                    if ((c >> a) & 1) == side:
-                        bits |= 1 << c
-                if (cfg & bits) == 0 or (cfg & bits) == bits:
-                    continue
-                ni, nj, nk = ci, cj, ck
-                step = 1 if side == 1 else -1
-                if a == 0:
-                    ni += step
-                elif a == 1:
-                    nj += step
-                else:
-                    nk += step
-                if not (-1 <= ni < n and -1 <= nj < n and -1 <= nk < n):
-                    continue
-                sj = ni + 1
-                if not _in_slab((nj + 1) * m + (nk + 1), cand, cap_off[sj], cap_off[sj] + counts[sj]):
-                    if write:
-                        out[o + found] = _cell_id(ni, nj, nk, m)
-                    found += 1
+        for t in range(_across_mixed_faces(ci, cj, ck, cfg, n, across)):
+            ni, nj, nk = across[t, 0], across[t, 1], across[t, 2]
+            sj = ni + 1
+            if not _in_slab((nj + 1) * m + (nk + 1), cand, cap_off[sj], cap_off[sj] + counts[sj]):
+                if write:
+                    out[o + found] = _cell_id(ni, nj, nk, m)
+                found += 1
     return found
 
 
@@ -339,30 +343,15 @@ def _mixed_face_neighbours(cells, configs, n):
     m = n + 1
     out = np.empty(6 * len(cells), dtype=np.int64)
     count = 0
+    across = np.empty((6, 3), dtype=np.int64)
     for q in range(len(cells)):
         cfg = configs[q]
         if cfg == 0 or cfg == 255:
             continue
         ci, cj, ck = _cell_coords(cells[q], m)
-        for a in range(3):
-            for side in range(2):
-                bits = 0
-                for c in range(8):
-                    if ((c >> a) & 1) == side:
-                        bits |= 1 << c
-                if (cfg & bits) == 0 or (cfg & bits) == bits:
-                    continue
-                ni, nj, nk = ci, cj, ck
-                step = 1 if side == 1 else -1
-                if a == 0:
-                    ni += step
-                elif a == 1:
-                    nj += step
-                else:
-                    nk += step
-                if -1 <= ni < n and -1 <= nj < n and -1 <= nk < n:
-                    out[count] = _cell_id(ni, nj, nk, m)
-                    count += 1
+        for t in range(_across_mixed_faces(ci, cj, ck, cfg, n, across)):
+            out[count] = _cell_id(across[t, 0], across[t, 1], across[t, 2], m)
+            count += 1
     return out[:count]
 
 

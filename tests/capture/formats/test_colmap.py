@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from camera_cases import assert_same_cameras, random_cameras
 from scipy.spatial.transform import Rotation
 
 from strata.capture.camera import Camera
@@ -16,15 +17,6 @@ from strata.cli import main
 from strata.errors import InputError
 
 W, H = 14, 9
-
-
-def random_cameras(rng: np.random.Generator, names: list[str]) -> list[Camera]:
-    cams = []
-    for name in names:
-        K = np.array([[rng.uniform(20, 60), 0.0, rng.uniform(5, 8)], [0.0, rng.uniform(20, 60), rng.uniform(3, 5)],
-                      [0.0, 0.0, 1.0]])
-        cams.append(Camera(K, Rotation.random(random_state=rng).as_matrix(), rng.normal(size=3), W, H, name))
-    return cams
 
 
 def write_colmap(folder: Path, cameras: list[Camera], model_dir: str = "sparse/0") -> Path:
@@ -48,14 +40,6 @@ def write_colmap(folder: Path, cameras: list[Camera], model_dir: str = "sparse/0
     return model / "images.txt"
 
 
-def assert_same_cameras(a: list[Camera], b: list[Camera]) -> None:
-    assert [c.name for c in a] == [c.name for c in b]
-    for ca, cb in zip(a, b, strict=True):
-        for key in ("K", "R", "t"):
-            np.testing.assert_allclose(getattr(cb, key), getattr(ca, key), rtol=0, atol=1e-9)
-        assert (ca.width, ca.height) == (cb.width, cb.height)
-
-
 def test_quaternion_matches_scipy() -> None:
     rng = np.random.default_rng(11)
     for R in Rotation.random(20, random_state=rng):
@@ -65,7 +49,7 @@ def test_quaternion_matches_scipy() -> None:
 
 @pytest.mark.parametrize("model_dir", [".", "sparse/0", "sparse"])
 def test_round_trip_sorted_by_name(tmp_path: Path, model_dir: str) -> None:
-    cams = random_cameras(np.random.default_rng(12), ["c.png", "a.png", "sub/b.png"])
+    cams = random_cameras(np.random.default_rng(12), ["c.png", "a.png", "sub/b.png"], W, H)
     source = write_colmap(tmp_path, cams, model_dir)
     capture = read_colmap(tmp_path)
     assert capture.source == str(source) and capture.masks is None
@@ -74,7 +58,7 @@ def test_round_trip_sorted_by_name(tmp_path: Path, model_dir: str) -> None:
 
 
 def test_models_and_pixel_centre_shift(tmp_path: Path) -> None:
-    source = write_colmap(tmp_path, random_cameras(np.random.default_rng(13), ["a.png", "b.png", "c.png"]))
+    source = write_colmap(tmp_path, random_cameras(np.random.default_rng(13), ["a.png", "b.png", "c.png"], W, H))
     (source.parent / "cameras.txt").write_text(f"1 SIMPLE_PINHOLE {W} {H} 30 7 4.5\n"
                                                f"2 OPENCV {W} {H} 30 31 7 4.5 0 0 0 0\n"
                                                f"3 SIMPLE_RADIAL {W} {H} 30 7 4.5 0\n")
@@ -85,7 +69,7 @@ def test_models_and_pixel_centre_shift(tmp_path: Path) -> None:
 
 
 def test_import_to_native_reads_the_same(tmp_path: Path) -> None:
-    cams = random_cameras(np.random.default_rng(14), ["b.jpg.png", "a.png"])
+    cams = random_cameras(np.random.default_rng(14), ["b.jpg.png", "a.png"], W, H)
     write_colmap(tmp_path / "colmap", cams)
     assert main(["import", str(tmp_path / "colmap"), "-o", str(tmp_path / "native")]) == 0
     assert_same_cameras(sorted(cams, key=lambda c: c.name), read_native(tmp_path / "native").cameras)
@@ -112,7 +96,7 @@ def _replace(path: Path, line: int, index: int, value: str) -> None:
 ])
 def test_errors_name_line_and_field(tmp_path: Path, file: str, line: int, index: int, value: str, field: str,
                                     message: str) -> None:
-    write_colmap(tmp_path, random_cameras(np.random.default_rng(15), ["a.png", "b.png"]))
+    write_colmap(tmp_path, random_cameras(np.random.default_rng(15), ["a.png", "b.png"], W, H))
     path = tmp_path / "sparse" / "0" / file
     if "QW" in field:
         for i in range(1, 5):
@@ -125,7 +109,7 @@ def test_errors_name_line_and_field(tmp_path: Path, file: str, line: int, index:
 
 
 def test_distortion_and_parameter_count(tmp_path: Path) -> None:
-    source = write_colmap(tmp_path, random_cameras(np.random.default_rng(16), ["a.png"]))
+    source = write_colmap(tmp_path, random_cameras(np.random.default_rng(16), ["a.png"], W, H))
     cameras_txt = source.parent / "cameras.txt"
     cameras_txt.write_text(f"1 RADIAL {W} {H} 30 7 4.5 0.01 0\n")
     with pytest.raises(InputError, match=r"k1 = 0\.01.*undistort") as err:
@@ -137,7 +121,7 @@ def test_distortion_and_parameter_count(tmp_path: Path) -> None:
 
 
 def test_points_lines_are_required(tmp_path: Path) -> None:
-    source = write_colmap(tmp_path, random_cameras(np.random.default_rng(18), ["a.png", "b.png", "c.png"]))
+    source = write_colmap(tmp_path, random_cameras(np.random.default_rng(18), ["a.png", "b.png", "c.png"], W, H))
     lines = source.read_text().splitlines()
     source.write_text("\n".join(line for line in lines if line and line[0].isdigit() and " -1 " not in line))
     with pytest.raises(InputError, match="two lines per image") as err:
@@ -146,7 +130,7 @@ def test_points_lines_are_required(tmp_path: Path) -> None:
 
 
 def test_every_image_must_be_registered(tmp_path: Path) -> None:
-    source = write_colmap(tmp_path, random_cameras(np.random.default_rng(17), ["a.png", "b.png"]))
+    source = write_colmap(tmp_path, random_cameras(np.random.default_rng(17), ["a.png", "b.png"], W, H))
     write_png(tmp_path / "images" / "unregistered.png", np.zeros((H, W), dtype=np.uint8))
     with pytest.raises(InputError, match=r"unregistered\.png has no camera") as err:
         read_colmap(tmp_path)

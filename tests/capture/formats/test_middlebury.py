@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation
+from camera_cases import assert_same_cameras, random_cameras
 
 from strata.capture.camera import Camera
 from strata.capture.formats.middlebury import read_middlebury
@@ -17,16 +17,6 @@ from strata.cli import main
 from strata.errors import InputError
 
 W, H = 11, 7
-
-
-def random_cameras(rng: np.random.Generator, n: int) -> list[Camera]:
-    cams = []
-    for i in range(n):
-        K = np.array([[rng.uniform(20, 60), rng.uniform(-1, 1), rng.uniform(4, 6)],
-                      [0.0, rng.uniform(20, 60), rng.uniform(2, 4)], [0.0, 0.0, 1.0]])
-        cams.append(Camera(K, Rotation.random(random_state=rng).as_matrix(), rng.normal(size=3), W, H,
-                           f"obj{i:04d}.png"))
-    return cams
 
 
 def write_middlebury(folder: Path, cameras: list[Camera]) -> Path:
@@ -41,16 +31,8 @@ def write_middlebury(folder: Path, cameras: list[Camera]) -> Path:
     return par
 
 
-def assert_same_cameras(a: list[Camera], b: list[Camera]) -> None:
-    assert [c.name for c in a] == [c.name for c in b]
-    for ca, cb in zip(a, b, strict=True):
-        for key in ("K", "R", "t"):
-            np.testing.assert_allclose(getattr(cb, key), getattr(ca, key), rtol=0, atol=1e-9)
-        assert (ca.width, ca.height) == (cb.width, cb.height)
-
-
 def test_round_trip(tmp_path: Path) -> None:
-    cams = random_cameras(np.random.default_rng(3), 5)
+    cams = random_cameras(np.random.default_rng(3), [f"obj{i:04d}.png" for i in range(5)], W, H, skew=True)
     par = write_middlebury(tmp_path / "mb", cams)
     capture = read_middlebury(tmp_path / "mb")
     assert capture.masks is None and capture.source == str(par)
@@ -59,7 +41,7 @@ def test_round_trip(tmp_path: Path) -> None:
 
 
 def test_import_to_native_reads_the_same(tmp_path: Path) -> None:
-    cams = random_cameras(np.random.default_rng(4), 3)
+    cams = random_cameras(np.random.default_rng(4), [f"obj{i:04d}.png" for i in range(3)], W, H, skew=True)
     write_middlebury(tmp_path / "mb", cams)
     assert main(["import", str(tmp_path / "mb"), "-o", str(tmp_path / "native")]) == 0
     native = read_native(tmp_path / "native")
@@ -90,7 +72,8 @@ def test_dino_sparse_ring(dino_dir: Path) -> None:
 
 
 def _broken(tmp_path: Path, edit) -> Path:
-    par = write_middlebury(tmp_path / "mb", random_cameras(np.random.default_rng(5), 3))
+    cams = random_cameras(np.random.default_rng(5), [f"obj{i:04d}.png" for i in range(3)], W, H, skew=True)
+    par = write_middlebury(tmp_path / "mb", cams)
     lines = par.read_text().splitlines()
     edit(lines)
     par.write_text("\n".join(lines) + "\n")

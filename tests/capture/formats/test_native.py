@@ -7,23 +7,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from camera_cases import assert_same_cameras, random_cameras
 from PIL import Image
-from scipy.spatial.transform import Rotation
 
-from strata.capture.camera import Camera
 from strata.capture.capture import Capture, Light
 from strata.capture.formats.native import read_native, write_native
 from strata.capture.images import write_png
 from strata.errors import InputError
-
-
-def random_cameras(rng: np.random.Generator, names: list[str], width: int, height: int) -> list[Camera]:
-    cams = []
-    for name in names:
-        K = np.array([[rng.uniform(20, 60), 0.0, rng.uniform(4, 8)], [0.0, rng.uniform(20, 60), rng.uniform(3, 5)],
-                      [0.0, 0.0, 1.0]])
-        cams.append(Camera(K, Rotation.random(random_state=rng).as_matrix(), rng.normal(size=3), width, height, name))
-    return cams
 
 
 def make_capture(folder: Path, n: int = 3, suffix: str = ".png", alpha: bool = True) -> Capture:
@@ -41,20 +31,12 @@ def make_capture(folder: Path, n: int = 3, suffix: str = ".png", alpha: bool = T
     return Capture(paths, random_cameras(rng, [p.name for p in paths], 13, 9), source="test")
 
 
-def assert_same_cameras(a: list[Camera], b: list[Camera], atol: float = 1e-9) -> None:
-    assert len(a) == len(b)
-    for ca, cb in zip(a, b, strict=True):
-        for key in ("K", "R", "t"):
-            np.testing.assert_allclose(getattr(cb, key), getattr(ca, key), rtol=0, atol=atol)
-        assert (ca.width, ca.height) == (cb.width, cb.height)
-
-
 def test_round_trip_is_exact(tmp_path: Path) -> None:
     src = make_capture(tmp_path / "src")
     src.lights = [Light(p.name, np.array([0.0, 0.6, 0.8]), 0.5 + i) for i, p in enumerate(src.images)]
     out = write_native(src, tmp_path / "out")
     back = read_native(out)
-    assert_same_cameras(src.cameras, back.cameras, atol=0.0)
+    assert_same_cameras(src.cameras, back.cameras, atol=0.0, names=False)
     assert [p.name for p in back.images] == [p.name for p in src.images]
     for a, b in zip(src.images, back.images, strict=True):
         assert a.read_bytes() == b.read_bytes()
@@ -73,7 +55,7 @@ def test_rgb_capture_gets_no_masks_and_others_are_re_encoded(tmp_path: Path) -> 
     assert [p.name for p in back.images] == ["view0.png", "view1.png", "view2.png"]
     for i in range(len(src)):
         np.testing.assert_array_equal(back.image(i), src.image(i))
-    assert_same_cameras(src.cameras, back.cameras, atol=0.0)
+    assert_same_cameras(src.cameras, back.cameras, atol=0.0, names=False)
 
 
 def test_given_masks_are_written(tmp_path: Path) -> None:

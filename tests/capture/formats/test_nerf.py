@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation
+from camera_cases import assert_same_cameras, random_cameras
 
 from strata.capture.camera import Camera
 from strata.capture.formats.native import read_native
@@ -19,19 +19,6 @@ from strata.errors import InputError
 
 W, H = 12, 10
 GL_TO_CV = np.diag([1.0, -1.0, -1.0])
-
-
-def random_cameras(rng: np.random.Generator, n: int, focal: float | None = None) -> list[Camera]:
-    """Random poses; random intrinsics, or (given ``focal``) square pixels and the image centre."""
-    cams = []
-    for i in range(n):
-        if focal is not None:
-            K = np.array([[focal, 0.0, (W - 1) / 2], [0.0, focal, (H - 1) / 2], [0.0, 0.0, 1.0]])
-        else:
-            K = np.array([[rng.uniform(20, 60), 0.0, rng.uniform(4, 7)], [0.0, rng.uniform(20, 60), rng.uniform(3, 6)],
-                          [0.0, 0.0, 1.0]])
-        cams.append(Camera(K, Rotation.random(random_state=rng).as_matrix(), rng.normal(size=3), W, H, f"f{i}.png"))
-    return cams
 
 
 def c2w_gl(cam: Camera) -> list[list[float]]:
@@ -55,14 +42,6 @@ def write_frames(folder: Path, cameras: list[Camera], name: str = "transforms.js
     return path
 
 
-def assert_same_cameras(a: list[Camera], b: list[Camera]) -> None:
-    assert [c.name for c in a] == [c.name for c in b]
-    for ca, cb in zip(a, b, strict=True):
-        for key in ("K", "R", "t"):
-            np.testing.assert_allclose(getattr(cb, key), getattr(ca, key), rtol=0, atol=1e-9)
-        assert (ca.width, ca.height) == (cb.width, cb.height)
-
-
 def test_opengl_camera_becomes_opencv(tmp_path: Path) -> None:
     """Identity camera-to-world at z = 5: OpenGL looks down -z, so the origin is straight ahead, +y is up."""
     write_png(tmp_path / "a.png", np.zeros((H, W, 3), dtype=np.uint8))
@@ -82,7 +61,7 @@ def test_opengl_camera_becomes_opencv(tmp_path: Path) -> None:
 
 
 def test_nerfstudio_round_trip(tmp_path: Path) -> None:
-    cams = random_cameras(np.random.default_rng(6), 6)
+    cams = random_cameras(np.random.default_rng(6), [f"f{i}.png" for i in range(6)], W, H)
     source = write_frames(tmp_path / "ns", cams)
     capture = read_nerf(tmp_path / "ns")
     assert capture.source == str(source) and capture.masks is None
@@ -91,7 +70,7 @@ def test_nerfstudio_round_trip(tmp_path: Path) -> None:
 
 def test_camera_angle_round_trip_without_size_or_suffix(tmp_path: Path) -> None:
     fx = 31.25
-    cams = random_cameras(np.random.default_rng(7), 4, focal=fx)
+    cams = random_cameras(np.random.default_rng(7), [f"f{i}.png" for i in range(4)], W, H, focal=fx)
     folder = tmp_path / "blender"
     (folder / "train").mkdir(parents=True)
     for cam in cams:
@@ -104,7 +83,7 @@ def test_camera_angle_round_trip_without_size_or_suffix(tmp_path: Path) -> None:
 
 
 def test_camera_angle_y_and_frame_override(tmp_path: Path) -> None:
-    cams = random_cameras(np.random.default_rng(8), 2)
+    cams = random_cameras(np.random.default_rng(8), [f"f{i}.png" for i in range(2)], W, H)
     source = write_frames(tmp_path, cams)
     doc = json.loads(source.read_text())
     for frame in doc["frames"]:
@@ -119,7 +98,7 @@ def test_camera_angle_y_and_frame_override(tmp_path: Path) -> None:
 
 
 def test_import_to_native_reads_the_same(tmp_path: Path) -> None:
-    cams = random_cameras(np.random.default_rng(9), 3)
+    cams = random_cameras(np.random.default_rng(9), [f"f{i}.png" for i in range(3)], W, H)
     write_frames(tmp_path / "ns", cams)
     assert main(["import", str(tmp_path / "ns"), "-o", str(tmp_path / "native")]) == 0
     assert_same_cameras(cams, read_native(tmp_path / "native").cameras)
@@ -155,7 +134,7 @@ def test_lego_centroid_rays_meet(lego_dir: Path) -> None:
 
 
 def _one_frame(tmp_path: Path, **changes) -> Path:
-    source = write_frames(tmp_path, random_cameras(np.random.default_rng(10), 1))
+    source = write_frames(tmp_path, random_cameras(np.random.default_rng(10), [f"f{i}.png" for i in range(1)], W, H))
     doc = json.loads(source.read_text())
     doc["frames"][0].update(changes)
     for key in [k for k, v in changes.items() if v is None]:
