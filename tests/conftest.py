@@ -33,6 +33,11 @@ def chessboard_dir() -> Path:
     return _data_dir("opencv_chessboard_left")
 
 
+@pytest.fixture(scope="session")
+def uw_dir() -> Path:
+    return _data_dir("uw_cse455_psmImages")
+
+
 def sphere_mask(camera, centre: np.ndarray, radius: float) -> np.ndarray:
     """Exact silhouette of a sphere: pixels whose viewing ray meets it."""
     uv = np.stack(np.meshgrid(np.arange(camera.width), np.arange(camera.height)), -1).reshape(-1, 2)

@@ -1,4 +1,4 @@
-"""Capture layouts on disk: the native folder and the importers (Middlebury, NeRF, COLMAP), auto-detected.
+"""Capture layouts on disk: the native folder and the importers (Middlebury, NeRF, COLMAP, UW), auto-detected.
 
 Every command that takes a capture calls :func:`load_capture`, so each accepts all four layouts. A folder is
 recognised by its camera file, tried in this order (the first match wins, so a nerfstudio folder, which
@@ -7,7 +7,8 @@ holds both a ``transforms.json`` and its COLMAP model, reads as NeRF):
 * native: ``cameras.json`` and ``images/``;
 * NeRF / nerfstudio: a ``transforms*.json``;
 * COLMAP: ``cameras.txt`` + ``images.txt`` in the folder, ``sparse/0/`` or ``sparse/``;
-* Middlebury: a ``*_par.txt``.
+* Middlebury: a ``*_par.txt``;
+* UW photometric stereo (a fixed camera, lights from ``lights.txt``): ``<name>.<i>.tga`` + ``<name>.mask.tga``.
 
 A file may be given instead of a folder where the folder could hold several camera files: a
 ``transforms*.json`` (e.g. ``transforms_test.json``) or a ``*_par.txt``. Each reader converts its cameras
@@ -25,6 +26,7 @@ from strata.capture.formats.colmap import find_model, has_binary_model, read_col
 from strata.capture.formats.middlebury import PAR_SUFFIX, par_files, read_middlebury
 from strata.capture.formats.native import is_native, read_native
 from strata.capture.formats.nerf import read_nerf, transforms_files
+from strata.capture.formats.uw_psm import is_uw_psm, read_uw_psm
 from strata.errors import InputError
 
 READERS: dict[str, Callable[[str | os.PathLike], Capture]] = {
@@ -32,13 +34,14 @@ READERS: dict[str, Callable[[str | os.PathLike], Capture]] = {
     "nerf": read_nerf,
     "colmap": read_colmap,
     "middlebury": read_middlebury,
+    "uw_psm": read_uw_psm,
 }
 LOOKED_FOR = ("cameras.json + images/ (native), transforms*.json (NeRF), cameras.txt + images.txt in ., sparse/0 "
-              "or sparse (COLMAP), *_par.txt (Middlebury)")
+              "or sparse (COLMAP), *_par.txt (Middlebury), <name>.<i>.tga + <name>.mask.tga + lights.txt (UW)")
 
 
 def detect_layout(path: str | os.PathLike) -> str:
-    """The layout of a capture folder (or camera file): "native", "nerf", "colmap" or "middlebury"."""
+    """The layout of a capture folder (or camera file): "native", "nerf", "colmap", "middlebury" or "uw_psm"."""
     path = Path(path)
     if not path.exists():
         raise InputError(path, "path", "no such file or folder")
@@ -56,6 +59,8 @@ def detect_layout(path: str | os.PathLike) -> str:
         return "colmap"
     if par_files(path):
         return "middlebury"
+    if is_uw_psm(path):
+        return "uw_psm"
     if has_binary_model(path):
         raise InputError(path, "layout", "a binary COLMAP model (cameras.bin) is not read: convert it with "
                          "`colmap model_converter --input_path sparse/0 --output_path sparse/0 --output_type TXT`")
