@@ -1,0 +1,173 @@
+"""Coefficients as functions of direction: cubic RBF interpolation, baked into octahedral look-up tables.
+
+Thesis §4.2 and §4.4: the coefficient vectors y_i of the sample images, known at their view (or light)
+directions d_i, are interpolated to any direction; the interpolation is cubic and done once, in
+preprocessing, into 2D tables (one per basis image) indexed by direction, which the renderer samples
+bilinearly per pixel.
+
+Interpolant. With r_ij = ‖d_i − d_j‖ the chordal distance between unit vectors (= 2 sin(θ_ij / 2), a monotone
+function of the angle θ_ij), the cubic radial basis function
+
+    f(d) = Σ_i w_i φ(‖d − d_i‖) + c_0 + c · d,        φ(r) = r³,
+
+passes through every sample when (W, c_0, c) solve the (n + 4)² system
+
+    [Φ  P] [W]   [Y]
+    [Pᵀ 0] [C] = [0],   Φ_ij = φ(r_ij),  P_i = (1, d_i),
+
+for all k coefficient channels at once. Chordal rather than geodesic distance makes this a Euclidean RBF in
+R³ restricted to the sphere, so r³ is conditionally positive definite of order 2 (Micchelli 1986) and the
+system is non-singular whenever the samples do not all lie on one plane; for φ(θ) = θ³ no such guarantee is
+known on the sphere. Near a sample θ and r agree to second order, so the interpolant is the same in
+character.
+
+Table. The R×R×k float32 table holds f at the texel centres of the octahedral map of the sphere or the
+hemisphere (:mod:`strata.model.octahedral`). :func:`lookup` samples it bilinearly with texel centres at
+t = (i + 0.5)/R. On the hemisphere the border is the horizon and lookups clamp to the edge texels. On the
+sphere the four neighbours are wrapped across the map's fold: one texel beyond an edge is the mirror image
+in that edge (texel (R, j) is texel (R − 1, R − 1 − j), and likewise for the other edges; beyond a corner is
+the opposite corner), because the edge points (1, v) and (1, −v) are one direction.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from strata.errors import InputError
+from strata.model.octahedral import DOMAINS, Domain, encode, texel_directions
+
+# Sample and query directions must have unit length to within this.
+UNIT_TOLERANCE = 1e-4
+
+
+@dataclass(frozen=True)
+class DirectionRBF:
+    """A fitted cubic RBF: sample ``directions`` (n, 3) with their ``values`` (n, k), ``weights`` (n, k) and
+    the linear term ``poly`` (4, k) (constant first, then x, y, z)."""
+
+    directions: np.ndarray
+    values: np.ndarray
+    weights: np.ndarray
+    poly: np.ndarray
+
+
+@dataclass(frozen=True)
+class DirectionLUT:
+    """f at the texel centres of an octahedral map: ``table`` (R, R, k) float32 over the ``domain``."""
+
+    table: np.ndarray
+    domain: Domain
+
+    @property
+    def resolution(self) -> int:
+        return self.table.shape[0]
+
+
+def check_directions(dirs: np.ndarray, source: str, item: str = "direction") -> np.ndarray:
+    """``dirs`` as a float64 (n, 3) array of unit vectors, or :class:`InputError` naming the first bad row
+    (field ``"{item} {index}"``)."""
+    d = np.asarray(dirs, dtype=np.float64)
+    if d.ndim != 2 or d.shape[1] != 3:
+        raise InputError(source, "shape", f"expected (n, 3) directions, got {d.shape}")
+    length = np.linalg.norm(d, axis=1)
+    bad = np.flatnonzero(~(np.abs(length - 1.0) <= UNIT_TOLERANCE))
+    if bad.size:
+        raise InputError(source, f"{item} {bad[0]}", f"length {length[bad[0]]:.6g}, expected a unit vector")
+    return d
+
+
+def _cubic_kernel(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """φ(‖a_i − b_j‖) = ‖a_i − b_j‖³ for unit a (m, 3) and b (n, 3), from 2 − 2 a·b = ‖a − b‖²."""
+    r2 = np.maximum(2.0 - 2.0 * (a @ b.T), 0.0)
+    return r2 * np.sqrt(r2)
+
+
+def _poly(d: np.ndarray) -> np.ndarray:
+    return np.hstack([np.ones((len(d), 1)), d])
+
+
+def fit(dirs: np.ndarray, values: np.ndarray) -> DirectionRBF:
+    """The cubic RBF through ``values`` (n, k) (or (n,)) at unit sample directions ``dirs`` (n, 3)."""
+    d = check_directions(dirs, "sample directions")
+    y = np.asarray(values, dtype=np.float64)
+    y = y[:, None] if y.ndim == 1 else y
+    if y.ndim != 2 or len(y) != len(d):
+        raise InputError("sample values", "shape", f"expected ({len(d)}, k) values, got {np.shape(values)}")
+    n = len(d)
+    p = _poly(d)
+    if np.linalg.matrix_rank(p) < 4:
+        raise InputError("sample directions", "rank", "the directions all lie on one plane; need 4 that do not")
+    gram = d @ d.T
+    np.fill_diagonal(gram, -1.0)
+    i, j = np.unravel_index(np.argmax(gram), gram.shape)
+    if gram[i, j] > 1.0 - 1e-12:
+        raise InputError("sample directions", f"direction {max(i, j)}", f"coincides with direction {min(i, j)}")
+    a = np.zeros((n + 4, n + 4))
+    a[:n, :n] = _cubic_kernel(d, d)
+    a[:n, n:] = p
+    a[n:, :n] = p.T
+    rhs = np.vstack([y, np.zeros((4, y.shape[1]))])
+    sol = np.linalg.solve(a, rhs)
+    return DirectionRBF(directions=d, values=y, weights=sol[:n], poly=sol[n:])
+
+
+def direct(rbf: DirectionRBF, dirs: np.ndarray) -> np.ndarray:
+    """The RBF evaluated exactly at unit query directions (m, 3): values (m, k)."""
+    q = check_directions(dirs, "query directions")
+    return _cubic_kernel(q, rbf.directions) @ rbf.weights + _poly(q) @ rbf.poly
+
+
+def nearest_sample(rbf: DirectionRBF, dirs: np.ndarray) -> np.ndarray:
+    """The value of the sample nearest in angle to each unit query direction (m, 3): values (m, k)."""
+    q = check_directions(dirs, "query directions")
+    return rbf.values[np.argmax(q @ rbf.directions.T, axis=1)]
+
+
+def build_lut(rbf: DirectionRBF, resolution: int, domain: Domain) -> DirectionLUT:
+    """Bake the RBF into an R×R×k float32 table over the octahedral map of the ``domain``."""
+    if domain not in DOMAINS:
+        raise InputError("direction table", "domain", f"expected one of {DOMAINS}, got {domain!r}")
+    if resolution < 2:
+        raise InputError("direction table", "resolution", f"expected at least 2, got {resolution}")
+    centres = texel_directions(resolution, domain).reshape(-1, 3)
+    table = _cubic_kernel(centres, rbf.directions) @ rbf.weights + _poly(centres) @ rbf.poly
+    return DirectionLUT(table=table.reshape(resolution, resolution, -1).astype(np.float32), domain=domain)
+
+
+def _wrap_sphere(i: np.ndarray, j: np.ndarray, r: int) -> tuple[np.ndarray, np.ndarray]:
+    """Texel indices in [−1, R] folded back into the table across the sphere map's edges."""
+    out = (i < 0) | (i >= r)
+    i = np.where(i < 0, -1 - i, np.where(i >= r, 2 * r - 1 - i, i))
+    j = np.where(out, r - 1 - j, j)
+    out = (j < 0) | (j >= r)
+    j = np.where(j < 0, -1 - j, np.where(j >= r, 2 * r - 1 - j, j))
+    i = np.where(out, r - 1 - i, i)
+    return i, j
+
+
+def _padded_sphere_table(table: np.ndarray) -> np.ndarray:
+    """The (R + 2)² table with a one-texel border copied from across the sphere map's fold."""
+    r = table.shape[0]
+    i, j = np.meshgrid(np.arange(-1, r + 1), np.arange(-1, r + 1), indexing="ij")
+    return table[_wrap_sphere(i, j, r)]
+
+
+def lookup(lut: DirectionLUT, dirs: np.ndarray) -> np.ndarray:
+    """Bilinear samples (m, k) of the table at directions (m, 3) (any length > 0)."""
+    r = lut.resolution
+    x = (encode(np.asarray(dirs, dtype=np.float64), lut.domain) + 1.0) * (0.5 * r) - 0.5
+    if lut.domain == "hemisphere":
+        x = np.clip(x, 0.0, r - 1.0)
+        i0 = np.minimum(np.floor(x).astype(np.int64), r - 2)
+        table = lut.table
+    else:
+        i0 = np.floor(x).astype(np.int64)
+        table = _padded_sphere_table(lut.table)
+        x, i0 = x + 1.0, i0 + 1
+    f = x - i0
+    fu, fv = f[:, 0:1], f[:, 1:2]
+    a, b = i0[:, 0], i0[:, 1]
+    return ((1 - fu) * (1 - fv) * table[a, b] + fu * (1 - fv) * table[a + 1, b]
+            + (1 - fu) * fv * table[a, b + 1] + fu * fv * table[a + 1, b + 1])

@@ -1,0 +1,101 @@
+"""Cubic RBF over directions and its octahedral table: interpolation, accuracy against baselines, wrapping."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from strata.errors import InputError
+from strata.model import direction_lut as dl
+from strata.model import octahedral as octa
+
+
+def random_directions(n: int, domain: str, seed: int) -> np.ndarray:
+    d = np.random.default_rng(seed).normal(size=(n, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    if domain == "hemisphere":
+        d[:, 2] = np.abs(d[:, 2])
+    return d
+
+
+def smooth(d: np.ndarray) -> np.ndarray:
+    """Two channels: a quadratic spherical polynomial and a smooth non-polynomial function of direction."""
+    x, y, z = d.T
+    return np.stack([0.3 + x * y + 0.5 * z * z - 0.4 * x + y * z, np.cos(2 * x) + y * y * z], axis=1)
+
+
+def fitted(n: int, domain: str, seed: int) -> dl.DirectionRBF:
+    d = random_directions(n, domain, seed)
+    return dl.fit(d, smooth(d))
+
+
+def rms(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.sqrt(np.mean((a - b) ** 2)))
+
+
+def test_rbf_passes_through_the_samples_and_reproduces_linear_functions():
+    d = random_directions(40, "sphere", 0)
+    linear = 0.5 + d @ np.array([0.3, -1.0, 2.0])
+    rbf = dl.fit(d, np.column_stack([smooth(d), linear]))
+    np.testing.assert_allclose(dl.direct(rbf, d)[:, :2], smooth(d), atol=1e-9)
+    q = random_directions(500, "sphere", 1)
+    np.testing.assert_allclose(dl.direct(rbf, q)[:, 2], 0.5 + q @ np.array([0.3, -1.0, 2.0]), atol=1e-9)
+    np.testing.assert_allclose(dl.nearest_sample(rbf, d), rbf.values)
+
+
+@pytest.mark.parametrize("domain", octa.DOMAINS)
+def test_lut_is_close_to_direct_and_both_beat_nearest_sample(domain):
+    d, q = random_directions(60, domain, 2), random_directions(3000, domain, 3)
+    rbf = dl.fit(d, smooth(d))
+    lut = dl.build_lut(rbf, 64, domain)
+    assert lut.table.shape == (64, 64, 2) and lut.table.dtype == np.float32
+    e_direct, e_lut, e_nearest = (rms(f, smooth(q)) for f in (dl.direct(rbf, q), dl.lookup(lut, q),
+                                                             dl.nearest_sample(rbf, q)))
+    # Measured (held-out RMS): sphere 0.0107 / 0.0109 / 0.216, hemisphere 0.0055 / 0.0057 / 0.153.
+    assert e_direct < 0.1 * e_nearest
+    assert e_lut < 1.1 * e_direct
+
+
+@pytest.mark.parametrize("domain", octa.DOMAINS)
+def test_lookup_at_texel_centres_returns_the_table(domain):
+    rbf = fitted(30, domain, 4)
+    lut = dl.build_lut(rbf, 8, domain)
+    centres = octa.texel_directions(8, domain)
+    np.testing.assert_allclose(dl.lookup(lut, centres.reshape(-1, 3)), lut.table.reshape(-1, 2), atol=1e-6)
+
+
+def test_sphere_lookup_is_continuous_across_the_folded_border():
+    rbf = fitted(50, "sphere", 5)
+    lut = dl.build_lut(rbf, 16, "sphere")
+    eps = 1e-7
+    t = np.linspace(-0.95, 0.95, 7)
+    near = np.full_like(t, 1 - eps)
+    for a, b in [(np.stack([near, t], 1), np.stack([near, -t], 1)),         # right edge: (1, v) ~ (1, -v)
+                 (np.stack([t, -near], 1), np.stack([-t, -near], 1)),       # bottom edge: (u, -1) ~ (-u, -1)
+                 (np.array([[1 - eps, 1 - eps]]), np.array([[-1 + eps, -1 + eps]]))]:  # corners: the south pole
+        np.testing.assert_allclose(dl.lookup(lut, octa.sphere_decode(a)), dl.lookup(lut, octa.sphere_decode(b)),
+                                   atol=1e-5)
+
+
+def test_hemisphere_lookup_clamps_at_the_horizon():
+    rbf = fitted(50, "hemisphere", 6)
+    lut = dl.build_lut(rbf, 16, "hemisphere")
+    horizon = octa.hemisphere_decode(np.array([[1.0, 0.3], [-0.2, -1.0]]))
+    assert np.all(np.isfinite(dl.lookup(lut, horizon)))
+    np.testing.assert_allclose(dl.lookup(lut, horizon * [1, 1, -1]), dl.lookup(lut, horizon))
+
+
+def test_bad_sample_directions_raise_input_error():
+    d = random_directions(10, "sphere", 7)
+    d[3] *= 1.1
+    with pytest.raises(InputError, match="direction 3"):
+        dl.fit(d, np.zeros(10))
+    circle = np.column_stack([np.cos(np.arange(8)), np.sin(np.arange(8)), np.zeros(8)])
+    with pytest.raises(InputError, match="plane"):
+        dl.fit(circle, np.zeros(8))
+    with pytest.raises(InputError, match="shape"):
+        dl.fit(random_directions(10, "sphere", 8), np.zeros((9, 2)))
+    twice = random_directions(10, "sphere", 9)
+    twice[7] = twice[2]
+    with pytest.raises(InputError, match="coincide"):
+        dl.fit(twice, np.zeros(10))
