@@ -18,6 +18,7 @@ import numpy as np
 
 from strata.capture.camera import Camera, intrinsics, look_at
 from strata.capture.images import write_png
+from strata.colour import linear_to_srgb8
 from strata.errors import atomic_path
 
 BOX_HALF = np.array([0.6, 0.35, 0.4])
@@ -79,9 +80,8 @@ def render_view(camera: Camera, light: np.ndarray | None = None, iterations: int
     stripes = 0.5 + 0.5 * np.sign(np.sin(12.0 * p[:, 2]) * np.sin(12.0 * p[:, 0] + 3.0 * p[:, 1]))
     albedo = np.where(stripes[:, None] > 0.5, [0.75, 0.45, 0.2], [0.25, 0.45, 0.7])
     linear = albedo * (0.2 + 0.8 * np.clip(normal @ light, 0.0, None))[:, None]
-    srgb = np.where(linear <= 0.0031308, 12.92 * linear, 1.055 * np.power(linear, 1 / 2.4) - 0.055)
     rgba = np.zeros((len(dirs), 4), dtype=np.uint8)
-    rgba[hit, :3] = np.round(255 * np.clip(srgb, 0, 1))
+    rgba[hit, :3] = linear_to_srgb8(linear)
     rgba[hit, 3] = 255
     return rgba.reshape(camera.height, camera.width, 4)
 

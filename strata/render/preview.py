@@ -13,6 +13,7 @@ import math
 import numpy as np
 
 from strata.capture.camera import Camera
+from strata.colour import linear_to_srgb8
 from strata.render.rasterize import rasterize
 
 BACKGROUND = (128, 128, 128)
@@ -44,15 +45,9 @@ def shade(vertices: np.ndarray, faces: np.ndarray, camera: Camera, light_dir: np
     normals[facing < 0] *= -1
     radiance = ALBEDO * (AMBIENT + (1 - AMBIENT) * np.clip(normals @ light, 0.0, None))
     lut = np.zeros(len(F), dtype=np.uint8)
-    lut[visible] = _srgb8(radiance)
+    lut[visible] = linear_to_srgb8(radiance)
     out[raster.mask] = lut[raster.face[raster.mask], None]
     return out
-
-
-def _srgb8(linear: np.ndarray) -> np.ndarray:
-    c = np.clip(linear, 0.0, 1.0)
-    encoded = np.where(c <= 0.0031308, 12.92 * c, 1.055 * c ** (1 / 2.4) - 0.055)
-    return np.round(encoded * 255).astype(np.uint8)
 
 
 def contact_sheet(images: list[np.ndarray], cols: int, gap: int = 4) -> np.ndarray:

@@ -1,0 +1,401 @@
+"""Dynamic texture: a mean plus a PCA basis per Y/U/V channel, fitted to m images in texture space (thesis §4.2,
+§4.3, §4.5.2; missing texels as in §6.1.2).
+
+Per channel c ∈ {Y, U, V} (linear BT.709 YUV of linear RGB, :mod:`strata.colour`), at its own resolution
+(an integer box factor f_c: each low-resolution texel is the average, in linear light, of the valid full-resolution
+texels of its f_c×f_c block), let t_j ∈ ℝⁿ be image j's texels and T = [t_1 … t_m] (n×m). With the per-texel mean
+t̄ and the centred stack X = T − t̄1ᵀ, the m×m Gram matrix G = XᵀX = Σ_chunks X_cᵀ X_c is accumulated over
+chunks of texels (float32 products, float64 sums). Its eigen-decomposition G = M Λ Mᵀ (λ_1 ≥ λ_2 ≥ …) gives
+the top-k basis
+
+    B = X M_k Λ_k^(−1/2)   (orthonormal columns: BᵀB = I_k),
+
+and image j's coefficients y_j = Bᵀ(t_j − t̄) = Λ_k^(1/2) M_kᵀ e_j, so t_j ≈ t̄ + B y_j, the best rank-k
+approximation of X in the least-squares sense (§4.2; the thesis's B = TM_k, Y = M_kᵀ, scaled so that B is
+orthonormal, which makes the per-basis 8-bit scales of §4.5.2 comparable). Eigenpairs with λ ≤ 10⁻⁶ λ_1 are
+dropped, so k may come out below the requested count: the float32 chunk products put errors of ~10⁻⁷ λ_1 into
+G, so such directions are not determined by the data (their σ is under 0.1 % of σ_1).
+
+The stack is built in one pass over the images (each image loaded once), stored once, image-major (m×n
+float32 per channel); the Gram matrix, the basis and the EM updates work on texel chunks of it, so besides
+the stack only O(m·chunk) temporaries exist. (A full SVD of T needs T plus its n×m factor plus workspace.)
+
+Missing texels (invalid in an image's mask, or outside it for every full-resolution texel of a block):
+
+* ``"mean"``: fill with the texel's mean over the images where it is valid (§6.1.2), then fit as above.
+* ``"em"``: EM PCA in its zero-noise limit (iterative low-rank imputation, Roweis 1998): start from the mean
+  fill, then repeat: fit the rank-k projector P = M_k M_kᵀ of the current centred stack, replace the missing
+  entries by the reconstruction X P, re-centre. It stops after ``em_iterations`` rounds or when the RMS change
+  of the missing entries in one round falls below ``em_tolerance`` × the RMS of the valid centred entries; the
+  basis is then fitted to the final fill. Rounds and final change are recorded per channel.
+
+Texels valid in no image at all get the value 0 (no observation to fill from).
+
+Reconstruction: per channel t̄ + B y, the channels of factor f > 1 upsampled bilinearly to full resolution
+(low-resolution texel i centred at full-resolution coordinate f·i + (f − 1)/2, clamped at the borders), then
+converted back to linear RGB.
+
+Quantization (§4.5.2): each basis image b is stored as signed 8-bit q = round((b − β)/s) ∈ [−127, 127] with
+bias β = (max b + min b)/2 and scale s = (max b − min b)/254, unpacked as s·q + β, so every texel's error is at
+most s/2 (half a step); or as float16. :func:`quantization_error` reports the RMS each adds to the
+reconstruction of the training images, in linear RGB.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
+from typing import Literal
+
+import numpy as np
+
+from strata.colour import rgb_to_yuv, yuv_to_rgb
+from strata.errors import InputError
+
+CHANNELS = ("Y", "U", "V")
+Quantization = Literal["float32", "float16", "int8"]
+RELATIVE_EIGEN_FLOOR = 1e-6
+
+
+@dataclass(frozen=True)
+class DynamicTextureConfig:
+    """Fitting options: basis images per channel (Y, U, V), box downsampling factor per channel, missing-texel
+    method, EM iteration limit and tolerance, and the texel chunk size of the streamed linear algebra."""
+
+    basis: tuple[int, int, int] = (16, 4, 4)
+    factor: tuple[int, int, int] = (1, 2, 2)
+    missing: Literal["mean", "em"] = "mean"
+    em_iterations: int = 30
+    em_tolerance: float = 1e-4
+    chunk_texels: int = 1 << 16
+
+    def __post_init__(self) -> None:
+        if len(self.basis) != 3 or any(int(k) != k or k < 0 for k in self.basis):
+            raise InputError("DynamicTextureConfig", "basis", f"need 3 counts ≥ 0, got {self.basis}")
+        if len(self.factor) != 3 or any(int(f) != f or f < 1 for f in self.factor):
+            raise InputError("DynamicTextureConfig", "factor", f"need 3 integer factors ≥ 1, got {self.factor}")
+        if self.missing not in ("mean", "em"):
+            raise InputError("DynamicTextureConfig", "missing", f"must be 'mean' or 'em', got {self.missing!r}")
+        if self.em_iterations < 1 or not self.em_tolerance >= 0:
+            raise InputError("DynamicTextureConfig", "em_iterations",
+                             "need em_iterations ≥ 1 and em_tolerance ≥ 0")
+        if self.chunk_texels < 1:
+            raise InputError("DynamicTextureConfig", "chunk_texels", "must be ≥ 1")
+
+
+@dataclass(frozen=True)
+class ChannelBasis:
+    """One channel's fit at its own resolution: mean (h×w), basis (k×h×w, orthonormal when flattened),
+    training coefficients (m×k), eigenvalues (k, descending), box factor, EM rounds run and last RMS change."""
+
+    mean: np.ndarray
+    basis: np.ndarray
+    coefficients: np.ndarray
+    eigenvalues: np.ndarray
+    factor: int
+    em_rounds: int = 0
+    em_change: float = 0.0
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.mean.shape
+
+    def texture(self, y: np.ndarray) -> np.ndarray:
+        """t̄ + B y at this channel's resolution (h×w float32)."""
+        k = len(self.basis)
+        y = np.asarray(y, dtype=np.float32).reshape(k)
+        return self.mean + np.tensordot(y, self.basis, axes=1) if k else self.mean.copy()
+
+
+@dataclass(frozen=True)
+class DynamicTexture:
+    """Mean + basis + coefficients for the Y, U and V channels of an H×W texture (``size`` = (H, W))."""
+
+    channels: tuple[ChannelBasis, ChannelBasis, ChannelBasis]
+    size: tuple[int, int]
+
+    @property
+    def count(self) -> int:
+        """Number of training images."""
+        return len(self.channels[0].coefficients)
+
+    def reconstruct(self, coefficients: Sequence[np.ndarray]) -> np.ndarray:
+        """Linear RGB H×W×3 float32 texture for one coefficient vector per channel (lengths k_Y, k_U, k_V)."""
+        yuv = np.empty((*self.size, 3), dtype=np.float32)
+        for c, (ch, y) in enumerate(zip(self.channels, coefficients, strict=True)):
+            yuv[..., c] = upsample_bilinear(ch.texture(y), ch.factor, self.size)
+        return yuv_to_rgb(yuv)
+
+    def reconstruct_training(self, j: int) -> np.ndarray:
+        """Linear RGB reconstruction of training image j from its stored coefficients."""
+        return self.reconstruct([ch.coefficients[j] for ch in self.channels])
+
+    def nbytes(self, quantization: Quantization = "int8") -> int:
+        """Bytes needed to store it: basis at ``quantization`` (int8 adds a float32 scale and bias per basis
+        image), mean and coefficient tables (m×k) as float32."""
+        per_texel = {"float32": 4, "float16": 2, "int8": 1}[quantization]
+        total = 0
+        for ch in self.channels:
+            k, texels = len(ch.basis), ch.mean.size
+            total += 4 * texels + per_texel * k * texels + 4 * ch.coefficients.size
+            if quantization == "int8":
+                total += 2 * 4 * k
+        return total
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Resampling.
+
+
+def downsample_box(values: np.ndarray, weights: np.ndarray | None, factor: int) -> tuple[np.ndarray, np.ndarray]:
+    """Weighted f×f box average of an H×W image: (ceil(H/f)×ceil(W/f) averages, summed weights).
+
+    ``weights`` None means all ones. Blocks running over the border are averaged over their texels inside; a
+    block of zero weight gets 0.
+    """
+    h, w = values.shape
+    if weights is None and h % factor == 0 and w % factor == 0:
+        shape = (h // factor, factor, w // factor, factor)
+        avg = values.reshape(shape).mean(axis=(1, 3), dtype=np.float32)
+        return avg, np.full(avg.shape, factor * factor, dtype=np.float32)
+    if weights is None:
+        weights = np.ones((h, w), dtype=np.float32)
+    if factor == 1:
+        return np.where(weights > 0, values, 0).astype(np.float32), weights.astype(np.float32)
+    hp, wp = -(-h // factor) * factor, -(-w // factor) * factor
+    vw = np.zeros((hp, wp), dtype=np.float64)
+    ww = np.zeros((hp, wp), dtype=np.float64)
+    ww[:h, :w] = weights
+    vw[:h, :w] = np.where(weights > 0, values, 0) * weights
+    shape = (hp // factor, factor, wp // factor, factor)
+    s, n = vw.reshape(shape).sum(axis=(1, 3)), ww.reshape(shape).sum(axis=(1, 3))
+    avg = np.divide(s, n, out=np.zeros_like(s), where=n > 0)
+    return avg.astype(np.float32), n.astype(np.float32)
+
+
+def _axis_weights(low: int, factor: int, full: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    x = (np.arange(full) - (factor - 1) / 2.0) / factor
+    x = np.clip(x, 0.0, low - 1)
+    i0 = np.floor(x).astype(np.intp)
+    i1 = np.minimum(i0 + 1, low - 1)
+    return i0, i1, (x - i0).astype(np.float32)
+
+
+def upsample_bilinear(image: np.ndarray, factor: int, size: tuple[int, int]) -> np.ndarray:
+    """Bilinear upsampling of a box-downsampled h×w image back to ``size`` (see the module docstring)."""
+    if factor == 1:
+        return image.astype(np.float32, copy=False)
+    r0, r1, fr = _axis_weights(image.shape[0], factor, size[0])
+    c0, c1, fc = _axis_weights(image.shape[1], factor, size[1])
+    rows = image[r0] * (1 - fr)[:, None] + image[r1] * fr[:, None]
+    return (rows[:, c0] * (1 - fc) + rows[:, c1] * fc).astype(np.float32)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Linear algebra on image-major stacks A (m×n, A = Xᵀ).
+
+
+def gram_matrix(stack: np.ndarray, chunk_texels: int) -> np.ndarray:
+    """G = A Aᵀ (m×m float64) for an image-major stack A (m×n), accumulated over texel chunks."""
+    m, n = stack.shape
+    g = np.zeros((m, m), dtype=np.float64)
+    for s in range(0, n, chunk_texels):
+        a = stack[:, s:s + chunk_texels]
+        g += (a @ a.T).astype(np.float64)
+    return g
+
+
+def top_eigenpairs(gram: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """The k largest eigenvalues (descending) of a symmetric Gram matrix and their eigenvectors (m×k),
+    without those at or below 10⁻⁶ λ_1."""
+    lam, vec = np.linalg.eigh(gram)
+    lam, vec = lam[::-1], vec[:, ::-1]
+    floor = RELATIVE_EIGEN_FLOOR * max(lam[0], 0.0) if len(lam) else 0.0
+    keep = min(k, int(np.count_nonzero(lam > floor)) if floor > 0 else 0)
+    return lam[:keep].copy(), vec[:, :keep].copy()
+
+
+def _basis_from(stack: np.ndarray, lam: np.ndarray, vec: np.ndarray) -> np.ndarray:
+    """B (k×n) = Λ^(−1/2) Mᵀ A: orthonormal basis images as rows."""
+    w = (vec / np.sqrt(lam)).T.astype(np.float32)
+    return w @ stack
+
+
+def _recentre(stack: np.ndarray, mean: np.ndarray, chunk: int) -> None:
+    for s in range(0, stack.shape[1], chunk):
+        d = stack[:, s:s + chunk].mean(axis=0)
+        stack[:, s:s + chunk] -= d
+        mean[s:s + chunk] += d
+
+
+def _em_fill(stack: np.ndarray, missing: np.ndarray, mean: np.ndarray, k: int, config: DynamicTextureConfig
+             ) -> tuple[int, float]:
+    """Iterative rank-k imputation of the missing entries of a centred stack, in place; (rounds, last change)."""
+    chunk = config.chunk_texels
+    n_missing = int(np.count_nonzero(missing))
+    valid_sq = sum(float(np.sum(np.where(missing[:, s:s + chunk], 0, stack[:, s:s + chunk]) ** 2, dtype=np.float64))
+                   for s in range(0, stack.shape[1], chunk))
+    scale = np.sqrt(valid_sq / max(1, missing.size - n_missing))
+    rounds, change = 0, 0.0
+    while n_missing and k and rounds < config.em_iterations:
+        rounds += 1
+        _, vec = top_eigenpairs(gram_matrix(stack, chunk), k)
+        proj = (vec @ vec.T).astype(np.float32)
+        sq = 0.0
+        for s in range(0, stack.shape[1], chunk):
+            a, miss = stack[:, s:s + chunk], missing[:, s:s + chunk]
+            new = np.where(miss, proj @ a, a)
+            sq += float(np.sum((new - a) ** 2, dtype=np.float64))
+            a[...] = new
+        _recentre(stack, mean, chunk)
+        change = float(np.sqrt(sq / n_missing))
+        if change <= config.em_tolerance * scale:
+            break
+    return rounds, change
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Fitting.
+
+
+def _load_checked(load: Callable[[int], np.ndarray], mask_of: Callable[[int], np.ndarray] | None, i: int,
+                  size: tuple[int, int] | None) -> tuple[np.ndarray, np.ndarray | None]:
+    img = np.asarray(load(i))
+    if img.ndim != 3 or img.shape[2] != 3:
+        raise InputError(f"image {i}", "shape", f"expected H×W×3 linear RGB, got shape {img.shape}")
+    if size is not None and img.shape[:2] != size:
+        raise InputError(f"image {i}", "shape", f"size {img.shape[0]}×{img.shape[1]} differs from image 0's "
+                         f"{size[0]}×{size[1]}")
+    img = img.astype(np.float32, copy=False)
+    mask = None
+    if mask_of is not None:
+        mask = np.asarray(mask_of(i))
+        if mask.shape != img.shape[:2]:
+            raise InputError(f"mask {i}", "shape", f"expected {img.shape[0]}×{img.shape[1]}, got {mask.shape}")
+        mask = mask.astype(bool, copy=False)
+    finite = np.isfinite(img).all(axis=2)
+    bad = np.count_nonzero(~finite if mask is None else (~finite & mask))
+    if bad:
+        raise InputError(f"image {i}", "pixels", f"{bad} valid texel(s) are not finite (NaN or infinity)")
+    if mask is not None or not finite.all():
+        img = np.where(finite[..., None], img, 0.0).astype(np.float32)
+    return img, mask
+
+
+def fit_dynamic_texture(load: Callable[[int], np.ndarray], count: int,
+                        config: DynamicTextureConfig | None = None,
+                        masks: Callable[[int], np.ndarray] | Sequence[np.ndarray] | None = None) -> DynamicTexture:
+    """Fit a dynamic texture to ``count`` images, ``load(i)`` → H×W×3 float32 linear RGB in texture space.
+
+    ``masks`` (a callable or sequence, H×W bool, True = valid) marks the texels each image observes; the
+    others are missing and filled as ``config.missing`` says. Each image is loaded once. Raises
+    :class:`InputError` naming the image index and field for images of different sizes, masks of the wrong
+    shape and non-finite valid texels.
+    """
+    config = config or DynamicTextureConfig()
+    if count < 1:
+        raise InputError("images", "count", f"need at least one image, got {count}")
+    mask_of = None if masks is None else (masks if callable(masks) else masks.__getitem__)
+
+    first, mask0 = _load_checked(load, mask_of, 0, None)
+    size = first.shape[:2]
+    low = [(-(-size[0] // f), -(-size[1] // f)) for f in config.factor]
+    stacks = [np.empty((count, h * w), dtype=np.float32) for h, w in low]
+    missing = [np.zeros((count, h * w), dtype=bool) for h, w in low] if mask_of is not None else None
+    sums = [np.zeros(h * w, dtype=np.float64) for h, w in low]
+    counts = [np.zeros(h * w, dtype=np.int64) for h, w in low]
+
+    for i in range(count):
+        img, mask = (first, mask0) if i == 0 else _load_checked(load, mask_of, i, size)
+        yuv = rgb_to_yuv(img)
+        weights = None if mask is None else mask.astype(np.float32)
+        for c, f in enumerate(config.factor):
+            values, n = downsample_box(yuv[..., c], weights, f)
+            values, valid = values.ravel(), n.ravel() > 0
+            stacks[c][i] = values
+            sums[c] += values
+            counts[c] += valid
+            if missing is not None:
+                missing[c][i] = ~valid
+        del img, yuv
+
+    channels = []
+    chunk = config.chunk_texels
+    for c, (h, w) in enumerate(low):
+        stack = stacks[c]
+        mean = np.divide(sums[c], counts[c], out=np.zeros_like(sums[c]), where=counts[c] > 0).astype(np.float32)
+        miss = None if missing is None else missing[c]
+        for s in range(0, stack.shape[1], chunk):
+            a = stack[:, s:s + chunk]
+            a -= mean[s:s + chunk]
+            if miss is not None:
+                a[miss[:, s:s + chunk]] = 0.0
+        k = min(config.basis[c], count)
+        rounds, change = 0, 0.0
+        if config.missing == "em" and miss is not None:
+            rounds, change = _em_fill(stack, miss, mean, k, config)
+        lam, vec = top_eigenpairs(gram_matrix(stack, chunk), k) if k else (np.zeros(0), np.zeros((count, 0)))
+        basis = _basis_from(stack, lam, vec) if len(lam) else np.zeros((0, h * w), dtype=np.float32)
+        coeffs = (vec * np.sqrt(lam)).astype(np.float32)
+        channels.append(ChannelBasis(mean=mean.reshape(h, w), basis=basis.reshape(-1, h, w), coefficients=coeffs,
+                                     eigenvalues=lam, factor=config.factor[c], em_rounds=rounds, em_change=change))
+        stacks[c] = None  # free the stack before the next channel's work
+    return DynamicTexture(channels=tuple(channels), size=size)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Quantization (§4.5.2).
+
+
+@dataclass(frozen=True)
+class QuantizedBasis:
+    """Signed 8-bit basis images (k×h×w int8) with a float32 scale and bias per image: b ≈ scale·q + bias."""
+
+    data: np.ndarray
+    scale: np.ndarray
+    bias: np.ndarray
+
+    def unpack(self) -> np.ndarray:
+        return (self.data.astype(np.float32) * self.scale[:, None, None] + self.bias[:, None, None]).astype(
+            np.float32)
+
+
+def quantize_basis(basis: np.ndarray) -> QuantizedBasis:
+    """Pack k×h×w basis images into signed 8 bits, each with its own scale and bias (error ≤ scale/2)."""
+    b = np.asarray(basis, dtype=np.float32)
+    flat = b.reshape(len(b), -1)
+    hi = flat.max(axis=1) if flat.size else np.zeros(len(b), np.float32)
+    lo = flat.min(axis=1) if flat.size else np.zeros(len(b), np.float32)
+    bias = ((hi + lo) / 2).astype(np.float32)
+    scale = ((hi - lo) / 254).astype(np.float32)
+    safe = np.where(scale > 0, scale, 1).astype(np.float32)
+    q = np.clip(np.rint((b - bias[:, None, None]) / safe[:, None, None]), -127, 127).astype(np.int8)
+    return QuantizedBasis(data=q, scale=scale, bias=bias)
+
+
+def quantized(texture: DynamicTexture, quantization: Quantization) -> DynamicTexture:
+    """The texture with every basis replaced by what its storage at ``quantization`` gives back."""
+    if quantization == "float32":
+        return texture
+
+    def store(b: np.ndarray) -> np.ndarray:
+        return quantize_basis(b).unpack() if quantization == "int8" else b.astype(np.float16).astype(np.float32)
+
+    return replace(texture, channels=tuple(replace(ch, basis=store(ch.basis)) for ch in texture.channels))
+
+
+def quantization_error(texture: DynamicTexture) -> dict[str, float]:
+    """RMS (linear RGB, over all texels of all training images) that int8 and float16 basis storage add to the
+    training images' reconstruction."""
+    out = {}
+    for q in ("int8", "float16"):
+        lossy = quantized(texture, q)
+        sq = 0.0
+        for j in range(texture.count):
+            d = [b.texture(y) - a.texture(y) for a, b, y in
+                 zip(texture.channels, lossy.channels, (ch.coefficients[j] for ch in texture.channels), strict=True)]
+            diff = np.stack([upsample_bilinear(dc, ch.factor, texture.size) for dc, ch in
+                             zip(d, texture.channels, strict=True)], axis=-1)
+            sq += float(np.sum(yuv_to_rgb(diff) ** 2, dtype=np.float64))
+        out[q] = float(np.sqrt(sq / (texture.count * texture.size[0] * texture.size[1] * 3)))
+    return out
