@@ -1,4 +1,11 @@
-"""``strata relight eval CAPTURE --holdout K``: relighting quality on held-out lights (thesis ch. 4, §6.2).
+"""``strata relight build|render|eval``: textures that vary with the light, from a fixed camera (thesis ch. 4).
+
+``build CAPTURE -o MODEL.glb [--basis Y,U,V]`` fits the relightable dynamic texture and writes the model
+file; ``render MODEL --light x,y,z -o OUT.png`` (or ``--lights lights.json -o DIR``) relights it; ``eval``
+measures relighting quality on held-out lights. Light directions are in the brief's camera frame (x right,
+y down, z forward, pointing toward the light), as in ``lights.json``.
+
+``strata relight eval CAPTURE --holdout K``: relighting quality on held-out lights (thesis ch. 4, §6.2).
 
 CAPTURE is a fixed-camera capture with light directions: a native folder with ``lights.json``, or a UW
 photometric-stereo folder (``lights.txt``). Images are held out in rotating folds of K; the dynamic texture
@@ -18,8 +25,21 @@ import numpy as np
 from tqdm import tqdm
 
 from strata.capture.formats import load_capture
+from strata.capture.formats.native import read_lights
+from strata.capture.images import write_png
+from strata.colour import linear_to_srgb8, srgb_to_linear
 from strata.errors import InputError, atomic_path
-from strata.eval.relight import DEFAULT_BASES, baseline_methods, dynamic_texture_method, evaluate_relighting, folds
+from strata.eval.relight import (
+    DEFAULT_BASES,
+    baseline_methods,
+    dynamic_texture_method,
+    evaluate_relighting,
+    folds,
+    to_surface_frame,
+)
+from strata.export.gltf import read_relightable_glb, write_relightable_glb
+from strata.model.dynamic_texture import DynamicTextureConfig
+from strata.model.relightable import fit_relightable
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -33,19 +53,94 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     ev.add_argument("-o", "--output", type=Path, default=None, metavar="DIR",
                     help="folder for relight_eval.json and relight_eval.png (default: print only)")
     ev.set_defaults(func=run_eval)
+    build = actions.add_parser("build", help="fit the relightable dynamic texture and write MODEL.glb",
+                               description="Fit a dynamic texture over light directions and write the .glb.")
+    build.add_argument("capture", metavar="CAPTURE", type=Path, help="capture with lights (lights.json or lights.txt)")
+    build.add_argument("-o", "--output", type=Path, required=True, metavar="MODEL.glb")
+    build.add_argument("--basis", type=parse_basis, default=(6, 2, 2), metavar="Y,U,V",
+                       help="basis images per channel (default 6,2,2)")
+    build.set_defaults(func=run_build)
+    render = actions.add_parser("render", help="relight MODEL.glb for one light or a lights.json",
+                                description="Render a relightable model under new light directions.")
+    render.add_argument("model", metavar="MODEL.glb", type=Path)
+    group = render.add_mutually_exclusive_group(required=True)
+    group.add_argument("--light", type=parse_light, metavar="x,y,z", help="one light direction (camera frame)")
+    group.add_argument("--lights", type=Path, metavar="lights.json", help="one PNG per entry, named by its file")
+    render.add_argument("-o", "--output", type=Path, required=True, metavar="OUT.png|DIR")
+    render.set_defaults(func=run_render)
 
 
-def run_eval(args: argparse.Namespace) -> int:
-    capture = load_capture(args.capture)
+def parse_basis(text: str) -> tuple[int, int, int]:
+    try:
+        counts = tuple(int(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected three whole numbers Y,U,V, got {text!r}") from None
+    if len(counts) != 3 or min(counts) < 0:
+        raise argparse.ArgumentTypeError(f"expected three counts ≥ 0, got {text!r}")
+    return counts
+
+
+def parse_light(text: str) -> np.ndarray:
+    try:
+        d = np.array([float(v) for v in text.split(",")])
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected x,y,z, got {text!r}") from None
+    if d.shape != (3,) or not np.all(np.isfinite(d)) or not np.linalg.norm(d) > 0:
+        raise argparse.ArgumentTypeError(f"expected a finite non-zero x,y,z, got {text!r}")
+    return d / np.linalg.norm(d)
+
+
+def _lit_capture(path: Path):
+    capture = load_capture(path)
     if capture.lights is None:
-        raise InputError(capture.source or args.capture, "lights", "the capture has no light directions")
-    if not 1 <= args.holdout < len(capture):
-        raise InputError("--holdout", "holdout", f"must be between 1 and {len(capture) - 1}")
+        raise InputError(capture.source or path, "lights", "the capture has no light directions")
     photos = [capture.image(i)[..., :3] for i in range(len(capture))]
     if any(p.shape != photos[0].shape for p in photos):
         raise InputError(capture.source, "images", "a fixed-camera capture needs images of one size")
+    return capture, photos, np.array([light.direction for light in capture.lights])
+
+
+def run_build(args: argparse.Namespace) -> int:
+    if args.output.suffix.lower() != ".glb":
+        raise InputError(args.output, "-o", "the model file must end in .glb")
+    _, photos, lights = _lit_capture(args.capture)
+    if max(args.basis) >= len(photos):
+        raise InputError("--basis", "basis", f"at most {len(photos) - 1} basis images from {len(photos)} images")
+    linear = np.stack([srgb_to_linear(p / 255.0) for p in photos]).astype(np.float32)
+    model = fit_relightable(linear, to_surface_frame(lights), DynamicTextureConfig(basis=args.basis))
+    write_relightable_glb(args.output, model.stored())
+    print(f"relightable model {args.output}: {len(photos)} images, basis {'/'.join(map(str, model.basis_counts))}, "
+          f"{args.output.stat().st_size} bytes ({model.nbytes() / photos[0][..., 0].size:.2f} B/px in planes)")
+    return 0
+
+
+def run_render(args: argparse.Namespace) -> int:
+    model = read_relightable_glb(args.model)
+    if args.light is not None:
+        jobs = [(args.light, args.output, "--light")]
+    else:
+        entries = read_lights(args.lights)
+        jobs = [(light.direction, args.output / Path(light.file).with_suffix(".png").name, f"{light.file}.direction")
+                for light in entries]
+    for direction, _, field in jobs:
+        if not direction[2] < 0:
+            raise InputError(args.lights or "--light", field, "the light is behind the surface (need z < 0: toward "
+                             "the camera side)")
+    with atomic_path(args.output) as tmp:
+        if args.lights is not None:
+            tmp.mkdir()
+        for direction, out, _ in jobs:
+            target = tmp if args.light is not None else tmp / out.name
+            write_png(target, linear_to_srgb8(model.render(to_surface_frame(direction[None])[0])))
+    print(f"rendered {len(jobs)} image{'s' if len(jobs) != 1 else ''} -> {args.output}")
+    return 0
+
+
+def run_eval(args: argparse.Namespace) -> int:
+    capture, photos, lights = _lit_capture(args.capture)
+    if not 1 <= args.holdout < len(capture):
+        raise InputError("--holdout", "holdout", f"must be between 1 and {len(capture) - 1}")
     mask = capture.mask(0) if capture.masks is not None else np.ones(photos[0].shape[:2], dtype=bool)
-    lights = np.array([light.direction for light in capture.lights])
     methods = [*(dynamic_texture_method(b) for b in DEFAULT_BASES), *baseline_methods()]
     with tqdm(total=len(folds(len(photos), args.holdout)) * len(methods), desc="fitting folds", unit="fit",
               leave=False, disable=None) as bar:

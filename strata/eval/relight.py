@@ -27,11 +27,9 @@ from skimage.metrics import structural_similarity
 
 from strata.colour import linear_to_srgb8, srgb_to_linear
 from strata.model import reflectance_fit as rf
-from strata.model.direction_lut import build_lut, fit, lookup
-from strata.model.dynamic_texture import DynamicTextureConfig, fit_dynamic_texture, quantize_basis
-from strata.model.reflectance_fit import PLANE_HEADER_BYTES
+from strata.model.dynamic_texture import DynamicTextureConfig, quantize_basis
+from strata.model.relightable import LUT_RESOLUTION, fit_relightable
 
-LUT_RESOLUTION = 32
 # Basis counts (Y, U, V) evaluated by default. In linear light the chroma channels scale with the shading too,
 # so they need more than one basis image once Y has a few.
 DEFAULT_BASES = ((1, 1, 1), (2, 1, 1), (3, 2, 2), (4, 3, 3), (6, 2, 2), (8, 4, 4))
@@ -47,10 +45,6 @@ def stored(planes: np.ndarray) -> np.ndarray:
     return quantize_basis(planes).unpack()
 
 
-def _plane_bytes(planes: int, texels: int) -> int:
-    return planes * (texels + PLANE_HEADER_BYTES)
-
-
 @dataclass(frozen=True)
 class Method:
     """A relighting method: ``fit(images, lights) → render(light) → linear image``, and its byte count."""
@@ -61,25 +55,8 @@ class Method:
 
 def dynamic_texture_method(basis: tuple[int, int, int]) -> Method:
     def fit_dt(images: np.ndarray, lights: np.ndarray):
-        dt = fit_dynamic_texture(lambda i: images[i], len(images), DynamicTextureConfig(basis=basis))
-        channels = []
-        nbytes = 0
-        for ch in dt.channels:
-            planes = stored(np.concatenate([ch.mean[None], ch.basis]))
-            channels.append((planes[0], planes[1:]))
-            nbytes += _plane_bytes(len(planes), ch.mean.size)
-        coefficients = np.concatenate([ch.coefficients for ch in dt.channels], axis=1)
-        sizes = np.cumsum([0] + [len(ch.basis) for ch in dt.channels])
-        lut = build_lut(fit(lights, coefficients), LUT_RESOLUTION, "hemisphere") if coefficients.shape[1] else None
-        nbytes += 2 * LUT_RESOLUTION**2 * coefficients.shape[1]
-        dt_stored = replace(dt, channels=tuple(replace(ch, mean=mean, basis=basis)
-                                               for ch, (mean, basis) in zip(dt.channels, channels, strict=True)))
-
-        def render(light: np.ndarray) -> np.ndarray:
-            y = lookup(lut, light[None])[0] if lut is not None else np.zeros(0)
-            return dt_stored.reconstruct([y[sizes[c]:sizes[c + 1]] for c in range(3)])
-
-        return render, nbytes
+        model = fit_relightable(images, lights, DynamicTextureConfig(basis=basis), LUT_RESOLUTION).stored()
+        return model.render, model.nbytes()
 
     return Method(f"DT {basis[0]}/{basis[1]}/{basis[2]}", fit_dt)
 

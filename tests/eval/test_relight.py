@@ -6,30 +6,11 @@ import json
 
 import numpy as np
 import pytest
+from lit_captures import relief_capture, write_lit_capture
 
-from strata.capture.camera import intrinsics
 from strata.capture.formats import load_capture
-from strata.capture.images import write_png
 from strata.cli import main
-from strata.colour import linear_to_srgb8
 from strata.eval.relight import DEFAULT_BASES, baseline_methods, dynamic_texture_method, evaluate_relighting, folds
-
-
-def relief_capture(count: int = 16, size: int = 32, seed: int = 0):
-    """A bumpy Lambertian relief with a smoothly varying albedo under ``count`` lights on the upper hemisphere."""
-    rng = np.random.default_rng(seed)
-    y, x = np.mgrid[0:size, 0:size] / size
-    height = 0.08 * np.sin(9 * x) * np.cos(7 * y)
-    gy, gx = np.gradient(height, 1 / size)
-    normals = np.dstack([-gx, gy, np.ones_like(gx)])  # surface frame: x right, y up, z toward the camera
-    normals /= np.linalg.norm(normals, axis=2, keepdims=True)
-    albedo = np.dstack([0.2 + 0.5 * x, 0.5 - 0.2 * y, 0.7 - 0.5 * x])
-    elevation = rng.uniform(np.radians(25), np.radians(80), count)
-    azimuth = rng.uniform(0, 2 * np.pi, count)
-    surface = np.stack([np.cos(azimuth) * np.cos(elevation), np.sin(azimuth) * np.cos(elevation),
-                        np.sin(elevation)], 1)
-    photos = [linear_to_srgb8(albedo * (0.05 + np.clip(normals @ light, 0, None))[..., None]) for light in surface]
-    return photos, surface * np.array([1.0, -1.0, -1.0])  # lights in the brief's camera frame
 
 
 def test_dynamic_texture_relights_held_out_lights_as_well_as_ptm():
@@ -47,21 +28,6 @@ def test_folds_hold_out_every_image_once():
     parts = folds(12, 5)
     assert sorted(np.concatenate(parts).tolist()) == list(range(12))
     assert max(len(p) for p in parts) <= 5
-
-
-def write_lit_capture(folder, photos, lights):
-    (folder / "images").mkdir(parents=True)
-    cams, entries = [], []
-    h, w = photos[0].shape[:2]
-    for i, (p, light) in enumerate(zip(photos, lights, strict=True)):
-        name = f"img{i:02d}.png"
-        write_png(folder / "images" / name, p)
-        cams.append({"file": name, "K": intrinsics(w, w, h).tolist(), "R": np.eye(3).tolist(), "t": [0, 0, 0],
-                     "width": w, "height": h})
-        entries.append({"file": name, "direction": light.tolist(), "intensity": 1.0})
-    (folder / "cameras.json").write_text(json.dumps(cams))
-    (folder / "lights.json").write_text(json.dumps(entries))
-    return folder
 
 
 def test_cli_writes_table_and_plot(tmp_path, capsys):
@@ -98,3 +64,24 @@ def test_uw_leave_one_out_dynamic_texture_matches_ptm_at_fewer_bytes(uw_dir, nam
     best = max((r for r in rows.values() if r["method"].startswith("DT") and
                 r["bytes_per_pixel"] <= ptm["bytes_per_pixel"]), key=lambda r: r["psnr"])
     assert best["psnr"] >= ptm["psnr"]
+
+
+def test_build_then_render_one_light_and_a_lights_file(tmp_path, capsys):
+    photos, lights = relief_capture(count=12, size=24)
+    capture = write_lit_capture(tmp_path / "cap", photos, lights)
+    model = tmp_path / "m.glb"
+    assert main(["relight", "build", str(capture), "-o", str(model), "--basis", "6,3,3"]) == 0
+    assert main(["relight", "render", str(model), "--light", "0.3,-0.2,-0.9", "-o", str(tmp_path / "one.png")]) == 0
+    assert main(["relight", "render", str(model), "--lights", str(capture / "lights.json"), "-o",
+                 str(tmp_path / "all")]) == 0
+    rendered = sorted(p.name for p in (tmp_path / "all").iterdir())
+    assert rendered == sorted(p.name for p in (capture / "images").iterdir())
+    from strata.capture.images import read_image
+    from strata.eval.relight import psnr
+
+    again = read_image(tmp_path / "all" / "img03.png")[..., :3]
+    assert psnr(again, photos[3], np.ones(photos[3].shape[:2], dtype=bool)) > 30  # a training light
+    capsys.readouterr()
+    assert main(["relight", "render", str(model), "--light", "0,0,1", "-o", str(tmp_path / "behind.png")]) == 2
+    assert "behind" in capsys.readouterr().err and not (tmp_path / "behind.png").exists()
+    assert main(["relight", "build", str(capture), "-o", str(tmp_path / "m2.glb"), "--basis", "12,1,1"]) == 2

@@ -104,7 +104,8 @@ def read_native(folder: str | os.PathLike) -> Capture:
     return Capture(images, cameras, masks, lights, str(cam_path))
 
 
-def read_lights(path: Path, files: list[str]) -> list[Light]:
+def read_lights(path: Path, files: list[str] | None = None) -> list[Light]:
+    """The lights of ``lights.json``: one per name in ``files`` (in that order), or every entry if None."""
     entries = read_json(path)
     if not isinstance(entries, list):
         raise InputError(path, "lights", "expected a JSON list")
@@ -122,6 +123,8 @@ def read_lights(path: Path, files: list[str]) -> list[Light]:
         if not np.isfinite(intensity):
             raise InputError(path, f"{e['file']}.intensity", "not finite")
         by_file[e["file"]] = Light(e["file"], d / np.linalg.norm(d), intensity)
+    if files is None:
+        return list(by_file.values())
     missing = [f for f in files if f not in by_file]
     if missing:
         raise InputError(path, "lights", f"no light for {missing[0]} ({len(missing)} images lack one)")

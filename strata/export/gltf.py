@@ -1,0 +1,186 @@
+"""The model file: one glTF 2.0 binary (.glb) with Strata's dynamic texture as a vendor extension.
+
+Layout (written by hand: the format is a 12-byte header, a JSON chunk and a binary chunk):
+
+* a single quad (the fixed camera's image plane) in the surface frame, x right, y up, z toward the viewer,
+  with texture coordinates (glTF's origin is the top-left corner of the image, as the photos');
+* the mean texture, sRGB 8-bit PNG, as the material's ``baseColorTexture``, so any glTF viewer shows it;
+* ``materials[0].extensions.STRATA_dynamic_texture`` (documented in docs/model_file.md):
+  per channel (Y, U, V of linear BT.709 YUV) its size and its planes (mean, then basis images), packed four
+  to an RGBA 8-bit PNG, each plane p stored as q = round((p − bias)/scale) + 128 with its own scale and bias;
+  and the coefficient LUT (R × R × k, float16, little-endian, over the octahedral map of the hemisphere of
+  light directions in the surface frame) in a buffer view.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import struct
+from pathlib import Path
+
+import numpy as np
+from PIL import Image
+
+from strata.colour import linear_to_srgb8
+from strata.errors import InputError, atomic_path
+from strata.model.direction_lut import DirectionLUT
+from strata.model.dynamic_texture import ChannelBasis, DynamicTexture, QuantizedBasis, quantize_basis
+from strata.model.relightable import Relightable, channel_planes
+
+EXTENSION = "STRATA_dynamic_texture"
+CHANNELS = ("Y", "U", "V")
+GLB_MAGIC, JSON_CHUNK, BIN_CHUNK = 0x46546C67, 0x4E4F534A, 0x004E4942
+
+
+def _png(pixels: np.ndarray) -> bytes:
+    out = io.BytesIO()
+    Image.fromarray(pixels).save(out, format="PNG")
+    return out.getvalue()
+
+
+class _Builder:
+    """Accumulates the binary chunk and the glTF objects that point into it."""
+
+    def __init__(self) -> None:
+        self.blob = bytearray()
+        self.views: list[dict] = []
+        self.accessors: list[dict] = []
+        self.images: list[dict] = []
+
+    def view(self, data: bytes, target: int | None = None) -> int:
+        self.blob += b"\0" * (-len(self.blob) % 4)
+        entry = {"buffer": 0, "byteOffset": len(self.blob), "byteLength": len(data)}
+        if target is not None:
+            entry["target"] = target
+        self.blob += data
+        self.views.append(entry)
+        return len(self.views) - 1
+
+    def accessor(self, array: np.ndarray, kind: str, component: int, target: int, bounds: bool = False) -> int:
+        entry = {"bufferView": self.view(array.tobytes(), target), "componentType": component,
+                 "count": len(array), "type": kind}
+        if bounds:
+            entry["min"], entry["max"] = array.min(axis=0).tolist(), array.max(axis=0).tolist()
+        self.accessors.append(entry)
+        return len(self.accessors) - 1
+
+    def image(self, pixels: np.ndarray) -> int:
+        self.images.append({"bufferView": self.view(_png(pixels)), "mimeType": "image/png"})
+        return len(self.images) - 1
+
+
+def _packed_images(builder: _Builder, planes: np.ndarray) -> tuple[list[int], QuantizedBasis]:
+    q = quantize_basis(planes)
+    codes = (q.data.astype(np.int16) + 128).astype(np.uint8)
+    images = []
+    for start in range(0, len(codes), 4):
+        group = codes[start:start + 4]
+        rgba = np.full((*codes.shape[1:], 4), 128, dtype=np.uint8)
+        rgba[..., : len(group)] = np.moveaxis(group, 0, -1)
+        images.append(builder.image(rgba))
+    return images, q
+
+
+def write_relightable_glb(path: str | os.PathLike, model: Relightable) -> Path:
+    """Write ``model`` as a .glb (atomically)."""
+    path = Path(path)
+    tex = model.texture
+    h, w = tex.size
+    half_w, half_h = 0.5 * w / max(w, h), 0.5 * h / max(w, h)
+    positions = np.array([[-half_w, half_h, 0], [half_w, half_h, 0], [half_w, -half_h, 0], [-half_w, -half_h, 0]],
+                         dtype=np.float32)
+    uvs = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], dtype=np.float32)
+    indices = np.array([0, 3, 2, 0, 2, 1], dtype=np.uint16)  # counter-clockwise seen from +z
+    b = _Builder()
+    pos = b.accessor(positions, "VEC3", 5126, 34962, bounds=True)
+    uv = b.accessor(uvs, "VEC2", 5126, 34962)
+    idx = b.accessor(indices, "SCALAR", 5123, 34963)
+    base = b.image(linear_to_srgb8(tex.reconstruct([np.zeros(len(ch.basis)) for ch in tex.channels])))
+    channels = []
+    for name, ch, planes in zip(CHANNELS, tex.channels, channel_planes(tex), strict=True):
+        images, q = _packed_images(b, planes)
+        channels.append({"name": name, "width": int(ch.mean.shape[1]), "height": int(ch.mean.shape[0]),
+                         "factor": int(ch.factor), "planes": len(planes), "images": images,
+                         "scale": q.scale.tolist(), "bias": q.bias.tolist()})
+    extension = {"width": w, "height": h, "colorSpace": "linear BT.709 YUV", "channels": channels,
+                 "frame": "surface: x right, y up, z toward the viewer; light directions point toward the light"}
+    if model.lut is not None:
+        table = model.lut.table.astype("<f2")
+        extension["lut"] = {"bufferView": b.view(table.tobytes()), "resolution": int(table.shape[0]),
+                            "components": int(table.shape[2]), "componentType": "float16",
+                            "domain": model.lut.domain, "parameter": "light"}
+    images = b.images
+    gltf = {
+        "asset": {"version": "2.0", "generator": "strata"},
+        "extensionsUsed": [EXTENSION],
+        "scene": 0, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0, "name": "relightable"}],
+        "meshes": [{"primitives": [{"attributes": {"POSITION": pos, "TEXCOORD_0": uv}, "indices": idx,
+                                    "material": 0}]}],
+        "materials": [{"pbrMetallicRoughness": {"baseColorTexture": {"index": 0}, "metallicFactor": 0.0,
+                                                "roughnessFactor": 1.0},
+                       "extensions": {EXTENSION: extension}}],
+        "textures": [{"source": base, "sampler": 0}], "samplers": [{"magFilter": 9729, "minFilter": 9729}],
+        "images": images, "bufferViews": b.views, "accessors": b.accessors,
+        "buffers": [{"byteLength": len(b.blob)}],
+    }
+    text = json.dumps(gltf).encode()
+    text += b" " * (-len(text) % 4)
+    blob = bytes(b.blob) + b"\0" * (-len(b.blob) % 4)
+    total = 12 + 8 + len(text) + 8 + len(blob)
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(struct.pack("<III", GLB_MAGIC, 2, total) + struct.pack("<II", len(text), JSON_CHUNK) + text
+                        + struct.pack("<II", len(blob), BIN_CHUNK) + blob)
+    return path
+
+
+def _read_glb(path: Path) -> tuple[dict, bytes]:
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise InputError(path, "file", "not found") from None
+    if len(data) < 20 or struct.unpack_from("<I", data, 0)[0] != GLB_MAGIC:
+        raise InputError(path, "header", "not a glTF binary (.glb) file")
+    length, kind = struct.unpack_from("<II", data, 12)
+    if kind != JSON_CHUNK or 20 + length > len(data):
+        raise InputError(path, "JSON chunk", "missing or truncated")
+    gltf = json.loads(data[20:20 + length])
+    blob = b""
+    if 28 + length <= len(data):
+        blob_len, _ = struct.unpack_from("<II", data, 20 + length)
+        blob = data[28 + length:28 + length + blob_len]
+    return gltf, blob
+
+
+def read_relightable_glb(path: str | os.PathLike) -> Relightable:
+    """Read a .glb written by :func:`write_relightable_glb` back into the (stored) model."""
+    path = Path(path)
+    gltf, blob = _read_glb(path)
+    try:
+        ext = gltf["materials"][0]["extensions"][EXTENSION]
+    except (KeyError, IndexError, TypeError):
+        raise InputError(path, EXTENSION, "the file holds no Strata dynamic texture") from None
+
+    def view(index: int) -> bytes:
+        v = gltf["bufferViews"][index]
+        return blob[v.get("byteOffset", 0):v.get("byteOffset", 0) + v["byteLength"]]
+
+    channels = []
+    for ch in ext["channels"]:
+        codes = np.concatenate([np.moveaxis(np.asarray(Image.open(io.BytesIO(view(gltf["images"][i]["bufferView"])))),
+                                            -1, 0) for i in ch["images"]])[: ch["planes"]]
+        planes = QuantizedBasis((codes.astype(np.int16) - 128).astype(np.int8), np.asarray(ch["scale"], np.float32),
+                                np.asarray(ch["bias"], np.float32)).unpack()
+        if planes.shape[1:] != (ch["height"], ch["width"]):
+            raise InputError(path, f"{EXTENSION}.channels.{ch['name']}", "plane size disagrees with width/height")
+        channels.append(ChannelBasis(planes[0], planes[1:], np.zeros((0, len(planes) - 1), np.float32),
+                                     np.zeros(len(planes) - 1, np.float32), ch["factor"]))
+    size = (int(ext["height"]), int(ext["width"]))
+    lut = None
+    if "lut" in ext:
+        spec = ext["lut"]
+        r, k = spec["resolution"], spec["components"]
+        table = np.frombuffer(view(spec["bufferView"]), dtype="<f2").astype(np.float32).reshape(r, r, k)
+        lut = DirectionLUT(table, spec["domain"])
+    return Relightable(DynamicTexture(tuple(channels), size), lut)
