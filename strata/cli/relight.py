@@ -27,6 +27,7 @@ from tqdm import tqdm
 from strata.capture.formats import load_capture
 from strata.capture.formats.native import read_lights
 from strata.capture.images import write_png
+from strata.capture.light_estimation import Circle, chrome_light, luminance, matte_light
 from strata.colour import linear_to_srgb8, srgb_to_linear
 from strata.errors import InputError, atomic_path
 from strata.eval.relight import (
@@ -50,6 +51,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                             description=__doc__.splitlines()[0].replace("``", ""))
     ev.add_argument("capture", metavar="CAPTURE", type=Path, help="capture with lights (lights.json or lights.txt)")
     ev.add_argument("--holdout", type=int, default=1, metavar="K", help="images held out per fold (default 1)")
+    ev.add_argument("--sphere", type=parse_sphere, default=None, metavar="KIND:cx,cy,r",
+                    help="estimate the lights from a chrome or matte sphere in view instead of reading them")
     ev.add_argument("-o", "--output", type=Path, default=None, metavar="DIR",
                     help="folder for relight_eval.json and relight_eval.png (default: print only)")
     ev.set_defaults(func=run_eval)
@@ -59,6 +62,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     build.add_argument("-o", "--output", type=Path, required=True, metavar="MODEL.glb")
     build.add_argument("--basis", type=parse_basis, default=(6, 2, 2), metavar="Y,U,V",
                        help="basis images per channel (default 6,2,2)")
+    build.add_argument("--sphere", type=parse_sphere, default=None, metavar="KIND:cx,cy,r",
+                       help="estimate the lights from a chrome or matte sphere in view instead of reading them")
     build.set_defaults(func=run_build)
     render = actions.add_parser("render", help="relight MODEL.glb for one light or a lights.json",
                                 description="Render a relightable model under new light directions.")
@@ -90,20 +95,49 @@ def parse_light(text: str) -> np.ndarray:
     return d / np.linalg.norm(d)
 
 
-def _lit_capture(path: Path):
+def parse_sphere(text: str) -> tuple[str, Circle]:
+    kind, _, rest = text.partition(":")
+    try:
+        cx, cy, r = (float(v) for v in rest.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected chrome:cx,cy,r or matte:cx,cy,r, got {text!r}") from None
+    if kind not in ("chrome", "matte"):
+        raise argparse.ArgumentTypeError(f"sphere kind must be chrome or matte, got {kind!r}")
+    return kind, Circle(cx, cy, r)
+
+
+def _lit_capture(path: Path, sphere: tuple[str, Circle] | None = None):
+    """Photos and camera-frame light directions: from the capture's lights, or estimated from a sphere."""
     capture = load_capture(path)
-    if capture.lights is None:
-        raise InputError(capture.source or path, "lights", "the capture has no light directions")
-    photos = [capture.image(i)[..., :3] for i in range(len(capture))]
-    if any(p.shape != photos[0].shape for p in photos):
-        raise InputError(capture.source, "images", "a fixed-camera capture needs images of one size")
-    return capture, photos, np.array([light.direction for light in capture.lights])
+    photos = []
+    for i in range(len(capture)):
+        photos.append(capture.image(i)[..., :3])
+        if photos[-1].shape != photos[0].shape:
+            raise InputError(capture.images[i], "size", "a fixed-camera capture needs images of one size")
+        if not photos[-1].any():
+            raise InputError(capture.images[i], "image", "all black: no light reached the camera")
+    if sphere is not None:
+        kind, circle = sphere
+        circle = circle.validated(photos[0].shape[1], photos[0].shape[0], "--sphere")
+        estimate = chrome_light if kind == "chrome" else (lambda c, circ, source: matte_light(c, circ, source=source).direction)
+        lights = np.array([estimate(luminance(p), circle, source=str(f)) for p, f in zip(photos, capture.images,
+                                                                                          strict=True)])
+    elif capture.lights is None:
+        raise InputError(capture.source or path, "lights", "the capture has no light directions: give lights.json "
+                         "or --sphere chrome:cx,cy,r")
+    else:
+        lights = np.array([light.direction for light in capture.lights])
+    behind = np.flatnonzero(~(lights[:, 2] < 0))
+    if behind.size:
+        raise InputError(capture.source or path, f"light {behind[0]}", "below the horizon: the light must be on "
+                         "the camera's side of the surface (z < 0 in camera coordinates)")
+    return capture, photos, lights
 
 
 def run_build(args: argparse.Namespace) -> int:
     if args.output.suffix.lower() != ".glb":
         raise InputError(args.output, "-o", "the model file must end in .glb")
-    _, photos, lights = _lit_capture(args.capture)
+    _, photos, lights = _lit_capture(args.capture, args.sphere)
     if max(args.basis) >= len(photos):
         raise InputError("--basis", "basis", f"at most {len(photos) - 1} basis images from {len(photos)} images")
     linear = np.stack([srgb_to_linear(p / 255.0) for p in photos]).astype(np.float32)
@@ -137,7 +171,7 @@ def run_render(args: argparse.Namespace) -> int:
 
 
 def run_eval(args: argparse.Namespace) -> int:
-    capture, photos, lights = _lit_capture(args.capture)
+    capture, photos, lights = _lit_capture(args.capture, args.sphere)
     if not 1 <= args.holdout < len(capture):
         raise InputError("--holdout", "holdout", f"must be between 1 and {len(capture) - 1}")
     mask = capture.mask(0) if capture.masks is not None else np.ones(photos[0].shape[:2], dtype=bool)

@@ -9,6 +9,7 @@ import pytest
 from lit_captures import relief_capture, write_lit_capture
 
 from strata.capture.formats import load_capture
+from strata.capture.images import write_png
 from strata.cli import main
 from strata.eval.relight import DEFAULT_BASES, baseline_methods, dynamic_texture_method, evaluate_relighting, folds
 
@@ -85,3 +86,29 @@ def test_build_then_render_one_light_and_a_lights_file(tmp_path, capsys):
     assert main(["relight", "render", str(model), "--light", "0,0,1", "-o", str(tmp_path / "behind.png")]) == 2
     assert "behind" in capsys.readouterr().err and not (tmp_path / "behind.png").exists()
     assert main(["relight", "build", str(capture), "-o", str(tmp_path / "m2.glb"), "--basis", "12,1,1"]) == 2
+
+
+@pytest.mark.parametrize("case", ["non-unit", "below", "size", "black", "sphere"])
+def test_bad_relighting_input_gives_one_line_and_no_model(tmp_path, capsys, case):
+    photos, lights = relief_capture(count=8, size=16)
+    capture = write_lit_capture(tmp_path / "cap", photos, lights)
+    entries = json.loads((capture / "lights.json").read_text())
+    extra = []
+    if case == "non-unit":
+        entries[2]["direction"] = [0.5, -0.5, -0.5]
+    elif case == "below":
+        entries[3]["direction"] = [0.0, -0.6, 0.8]
+    elif case == "size":
+        write_png(capture / "images" / "img04.png", np.zeros((16, 18, 3), dtype=np.uint8) + 90)
+    elif case == "black":
+        write_png(capture / "images" / "img05.png", np.zeros((16, 16, 3), dtype=np.uint8))
+    else:
+        extra = ["--sphere", "chrome:14,8,6"]
+    (capture / "lights.json").write_text(json.dumps(entries))
+    out = tmp_path / "m.glb"
+    assert main(["relight", "build", str(capture), "-o", str(out), "--basis", "2,1,1", *extra]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and not out.exists()
+    expected = {"non-unit": "img02.png.direction", "below": "light 3", "size": "img04.png", "black": "all black",
+                "sphere": "circle.cx"}[case]
+    assert expected in err[0]

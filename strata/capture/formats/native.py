@@ -27,6 +27,7 @@ from strata.capture.images import IMAGE_SUFFIXES, alpha_mask, write_png
 from strata.errors import InputError, atomic_path
 
 CAMERAS_FILE = "cameras.json"
+UNIT_TOLERANCE = 1e-3  # how far from 1 a light direction's length may be (files round their floats)
 LIGHTS_FILE = "lights.json"
 COPIED_SUFFIXES = (".png", ".jpg", ".jpeg")  # written byte for byte; anything else is re-encoded as PNG
 
@@ -118,8 +119,10 @@ def read_lights(path: Path, files: list[str] | None = None) -> list[Light]:
             intensity = float(e.get("intensity", 1.0))
         except (TypeError, ValueError) as exc:
             raise InputError(path, f"{e['file']}", f"not numeric ({exc})") from None
-        if d.shape != (3,) or not np.all(np.isfinite(d)) or np.linalg.norm(d) == 0:
-            raise InputError(path, f"{e['file']}.direction", "expected a finite non-zero 3-vector")
+        if d.shape != (3,) or not np.all(np.isfinite(d)):
+            raise InputError(path, f"{e['file']}.direction", "expected a finite 3-vector")
+        if abs(np.linalg.norm(d) - 1.0) > UNIT_TOLERANCE:
+            raise InputError(path, f"{e['file']}.direction", f"not a unit vector (length {np.linalg.norm(d):.6g})")
         if not np.isfinite(intensity):
             raise InputError(path, f"{e['file']}.intensity", "not finite")
         by_file[e["file"]] = Light(e["file"], d / np.linalg.norm(d), intensity)
