@@ -119,7 +119,11 @@ def _lit_capture(path: Path, sphere: tuple[str, Circle] | None = None):
     if sphere is not None:
         kind, circle = sphere
         circle = circle.validated(photos[0].shape[1], photos[0].shape[0], "--sphere")
-        estimate = chrome_light if kind == "chrome" else (lambda c, circ, source: matte_light(c, circ, source=source).direction)
+        if kind == "chrome":
+            estimate = chrome_light
+        else:
+            def estimate(c: np.ndarray, circ: Circle, source: str) -> np.ndarray:
+                return matte_light(c, circ, source=source).direction
         lights = np.array([estimate(luminance(p), circle, source=str(f)) for p, f in zip(photos, capture.images,
                                                                                           strict=True)])
     elif capture.lights is None:

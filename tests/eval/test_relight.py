@@ -112,3 +112,18 @@ def test_bad_relighting_input_gives_one_line_and_no_model(tmp_path, capsys, case
     expected = {"non-unit": "img02.png.direction", "below": "light 3", "size": "img04.png", "black": "all black",
                 "sphere": "circle.cx"}[case]
     assert expected in err[0]
+
+
+@pytest.mark.parametrize("kind", ["chrome", "matte"])
+def test_lights_estimated_from_a_sphere_in_view_relight_as_well_as_the_true_ones(tmp_path, capsys, kind):
+    from strata.capture.light_stage import write_light_stage_capture
+
+    capture = write_light_stage_capture(tmp_path / "stage", train=14, test=2)
+    circle = json.loads((capture / "light_stage.json").read_text())["spheres"][kind]
+    sphere = f"{kind}:{circle['cx']},{circle['cy']},{circle['r']}"
+    assert main(["relight", "eval", str(capture), "--holdout", "4", "-o", str(tmp_path / "true")]) == 0
+    assert main(["relight", "eval", str(capture), "--holdout", "4", "--sphere", sphere, "-o",
+                 str(tmp_path / "est")]) == 0
+    true = {r["method"]: r["psnr"] for r in json.loads((tmp_path / "true" / "relight_eval.json").read_text())}
+    est = {r["method"]: r["psnr"] for r in json.loads((tmp_path / "est" / "relight_eval.json").read_text())}
+    assert abs(est["DT 6/2/2"] - true["DT 6/2/2"]) < 0.5
