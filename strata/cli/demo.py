@@ -62,6 +62,13 @@ def _run(out: Path, args: argparse.Namespace) -> list[str]:
     capture = read_native(out / "capture")
     masks = capture.all_masks()
     seconds_capture = time.perf_counter() - t0
+    # The first call of each numba kernel compiles it (cached on disk afterwards): do that on a tiny hull so
+    # the timings below compare the methods, not the compiler.
+    t0 = time.perf_counter()
+    for method in ("mi", "voxel"):
+        tiny = visual_hull(capture.cameras[:4], masks[:4], HullConfig(resolution=16, method=method))
+    decimate(tiny.vertices, tiny.faces, len(tiny.faces) // 2)
+    seconds_compile = time.perf_counter() - t0
     results = {}
     for method in ("mi", "voxel"):
         with tqdm(total=len(capture), desc=f"hull ({method})", unit="view", leave=False, disable=None) as bar:
@@ -81,6 +88,7 @@ def _run(out: Path, args: argparse.Namespace) -> list[str]:
         "views": len(capture),
         "resolution": args.resolution,
         "capture_seconds": seconds_capture,
+        "compile_seconds": seconds_compile,
         "mi": {"seconds": mi.seconds, "faces_full": len(mi.faces), "interpolated_vertices": mi.interpolated_vertices},
         "voxel": {"seconds": results["voxel"].seconds, "faces_full": len(results["voxel"].faces)},
         "hull_faces": len(faces),
@@ -94,7 +102,7 @@ def _run(out: Path, args: argparse.Namespace) -> list[str]:
     mi_time, vox_time = sum(mi.seconds.values()), sum(results["voxel"].seconds.values())
     return [
         f"synthetic capture: {len(capture)} views {capture.cameras[0].width}×{capture.cameras[0].height} "
-        f"with exact masks ({seconds_capture:.1f} s)",
+        f"with exact masks ({seconds_capture:.1f} s); numba kernels ready in {seconds_compile:.1f} s",
         f"marching intersections N={args.resolution}: {mi_time:.2f} s, {len(mi.faces)} faces; "
         f"voxel carving: {vox_time:.2f} s; volume IoU of the two: {agreement:.4f}",
         f"hull.ply: {len(faces)} faces, watertight {'yes' if mesh.is_watertight else 'no'}, "
