@@ -25,30 +25,15 @@ import argparse
 import json
 import os
 import platform
-import subprocess
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
-REPO = Path(__file__).resolve().parent.parent
+from workers import REPO, peak_rss_mb, reset_peak_rss, rss_mb, spawn
+
 RESULT_MARK = "DYNTEX_BENCH_RESULT "
 RANK, NOISE = 8, 0.01
-
-
-def _rss_mb() -> float:
-    with open("/proc/self/statm") as f:
-        pages = int(f.read().split()[1])
-    return pages * os.sysconf("SC_PAGE_SIZE") / 2**20
-
-
-def _reset_peak_rss() -> bool:
-    try:
-        with open("/proc/self/clear_refs", "w") as f:
-            f.write("5")
-        return True
-    except OSError:
-        return False
 
 
 def _generator(size: int, seed: int):
@@ -77,7 +62,6 @@ def _generator(size: int, seed: int):
 
 def _run_worker(spec: dict[str, Any]) -> dict[str, Any]:
     import gc
-    import resource
 
     import numpy as np
 
@@ -88,8 +72,8 @@ def _run_worker(spec: dict[str, Any]) -> dict[str, Any]:
     load = _generator(size, spec["seed"])
     config = DynamicTextureConfig()
     gc.collect()
-    reset = _reset_peak_rss()
-    rss_before = _rss_mb()
+    reset = reset_peak_rss()
+    rss_before = rss_mb()
     out: dict[str, Any] = {"kind": spec["kind"], "peak_reset": reset}
     t0 = time.perf_counter()
     if spec["kind"] == "gen":
@@ -119,18 +103,8 @@ def _run_worker(spec: dict[str, Any]) -> dict[str, Any]:
         out["svd_s"] = time.perf_counter() - t1
         out["eigenvalues"] = sv
     out["wall_s"] = time.perf_counter() - t0
-    out["peak_delta_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0 - rss_before
+    out["peak_delta_mb"] = peak_rss_mb() - rss_before
     return out
-
-
-def _spawn(spec: dict[str, Any]) -> dict[str, Any]:
-    cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", json.dumps(spec)]
-    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO)
-    for line in proc.stdout.splitlines():
-        if line.startswith(RESULT_MARK):
-            return json.loads(line[len(RESULT_MARK):])
-    sys.stderr.write(proc.stdout + proc.stderr)
-    raise SystemExit(f"worker {spec['kind']} failed (exit {proc.returncode})")
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -155,7 +129,8 @@ def main(argv: list[str] | None = None) -> None:
     for kind in ("gen", "fit", "svd"):
         sys.stderr.write(f"  running {kind} ... ")
         sys.stderr.flush()
-        runs[kind] = _spawn({"kind": kind, "images": args.images, "size": args.size, "seed": args.seed})
+        spec = {"kind": kind, "images": args.images, "size": args.size, "seed": args.seed}
+        runs[kind] = spawn(__file__, spec, RESULT_MARK, kind)
         sys.stderr.write(f"{runs[kind]['wall_s']:.1f} s\n")
     gen, fit, svd = runs["gen"], runs["fit"], runs["svd"]
     fit_compute = fit["wall_s"] - gen["wall_s"]

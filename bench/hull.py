@@ -46,7 +46,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-REPO = Path(__file__).resolve().parent.parent
+from workers import REPO, peak_rss_mb, reset_peak_rss, rss_mb, spawn
+
 DEFAULT_DATA = (REPO / ".." / "shared" / "data" / "nerf_synthetic_lego_train").resolve()
 OUT_DIR = REPO / "bench" / "out"
 RESULT_MARK = "HULL_BENCH_RESULT "
@@ -58,26 +59,8 @@ TARGET_TIME, TARGET_MEMORY = 20.0, 30.0
 # Worker: one (method, N) in its own process.
 
 
-def _rss_mb() -> float:
-    """Current resident set size of this process, in MiB."""
-    with open("/proc/self/statm") as f:
-        pages = int(f.read().split()[1])
-    return pages * os.sysconf("SC_PAGE_SIZE") / 2**20
-
-
-def _reset_peak_rss() -> bool:
-    """Reset the kernel's RSS high-water mark (so ru_maxrss restarts from now); False where not allowed."""
-    try:
-        with open("/proc/self/clear_refs", "w") as f:
-            f.write("5")
-        return True
-    except OSError:
-        return False
-
-
 def _run_worker(spec: dict[str, Any]) -> dict[str, Any]:
     import gc
-    import resource
 
     import numpy as np
 
@@ -104,16 +87,16 @@ def _run_worker(spec: dict[str, Any]) -> dict[str, Any]:
 
     def progress() -> None:
         ticks.append(time.perf_counter())
-        view_peaks.append(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0)
+        view_peaks.append(peak_rss_mb())
 
     gc.collect()
-    reset = _reset_peak_rss()
-    rss_before = _rss_mb()
-    peak_before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    reset = reset_peak_rss()
+    rss_before = rss_mb()
+    peak_before = peak_rss_mb()
     t0 = time.perf_counter()
     result = visual_hull(cameras, carve_masks, config, progress=progress)
     wall = time.perf_counter() - t0
-    peak_after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    peak_after = peak_rss_mb()
     gaps = np.diff(ticks)
     return {
         "method": spec["method"], "n": spec["n"], "views": len(views), "carve_views": len(carve_views),
@@ -129,17 +112,6 @@ def _run_worker(spec: dict[str, Any]) -> dict[str, Any]:
 
 # ---------------------------------------------------------------------------------------------------------
 # Driver.
-
-
-def _spawn(spec: dict[str, Any]) -> dict[str, Any]:
-    """Run one worker in a fresh interpreter and return its result."""
-    cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", json.dumps(spec)]
-    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO)
-    for line in proc.stdout.splitlines():
-        if line.startswith(RESULT_MARK):
-            return json.loads(line[len(RESULT_MARK):])
-    sys.stderr.write(proc.stdout + proc.stderr)
-    raise SystemExit(f"worker {spec['method']} N={spec['n']} failed (exit {proc.returncode})")
 
 
 def _extrapolate(run: dict[str, Any], views: int) -> dict[str, Any]:
@@ -343,7 +315,7 @@ def main(argv: list[str] | None = None) -> None:
         sys.stderr.write(f"  running {m:<5} N={n:<5} on {len(cv)} views ... ")
         sys.stderr.flush()
         t0 = time.perf_counter()
-        tries = [_spawn(spec(m, n, cv)) for _ in range(max(1, args.repeats))]
+        tries = [spawn(__file__, spec(m, n, cv), RESULT_MARK, f"{m} N={n}") for _ in range(max(1, args.repeats))]
         run = min(tries, key=lambda r: r["wall_s"])
         run["repeat_walls_s"] = [r["wall_s"] for r in tries]
         sys.stderr.write(f"{time.perf_counter() - t0:.1f} s\n")
