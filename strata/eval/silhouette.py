@@ -38,7 +38,7 @@ def reprojection_iou(vertices: np.ndarray, faces: np.ndarray, cameras: Sequence[
         raise ValueError(f"{len(cameras)} cameras but {len(masks)} masks")
     ious = np.empty(len(cameras))
     views = tqdm(zip(cameras, masks, strict=True), total=len(cameras), desc="reprojection IoU", unit="view",
-                 leave=False, disable=len(cameras) < PROGRESS_MIN_VIEWS)
+                 leave=False, disable=True if len(cameras) < PROGRESS_MIN_VIEWS else None)  # None: only on a terminal
     for k, (camera, mask) in enumerate(views):
         if np.shape(mask) != (camera.height, camera.width):
             raise ValueError(f"view {k} ({camera.name or 'camera'}): mask shape {np.shape(mask)} does not match "
