@@ -40,13 +40,12 @@ import argparse
 import json
 import os
 import platform
-import subprocess
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
-from workers import REPO, peak_rss_mb, reset_peak_rss, rss_mb, spawn
+from workers import REPO, peak_rss_mb, reset_peak_rss, rss_mb, run_child, spawn
 
 DEFAULT_DATA = (REPO / ".." / "shared" / "data" / "nerf_synthetic_lego_train").resolve()
 OUT_DIR = REPO / "bench" / "out"
@@ -213,13 +212,7 @@ def _probe(data: Path) -> dict[str, Any]:
     The driver itself never imports numpy or Strata: a child's ru_maxrss starts at its parent's high-water
     mark (the kernel carries it over the exec), so the parent is kept small.
     """
-    cmd = [sys.executable, str(Path(__file__).resolve()), "--probe", str(data)]
-    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO)
-    for line in proc.stdout.splitlines():
-        if line.startswith(RESULT_MARK):
-            return json.loads(line[len(RESULT_MARK):])
-    sys.stderr.write(proc.stdout + proc.stderr)
-    raise SystemExit(f"could not read the capture {data} (exit {proc.returncode})")
+    return run_child(__file__, ["--probe", str(data)], RESULT_MARK, f"reading the capture {data}")
 
 
 def _run_probe(data: str) -> dict[str, Any]:

@@ -39,12 +39,17 @@ def reset_peak_rss() -> bool:
         return False
 
 
-def spawn(script: str, spec: dict[str, Any], mark: str, label: str) -> dict[str, Any]:
-    """Run ``script --worker SPEC`` in a fresh interpreter and return the JSON it prints after ``mark``."""
-    cmd = [sys.executable, str(Path(script).resolve()), "--worker", json.dumps(spec)]
-    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO)
+def run_child(script: str, argv: list[str], mark: str, what: str) -> dict[str, Any]:
+    """Run ``script ARGV`` in a fresh interpreter and return the JSON it prints after ``mark``."""
+    proc = subprocess.run([sys.executable, str(Path(script).resolve()), *argv], capture_output=True, text=True,
+                          cwd=REPO)
     for line in proc.stdout.splitlines():
         if line.startswith(mark):
             return json.loads(line[len(mark):])
     sys.stderr.write(proc.stdout + proc.stderr)
-    raise SystemExit(f"worker {label} failed (exit {proc.returncode})")
+    raise SystemExit(f"{what} failed (exit {proc.returncode})")
+
+
+def spawn(script: str, spec: dict[str, Any], mark: str, label: str) -> dict[str, Any]:
+    """Run one ``script --worker SPEC`` measurement in a fresh interpreter and return its result."""
+    return run_child(script, ["--worker", json.dumps(spec)], mark, f"worker {label}")
