@@ -38,7 +38,7 @@ from strata.eval.relight import (
     folds,
     to_surface_frame,
 )
-from strata.export.gltf import read_relightable_glb, write_relightable_glb
+from strata.export.gltf import read_model_glb, write_model_glb
 from strata.model.dynamic_texture import DynamicTextureConfig
 from strata.model.relightable import fit_relightable
 
@@ -146,14 +146,14 @@ def run_build(args: argparse.Namespace) -> int:
         raise InputError("--basis", "basis", f"at most {len(photos) - 1} basis images from {len(photos)} images")
     linear = np.stack([srgb_to_linear(p / 255.0) for p in photos]).astype(np.float32)
     model = fit_relightable(linear, to_surface_frame(lights), DynamicTextureConfig(basis=args.basis))
-    write_relightable_glb(args.output, model.stored())
+    write_model_glb(args.output, model.stored())
     print(f"relightable model {args.output}: {len(photos)} images, basis {'/'.join(map(str, model.basis_counts))}, "
           f"{args.output.stat().st_size} bytes ({model.nbytes() / photos[0][..., 0].size:.2f} B/px in planes)")
     return 0
 
 
 def run_render(args: argparse.Namespace) -> int:
-    model = read_relightable_glb(args.model)
+    model = read_model_glb(args.model)
     if args.light is not None:
         jobs = [(args.light, args.output, "--light")]
     else:
@@ -169,7 +169,7 @@ def run_render(args: argparse.Namespace) -> int:
             tmp.mkdir()
         for direction, out, _ in jobs:
             target = tmp if args.light is not None else tmp / out.name
-            write_png(target, linear_to_srgb8(model.render(to_surface_frame(direction[None])[0])))
+            write_png(target, linear_to_srgb8(model.texture_at(to_surface_frame(direction[None])[0])))
     print(f"rendered {len(jobs)} image{'s' if len(jobs) != 1 else ''} -> {args.output}")
     return 0
 

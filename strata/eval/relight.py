@@ -56,7 +56,7 @@ class Method:
 def dynamic_texture_method(basis: tuple[int, int, int]) -> Method:
     def fit_dt(images: np.ndarray, lights: np.ndarray):
         model = fit_relightable(images, lights, DynamicTextureConfig(basis=basis), LUT_RESOLUTION).stored()
-        return model.render, model.nbytes()
+        return model.texture_at, model.nbytes()
 
     return Method(f"DT {basis[0]}/{basis[1]}/{basis[2]}", fit_dt)
 

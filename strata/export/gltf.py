@@ -2,14 +2,15 @@
 
 Layout (written by hand: the format is a 12-byte header, a JSON chunk and a binary chunk):
 
-* a single quad (the fixed camera's image plane) in the surface frame, x right, y up, z toward the viewer,
-  with texture coordinates (glTF's origin is the top-left corner of the image, as the photos');
+* the model's mesh: positions in the model's frame, texture coordinates (glTF's origin is the texture's
+  top-left corner, as the photos'), normals when the mesh has them; for a fixed-camera (relighting) model it
+  is one quad, the camera's image plane in the surface frame (x right, y up, z toward the viewer);
 * the mean texture, sRGB 8-bit PNG, as the material's ``baseColorTexture``, so any glTF viewer shows it;
 * ``materials[0].extensions.STRATA_dynamic_texture`` (documented in docs/model_file.md):
   per channel (Y, U, V of linear BT.709 YUV) its size and its planes (mean, then basis images), packed four
   to an RGBA 8-bit PNG, each plane p stored as q = round((p − bias)/scale) + 128 with its own scale and bias;
-  and the coefficient LUT (R × R × k, float16, little-endian, over the octahedral map of the hemisphere of
-  light directions in the surface frame) in a buffer view.
+  and the coefficient LUT (R × R × k, float16, little-endian, over the octahedral map of the sphere or
+  hemisphere of directions in the model's frame, toward the light or the viewer) in a buffer view.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import io
 import json
 import os
 import struct
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -26,8 +28,9 @@ from PIL import Image
 from strata.colour import linear_to_srgb8
 from strata.errors import InputError, atomic_path
 from strata.model.direction_lut import DirectionLUT
+from strata.model.dynamic_model import PARAMETERS, DynamicModel, channel_planes
 from strata.model.dynamic_texture import ChannelBasis, DynamicTexture, QuantizedBasis, quantize_basis
-from strata.model.relightable import Relightable, channel_planes
+from strata.model.mesh import TriangleMesh
 
 EXTENSION = "STRATA_dynamic_texture"
 CHANNELS = ("Y", "U", "V")
@@ -83,20 +86,19 @@ def _packed_images(builder: _Builder, planes: np.ndarray) -> tuple[list[int], Qu
     return images, q
 
 
-def write_relightable_glb(path: str | os.PathLike, model: Relightable) -> Path:
+def write_model_glb(path: str | os.PathLike, model: DynamicModel) -> Path:
     """Write ``model`` as a .glb (atomically)."""
     path = Path(path)
-    tex = model.texture
+    tex, mesh = model.texture, model.mesh
     h, w = tex.size
-    half_w, half_h = 0.5 * w / max(w, h), 0.5 * h / max(w, h)
-    positions = np.array([[-half_w, half_h, 0], [half_w, half_h, 0], [half_w, -half_h, 0], [-half_w, -half_h, 0]],
-                         dtype=np.float32)
-    uvs = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], dtype=np.float32)
-    indices = np.array([0, 3, 2, 0, 2, 1], dtype=np.uint16)  # counter-clockwise seen from +z
     b = _Builder()
-    pos = b.accessor(positions, "VEC3", 5126, 34962, bounds=True)
-    uv = b.accessor(uvs, "VEC2", 5126, 34962)
-    idx = b.accessor(indices, "SCALAR", 5123, 34963)
+    attributes = {"POSITION": b.accessor(mesh.positions.astype(np.float32), "VEC3", 5126, 34962, bounds=True),
+                  "TEXCOORD_0": b.accessor(mesh.uvs.astype(np.float32), "VEC2", 5126, 34962)}
+    if mesh.normals is not None:
+        attributes["NORMAL"] = b.accessor(mesh.normals.astype(np.float32), "VEC3", 5126, 34962)
+    wide = len(mesh.positions) > 65535
+    idx = b.accessor(mesh.faces.reshape(-1).astype(np.uint32 if wide else np.uint16), "SCALAR",
+                     5125 if wide else 5123, 34963)
     base = b.image(linear_to_srgb8(tex.reconstruct([np.zeros(len(ch.basis)) for ch in tex.channels])))
     channels = []
     for name, ch, planes in zip(CHANNELS, tex.channels, channel_planes(tex), strict=True):
@@ -104,19 +106,20 @@ def write_relightable_glb(path: str | os.PathLike, model: Relightable) -> Path:
         channels.append({"name": name, "width": int(ch.mean.shape[1]), "height": int(ch.mean.shape[0]),
                          "factor": int(ch.factor), "planes": len(planes), "images": images,
                          "scale": q.scale.tolist(), "bias": q.bias.tolist()})
-    extension = {"width": w, "height": h, "colorSpace": "linear BT.709 YUV", "channels": channels,
-                 "frame": "surface: x right, y up, z toward the viewer; light directions point toward the light"}
+    extension = {"width": w, "height": h, "parameter": model.parameter, "colorSpace": "linear BT.709 YUV",
+                 "channels": channels,
+                 "frame": "the mesh's own; directions point from the surface toward the light or the viewer"}
     if model.lut is not None:
         table = model.lut.table.astype("<f2")
         extension["lut"] = {"bufferView": b.view(table.tobytes()), "resolution": int(table.shape[0]),
                             "components": int(table.shape[2]), "componentType": "float16",
-                            "domain": model.lut.domain, "parameter": "light"}
+                            "domain": model.lut.domain}
     images = b.images
     gltf = {
         "asset": {"version": "2.0", "generator": "strata"},
         "extensionsUsed": [EXTENSION],
-        "scene": 0, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0, "name": "relightable"}],
-        "meshes": [{"primitives": [{"attributes": {"POSITION": pos, "TEXCOORD_0": uv}, "indices": idx,
+        "scene": 0, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0, "name": f"dynamic texture ({model.parameter})"}],
+        "meshes": [{"primitives": [{"attributes": attributes, "indices": idx,
                                     "material": 0}]}],
         "materials": [{"pbrMetallicRoughness": {"baseColorTexture": {"index": 0}, "metallicFactor": 0.0,
                                                 "roughnessFactor": 1.0},
@@ -145,7 +148,10 @@ def _read_glb(path: Path) -> tuple[dict, bytes]:
     length, kind = struct.unpack_from("<II", data, 12)
     if kind != JSON_CHUNK or 20 + length > len(data):
         raise InputError(path, "JSON chunk", "missing or truncated")
-    gltf = json.loads(data[20:20 + length])
+    try:
+        gltf = json.loads(data[20:20 + length])
+    except (UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise InputError(path, "JSON chunk", f"not valid JSON ({e})") from None
     blob = b""
     if 28 + length <= len(data):
         blob_len, _ = struct.unpack_from("<II", data, 20 + length)
@@ -153,8 +159,8 @@ def _read_glb(path: Path) -> tuple[dict, bytes]:
     return gltf, blob
 
 
-def read_relightable_glb(path: str | os.PathLike) -> Relightable:
-    """Read a .glb written by :func:`write_relightable_glb` back into the (stored) model."""
+def read_model_glb(path: str | os.PathLike) -> DynamicModel:
+    """Read a .glb written by :func:`write_model_glb` back into the (stored) model."""
     path = Path(path)
     gltf, blob = _read_glb(path)
     try:
@@ -183,4 +189,32 @@ def read_relightable_glb(path: str | os.PathLike) -> Relightable:
         r, k = spec["resolution"], spec["components"]
         table = np.frombuffer(view(spec["bufferView"]), dtype="<f2").astype(np.float32).reshape(r, r, k)
         lut = DirectionLUT(table, spec["domain"])
-    return Relightable(DynamicTexture(tuple(channels), size), lut)
+    parameter = ext.get("parameter", "light")
+    if parameter not in PARAMETERS:
+        raise InputError(path, f"{EXTENSION}.parameter", f"expected one of {PARAMETERS}, got {parameter!r}")
+    return DynamicModel(_read_mesh(path, gltf, view), DynamicTexture(tuple(channels), size), lut, parameter)
+
+
+_COMPONENTS = {5121: np.uint8, 5123: np.uint16, 5125: np.uint32, 5126: np.float32}
+_WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3}
+
+
+def _read_mesh(path: Path, gltf: dict, view: Callable[[int], bytes]) -> TriangleMesh:
+    """The first primitive's positions, texture coordinates, normals and indices (tightly packed accessors)."""
+    primitive = gltf["meshes"][0]["primitives"][0]
+
+    def accessor(index: int, field: str) -> np.ndarray:
+        a = gltf["accessors"][index]
+        try:
+            data = np.frombuffer(view(a["bufferView"]), dtype=_COMPONENTS[a["componentType"]],
+                                 count=a["count"] * _WIDTH[a["type"]], offset=a.get("byteOffset", 0))
+        except (KeyError, ValueError):
+            raise InputError(path, field, "unreadable accessor (unsupported type or truncated buffer)") from None
+        return data.reshape(a["count"], -1)
+
+    attributes = primitive["attributes"]
+    if "TEXCOORD_0" not in attributes:
+        raise InputError(path, "TEXCOORD_0", "the mesh has no texture coordinates")
+    normals = accessor(attributes["NORMAL"], "NORMAL") if "NORMAL" in attributes else None
+    return TriangleMesh(accessor(attributes["POSITION"], "POSITION"), accessor(primitive["indices"], "indices")
+                        .reshape(-1, 3), accessor(attributes["TEXCOORD_0"], "TEXCOORD_0"), normals).validated(path)

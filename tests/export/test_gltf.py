@@ -11,7 +11,7 @@ from lit_captures import relief_capture
 from strata.colour import srgb_to_linear
 from strata.errors import InputError
 from strata.eval.relight import to_surface_frame
-from strata.export.gltf import EXTENSION, read_relightable_glb, write_relightable_glb
+from strata.export.gltf import EXTENSION, read_model_glb, write_model_glb
 from strata.model.dynamic_texture import DynamicTextureConfig
 from strata.model.relightable import fit_relightable
 
@@ -25,17 +25,17 @@ def model():
 
 def test_round_trip_gives_back_the_stored_model(tmp_path, model):
     relightable, lights = model
-    path = write_relightable_glb(tmp_path / "m.glb", relightable.stored())
-    back = read_relightable_glb(path)
+    path = write_model_glb(tmp_path / "m.glb", relightable.stored())
+    back = read_model_glb(path)
     assert back.basis_counts == (5, 2, 2)
     for light in to_surface_frame(lights[:4]):
-        np.testing.assert_allclose(back.render(light), relightable.stored().render(light), atol=1e-6)
+        np.testing.assert_allclose(back.texture_at(light), relightable.stored().texture_at(light), atol=1e-6)
         # storage costs little against the float model
-        assert np.abs(back.render(light) - relightable.render(light)).max() < 0.02
+        assert np.abs(back.texture_at(light) - relightable.texture_at(light)).max() < 0.02
 
 
 def test_other_gltf_readers_open_it_and_see_the_mean_texture(tmp_path, model):
-    path = write_relightable_glb(tmp_path / "m.glb", model[0].stored())
+    path = write_model_glb(tmp_path / "m.glb", model[0].stored())
     scene = trimesh.load(path)
     mesh = next(iter(scene.geometry.values()))
     assert len(mesh.faces) == 2 and mesh.visual.material.baseColorTexture.size == (20, 20)
@@ -48,9 +48,9 @@ def test_not_a_model_file(tmp_path):
     bad = tmp_path / "x.glb"
     bad.write_bytes(b"hello world, not a glb at all")
     with pytest.raises(InputError, match="header"):
-        read_relightable_glb(bad)
+        read_model_glb(bad)
     scene = trimesh.creation.box().scene()
     plain = tmp_path / "plain.glb"
     plain.write_bytes(scene.export(file_type="glb"))
     with pytest.raises(InputError, match=EXTENSION):
-        read_relightable_glb(plain)
+        read_model_glb(plain)

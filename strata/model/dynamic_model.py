@@ -1,0 +1,71 @@
+"""A dynamic-textured model: a mesh with UVs and a dynamic texture whose coefficients are looked up by a
+direction (thesis ch. 4, §4.4).
+
+The dynamic texture gives, per channel c ∈ {Y, U, V}, a mean t̄_c and basis B_c. Its coefficients, as functions
+of one direction d in the model's own frame (the frame of the mesh's positions), are baked into an octahedral
+look-up table. ``parameter`` says what d is: the direction toward a distant **light** (relighting) or toward
+the **viewer** (view-dependent appearance). The texture for d is t_c(d) = t̄_c + B_c·LUT(d)_c, then YUV → RGB.
+
+The model is stored with the mean and basis images as signed 8-bit planes, each with its own scale and bias.
+:meth:`DynamicModel.stored` gives exactly what such storage gives back, so scores, files and renders agree.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import Literal
+
+import numpy as np
+
+from strata.model.direction_lut import DirectionLUT, lookup
+from strata.model.dynamic_texture import DynamicTexture, quantize_basis
+from strata.model.mesh import TriangleMesh
+
+Parameter = Literal["light", "view"]
+PARAMETERS: tuple[Parameter, ...] = ("light", "view")
+
+
+def channel_planes(texture: DynamicTexture) -> list[np.ndarray]:
+    """Per channel, the planes (1 + k, h, w) that are stored: the mean, then the basis images."""
+    return [np.concatenate([ch.mean[None], ch.basis]).astype(np.float32) for ch in texture.channels]
+
+
+@dataclass(frozen=True, eq=False)
+class DynamicModel:
+    mesh: TriangleMesh  # with uvs
+    texture: DynamicTexture
+    lut: DirectionLUT | None  # None when every channel has zero basis images
+    parameter: Parameter = "light"
+
+    @property
+    def basis_counts(self) -> tuple[int, int, int]:
+        return tuple(len(ch.basis) for ch in self.texture.channels)
+
+    def coefficient_table(self, directions: np.ndarray) -> np.ndarray:
+        """All channels' coefficients (m, k_Y + k_U + k_V) for model-frame directions (m, 3) (any length > 0)."""
+        d = np.asarray(directions, dtype=np.float64).reshape(-1, 3)
+        return lookup(self.lut, d).astype(np.float32) if self.lut else np.zeros((len(d), 0), np.float32)
+
+    def coefficients(self, direction: np.ndarray) -> list[np.ndarray]:
+        """Per-channel coefficients for one model-frame direction."""
+        y = self.coefficient_table(direction)[0]
+        edges = np.cumsum([0, *self.basis_counts])
+        return [y[edges[c]:edges[c + 1]] for c in range(3)]
+
+    def texture_at(self, direction: np.ndarray) -> np.ndarray:
+        """The linear RGB texture H×W×3 for one model-frame direction (at texel centres)."""
+        return self.texture.reconstruct(self.coefficients(direction))
+
+    def stored(self) -> DynamicModel:
+        """The model as its file gives it back: 8-bit planes with per-plane scale and bias, a float16 LUT."""
+        channels = []
+        for ch, planes in zip(self.texture.channels, channel_planes(self.texture), strict=True):
+            back = quantize_basis(planes).unpack()
+            channels.append(replace(ch, mean=back[0], basis=back[1:]))
+        lut = self.lut and replace(self.lut, table=self.lut.table.astype(np.float16).astype(np.float32))
+        return replace(self, texture=replace(self.texture, channels=tuple(channels)), lut=lut)
+
+    def nbytes(self) -> int:
+        """Bytes of the stored form: 8-bit planes with a float32 scale and bias each, the LUT at float16."""
+        planes = sum(len(p) * (p[0].size + 8) for p in channel_planes(self.texture))
+        return planes + (0 if self.lut is None else 2 * self.lut.table.size)

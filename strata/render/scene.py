@@ -1,0 +1,168 @@
+"""Scenes: meshes with transforms and materials, dynamic-textured models, distant lights (thesis §2.1.3, §4.4).
+
+Everything here is shared by the CPU reference (:mod:`strata.render.software`) and the GPU techniques
+(:mod:`strata.render.gpu`), so both evaluate the same equations.
+
+**Transforms.** Each object's ``transform`` is a 4×4 similarity, model → world: X = s R x + t (rotation R,
+uniform scale s > 0, translation t). A world direction d is d_model = Rᵀ d in the model's frame; the camera
+centre C is c_model = Rᵀ (C − t) / s.
+
+**Ordinary materials** (§2.1.3), lit by distant lights l_j of colour I_j and an ambient light I_a, in linear RGB:
+
+    I = k_a I_a ρ + Σ_j I_j [ k_d ρ max(n·l_j, 0) + k_s max(r_j·v, 0)^α · [n·l_j > 0] ],
+
+with ρ the albedo (``colour`` times the texture at the pixel's UV, if any), n the interpolated unit normal,
+v the unit vector toward the camera, r_j = 2(n·l_j)n − l_j. k_d = k_s = 0 gives the ambient model, k_s = 0
+Lambert, both non-zero Phong.
+
+**Dynamic textures** are not lit: their appearance is what the photos saw. Their coefficients are looked up
+at a direction in the model's frame — toward the camera (``parameter`` "view") or toward the scene's first
+light ("light") — taken at one of three granularities (§4.4, Fig. 4.1):
+
+* ``object``: one direction for the whole object, from its bounding-box centre;
+* ``vertex``: the direction at each vertex; the looked-up coefficients are interpolated over each triangle;
+* ``pixel``: the direction at each pixel's surface point (the ray from the camera centre through the pixel).
+
+For a distant light the three coincide; for a view direction they differ when the camera is near.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from strata.capture.camera import Camera
+from strata.errors import InputError
+from strata.model.dynamic_model import DynamicModel
+from strata.model.mesh import TriangleMesh
+
+Granularity = Literal["object", "vertex", "pixel"]
+GRANULARITIES: tuple[Granularity, ...] = ("object", "vertex", "pixel")
+
+
+@dataclass(frozen=True, eq=False)
+class Material:
+    """An ordinary material: linear RGB albedo ``colour``, an optional linear RGB texture (H×W×3 float32)
+    multiplying it, and the coefficients of the ambient / Lambert / Phong equation."""
+
+    colour: tuple[float, float, float] = (0.8, 0.8, 0.8)
+    texture: np.ndarray | None = None
+    ambient: float = 0.2
+    diffuse: float = 0.8
+    specular: float = 0.0
+    shininess: float = 32.0
+
+
+@dataclass(frozen=True, eq=False)
+class DirectionalLight:
+    """A distant light: unit ``direction`` (world) pointing toward it, linear RGB ``colour``."""
+
+    direction: np.ndarray
+    colour: tuple[float, float, float] = (1.0, 1.0, 1.0)
+
+
+@dataclass(frozen=True, eq=False)
+class SceneObject:
+    """A mesh placed in the world, drawn with an ordinary ``material`` or, when ``model`` is set, its dynamic
+    texture (then ``mesh`` is the model's mesh)."""
+
+    mesh: TriangleMesh
+    transform: np.ndarray = field(default_factory=lambda: np.eye(4))
+    material: Material = field(default_factory=Material)
+    model: DynamicModel | None = None
+    name: str = ""
+
+    @classmethod
+    def dynamic(cls, model: DynamicModel, transform: np.ndarray | None = None, name: str = "") -> SceneObject:
+        return cls(model.mesh, np.eye(4) if transform is None else np.asarray(transform, np.float64), model=model,
+                   name=name)
+
+    @property
+    def rotation(self) -> np.ndarray:
+        return self.transform[:3, :3] / self.scale
+
+    @property
+    def scale(self) -> float:
+        return float(np.cbrt(np.linalg.det(self.transform[:3, :3])))
+
+    def world_positions(self) -> np.ndarray:
+        p = self.mesh.positions.astype(np.float64)
+        return p @ self.transform[:3, :3].T + self.transform[:3, 3]
+
+    def to_model_point(self, x: np.ndarray) -> np.ndarray:
+        return self.rotation.T @ (np.asarray(x, np.float64) - self.transform[:3, 3]) / self.scale
+
+    def to_model_direction(self, d: np.ndarray) -> np.ndarray:
+        v = self.rotation.T @ np.asarray(d, np.float64)
+        return v / np.linalg.norm(v)
+
+
+@dataclass(frozen=True, eq=False)
+class Scene:
+    objects: tuple[SceneObject, ...]
+    lights: tuple[DirectionalLight, ...] = ()
+    ambient: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    background: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def validated(self, source: object = "scene") -> Scene:
+        """The scene, or :class:`InputError` naming the first object or light that is unusable."""
+        if not self.objects:
+            raise InputError(source, "objects", "the scene has no objects")
+        for i, obj in enumerate(self.objects):
+            where = f"objects[{i}]" + (f" ({obj.name})" if obj.name else "")
+            m = np.asarray(obj.transform, dtype=np.float64)
+            if m.shape != (4, 4) or not np.isfinite(m).all():
+                raise InputError(source, f"{where}.transform", "expected a finite 4×4 matrix")
+            a = m[:3, :3]
+            s = np.cbrt(np.linalg.det(a))
+            if not s > 0 or np.abs(a.T @ a / s**2 - np.eye(3)).max() > 1e-4 or np.abs(m[3] - [0, 0, 0, 1]).max() > 0:
+                raise InputError(source, f"{where}.transform", "must be a rotation, a uniform positive scale and a "
+                                 "translation")
+            if obj.model is not None and obj.mesh.uvs is None:
+                raise InputError(source, f"{where}.mesh", "a dynamic-textured mesh needs texture coordinates")
+            if obj.model is not None and obj.model.parameter == "light" and not self.lights:
+                raise InputError(source, "lights", f"{where} is relightable but the scene has no light")
+            if obj.material.texture is not None and obj.mesh.uvs is None:
+                raise InputError(source, f"{where}.material.texture", "a textured mesh needs texture coordinates")
+        for j, light in enumerate(self.lights):
+            d = np.asarray(light.direction, dtype=np.float64)
+            if d.shape != (3,) or not np.isfinite(d).all() or abs(np.linalg.norm(d) - 1) > 1e-4:
+                raise InputError(source, f"lights[{j}].direction", "expected a unit 3-vector")
+        return self
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        points = np.concatenate([obj.world_positions() for obj in self.objects])
+        return points.min(axis=0), points.max(axis=0)
+
+
+def single_model_scene(model: DynamicModel, light: np.ndarray | None = None) -> Scene:
+    """One dynamic-textured model at the origin, lit (if it is relightable) from world direction ``light``."""
+    lights = () if light is None else (DirectionalLight(np.asarray(light, np.float64) / np.linalg.norm(light)),)
+    return Scene((SceneObject.dynamic(model),), lights)
+
+
+def model_direction(obj: SceneObject, scene: Scene, camera: Camera, points: np.ndarray) -> np.ndarray:
+    """Unit model-frame lookup directions (m, 3) of ``obj``'s dynamic texture at model-frame ``points`` (m, 3)."""
+    if obj.model.parameter == "light":
+        return np.tile(obj.to_model_direction(scene.lights[0].direction), (len(points), 1))
+    d = obj.to_model_point(camera.centre) - np.asarray(points, np.float64)
+    return d / np.linalg.norm(d, axis=1, keepdims=True)
+
+
+def object_direction(obj: SceneObject, scene: Scene, camera: Camera) -> np.ndarray:
+    """The one direction (3,) of ``granularity="object"``: from the bounding-box centre."""
+    lo, hi = obj.mesh.bounds()
+    return model_direction(obj, scene, camera, ((lo + hi) / 2.0)[None])[0]
+
+
+def front_camera(size: tuple[int, int], distance: float = 4.0) -> Camera:
+    """The camera that sees the quad of an H×W fixed-camera model (:func:`strata.model.relightable.image_quad`)
+    pixel for pixel: on the +z axis looking down −z, image x along +x, image y along −y, each pixel centre on a
+    texel centre."""
+    h, w = size
+    focal = distance * max(w, h)
+    K = np.array([[focal, 0.0, (w - 1) / 2], [0.0, focal, (h - 1) / 2], [0.0, 0.0, 1.0]])
+    R = np.diag([1.0, -1.0, -1.0])
+    return Camera(K, R, -R @ np.array([0.0, 0.0, distance]), w, h)

@@ -1,0 +1,173 @@
+"""The CPU reference renderer: the ground truth every GPU technique is measured against (thesis §4.4, §4.6).
+
+All objects' triangles are rasterized together in world space (:mod:`strata.render.rasterize`: pixel
+centres, z-buffer, exact top-left fill rule), so each pixel knows its visible face and perspective-correct
+barycentrics b. Attributes a (UV, model-frame position, normal, per-vertex coefficients) are interpolated as
+a = Σ b_i a_i, which is what a GPU's perspective-correct varyings give.
+
+Textures are sampled as a GPU samples with LINEAR filtering, CLAMP_TO_EDGE and no mipmaps: for a w×h image
+at texture coordinate (u, v) (origin at the top-left texel's corner), the continuous texel position is
+x = u w − ½, y = v h − ½, clamped to [0, w − 1] × [0, h − 1], and the value is the bilinear blend of the four
+texels around it. A dynamic-texture channel stored at 1/f of the texture's W×H (w_c = ⌈W/f⌉) is sampled at
+(u W/(f w_c), v H/(f h_c)), which puts its texel centres where the box filter put them, so at texel centres
+this equals :meth:`~strata.model.dynamic_texture.DynamicTexture.reconstruct`.
+
+A dynamic-textured pixel is t_c = Σ_p y_p · plane_{c,p}(uv) over the channel's planes (the mean with y_0 = 1,
+then the basis), with y the coefficients at the pixel's granularity (:mod:`strata.render.scene`); then
+YUV → RGB. Ordinary materials follow the Phong equation of :mod:`strata.render.scene`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit, prange
+
+from strata.capture.camera import Camera
+from strata.colour import yuv_to_rgb
+from strata.model.dynamic_model import DynamicModel, channel_planes
+from strata.render.rasterize import rasterize
+from strata.render.scene import Granularity, Scene, SceneObject, model_direction, object_direction
+
+PIXEL_CHUNK = 1 << 16  # pixels whose per-pixel coefficients are held at once
+
+
+@dataclass(frozen=True, eq=False)
+class Frame:
+    """A rendered image: ``colour`` H×W×3 linear RGB float32 (the background where empty), ``depth`` H×W
+    float32 camera z (+inf where empty), ``mask`` H×W bool."""
+
+    colour: np.ndarray
+    depth: np.ndarray
+
+    @property
+    def mask(self) -> np.ndarray:
+        return np.isfinite(self.depth)
+
+
+@njit(cache=True, inline="always")
+def _texel_position(t: float, size: int) -> tuple[int, int, float]:
+    x = min(max(t * size - 0.5, 0.0), size - 1.0)
+    i0 = min(math.floor(x), max(size - 2, 0))
+    return i0, min(i0 + 1, size - 1), x - i0
+
+
+@njit(cache=True, parallel=True)
+def sample_bilinear(image: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """Bilinear samples (n, C) of an h×w×C image at texture coordinates (n, 2), clamped to the edge."""
+    h, w, c = image.shape
+    out = np.empty((len(uv), c), dtype=np.float32)
+    for n in prange(len(uv)):
+        x0, x1, fx = _texel_position(uv[n, 0], w)
+        y0, y1, fy = _texel_position(uv[n, 1], h)
+        for k in range(c):
+            top = image[y0, x0, k] * (1 - fx) + image[y0, x1, k] * fx
+            bottom = image[y1, x0, k] * (1 - fx) + image[y1, x1, k] * fx
+            out[n, k] = top * (1 - fy) + bottom * fy
+    return out
+
+
+@njit(cache=True, parallel=True)
+def blend_planes(planes: np.ndarray, uv: np.ndarray, scale: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """Σ_p weights[n, p] · planes[p](uv[n] · scale), each plane (P, h, w) sampled bilinearly: values (n,)."""
+    count, h, w = planes.shape
+    out = np.empty(len(uv), dtype=np.float32)
+    for n in prange(len(uv)):
+        x0, x1, fx = _texel_position(uv[n, 0] * scale[0], w)
+        y0, y1, fy = _texel_position(uv[n, 1] * scale[1], h)
+        acc = 0.0
+        for p in range(count):
+            top = planes[p, y0, x0] * (1 - fx) + planes[p, y0, x1] * fx
+            bottom = planes[p, y1, x0] * (1 - fx) + planes[p, y1, x1] * fx
+            acc += weights[n, p] * (top * (1 - fy) + bottom * fy)
+        out[n] = acc
+    return out
+
+
+def channel_uv_scale(model: DynamicModel, channel: int) -> np.ndarray:
+    """(W/(f w_c), H/(f h_c)): texture coordinates → the channel's own, so its texel centres fall where the box
+    filter put them."""
+    h, w = model.texture.size
+    ch = model.texture.channels[channel]
+    return np.array([w / (ch.factor * ch.mean.shape[1]), h / (ch.factor * ch.mean.shape[0])], dtype=np.float32)
+
+
+def _interpolate(values: np.ndarray, corners: np.ndarray, bary: np.ndarray) -> np.ndarray:
+    """Σ_i b_i values[corner_i] for vertex values (n_v, ...) and per-pixel corners (n, 3), bary (n, 3)."""
+    return np.einsum("ni,ni...->n...", bary, values[corners])
+
+
+def _shade_dynamic(obj: SceneObject, scene: Scene, camera: Camera, granularity: Granularity, corners: np.ndarray,
+                   bary: np.ndarray) -> np.ndarray:
+    model = obj.model
+    uv = _interpolate(model.mesh.uvs, corners, bary).astype(np.float32)
+    if granularity == "object":
+        coeff = np.broadcast_to(model.coefficient_table(object_direction(obj, scene, camera)), (len(uv), sum(
+            model.basis_counts)))
+    elif granularity == "vertex":
+        at_vertex = model.coefficient_table(model_direction(obj, scene, camera, model.mesh.positions))
+        coeff = _interpolate(at_vertex, corners, bary)
+    else:
+        points = _interpolate(model.mesh.positions.astype(np.float64), corners, bary)
+        coeff = model.coefficient_table(model_direction(obj, scene, camera, points))
+    yuv = np.empty((len(uv), 3), dtype=np.float32)
+    start = 0
+    for c, planes in enumerate(channel_planes(model.texture)):
+        k = len(planes) - 1
+        weights = np.concatenate([np.ones((len(uv), 1), np.float32), coeff[:, start:start + k]], axis=1)
+        yuv[:, c] = blend_planes(planes, uv, channel_uv_scale(model, c), np.ascontiguousarray(weights))
+        start += k
+    return yuv_to_rgb(yuv).astype(np.float32)
+
+
+def _shade_material(obj: SceneObject, scene: Scene, camera: Camera, corners: np.ndarray, bary: np.ndarray
+                    ) -> np.ndarray:
+    mat = obj.material
+    albedo = np.broadcast_to(np.asarray(mat.colour, np.float32), (len(bary), 3))
+    if mat.texture is not None:
+        uv = _interpolate(obj.mesh.uvs, corners, bary).astype(np.float32)
+        albedo = albedo * sample_bilinear(np.ascontiguousarray(mat.texture, np.float32), uv)
+    colour = mat.ambient * np.asarray(scene.ambient, np.float32) * albedo
+    if not scene.lights or (mat.diffuse == 0 and mat.specular == 0):
+        return colour.astype(np.float32)
+    normal = _interpolate(obj.mesh.vertex_normals().astype(np.float64), corners, bary) @ obj.rotation.T
+    normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
+    world = _interpolate(obj.world_positions(), corners, bary)
+    view = camera.centre - world
+    view /= np.linalg.norm(view, axis=1, keepdims=True)
+    for light in scene.lights:
+        l_dir = np.asarray(light.direction, np.float64)
+        n_dot_l = normal @ l_dir
+        lit = n_dot_l > 0
+        reflected = 2 * n_dot_l[:, None] * normal - l_dir
+        spec = np.where(lit, np.maximum(np.einsum("ni,ni->n", reflected, view), 0.0) ** mat.shininess, 0.0)
+        colour = colour + np.asarray(light.colour) * (mat.diffuse * albedo * np.maximum(n_dot_l, 0.0)[:, None]
+                                                      + mat.specular * spec[:, None])
+    return colour.astype(np.float32)
+
+
+def render(scene: Scene, camera: Camera, granularity: Granularity = "pixel", near: float = 1e-6) -> Frame:
+    """Render ``scene`` as seen by ``camera``: colour, depth and mask (see :class:`Frame`)."""
+    offsets = np.cumsum([0, *(len(o.mesh.faces) for o in scene.objects)])
+    vertex_offsets = np.cumsum([0, *(len(o.mesh.positions) for o in scene.objects)])
+    positions = np.concatenate([o.world_positions() for o in scene.objects])
+    faces = np.concatenate([o.mesh.faces + vo for o, vo in zip(scene.objects, vertex_offsets, strict=False)])
+    raster = rasterize(positions, faces, camera, near)
+    colour = np.empty((camera.height, camera.width, 3), dtype=np.float32)
+    colour[:] = np.asarray(scene.background, np.float32)
+    face = raster.face.reshape(-1)
+    pixels = np.flatnonzero(face >= 0)
+    owner = np.searchsorted(offsets, face[pixels], side="right") - 1
+    flat = colour.reshape(-1, 3)
+    for index, obj in enumerate(scene.objects):
+        mine = pixels[owner == index]
+        for chunk in range(0, len(mine), PIXEL_CHUNK):
+            px = mine[chunk:chunk + PIXEL_CHUNK]
+            corners = obj.mesh.faces[face[px] - offsets[index]]
+            b12 = raster.bary.reshape(-1, 2)[px].astype(np.float64)
+            bary = np.column_stack([1.0 - b12.sum(axis=1), b12])
+            flat[px] = (_shade_dynamic(obj, scene, camera, granularity, corners, bary) if obj.model is not None
+                        else _shade_material(obj, scene, camera, corners, bary))
+    return Frame(colour, raster.depth)
