@@ -28,9 +28,9 @@ from typing import Literal
 
 import numpy as np
 
-from strata.model.direction_lut import build_lut, fit
-from strata.model.dynamic_model import DynamicModel
-from strata.model.dynamic_texture import DynamicTextureConfig, fit_dynamic_texture
+from strata.model.direction_lut import DirectionLUT, build_lut, fit
+from strata.model.dynamic_model import DynamicModel, Parameter
+from strata.model.dynamic_texture import ChannelBasis, DynamicTexture, DynamicTextureConfig, fit_dynamic_texture
 from strata.model.mesh import quad, uv_sphere
 
 
@@ -97,3 +97,26 @@ class GlossyModel:
         lut = build_lut(fit(views, coefficients), self.lut_resolution, "sphere")
         mesh = quad(2.0, 2.0) if self.shape == "tile" else uv_sphere(1.0, self.rings, self.segments)
         return DynamicModel(mesh, texture, lut, "view")
+
+
+def random_dynamic_model(basis: tuple[int, int, int], size: tuple[int, int] = (256, 256), seed: int = 0,
+                         parameter: Parameter = "view", lut_resolution: int = 16) -> DynamicModel:
+    """A dynamic model on the unit UV sphere with exactly ``basis`` planes per channel of smooth random content
+    and a smooth random LUT: for benchmarks, where the counts matter and the appearance does not."""
+    rng = np.random.default_rng(seed)
+    h, w = size
+    y, x = np.mgrid[0:h, 0:w] / max(h, w)
+    channels = []
+    for c, (k, factor) in enumerate(zip(basis, (1, 2, 2), strict=True)):
+        ch, cw = -(-h // factor), -(-w // factor)
+        yy, xx = y[::factor, ::factor][:ch, :cw], x[::factor, ::factor][:ch, :cw]
+        f = rng.uniform(1, 8, size=(k + 1, 2))
+        planes = np.cos(2 * np.pi * (f[:, :1, None] * xx + f[:, 1:, None] * yy)).astype(np.float32) * 0.1
+        planes[0] = 0.4 if c == 0 else 0.0
+        channels.append(ChannelBasis(planes[0], planes[1:], np.zeros((0, k), np.float32), np.ones(k, np.float32),
+                                     factor))
+    domain = "sphere" if parameter == "view" else "hemisphere"
+    table = 0.5 * np.cos(np.linspace(0, 3, lut_resolution)[:, None, None] + rng.uniform(0, 6, sum(basis)))
+    table = np.broadcast_to(table, (lut_resolution, lut_resolution, sum(basis))).astype(np.float32)
+    return DynamicModel(uv_sphere(), DynamicTexture(tuple(channels), size), DirectionLUT(table.copy(), domain),
+                        parameter)

@@ -33,7 +33,7 @@ from typing import Literal
 
 import numpy as np
 
-from strata.capture.camera import Camera
+from strata.capture.camera import Camera, intrinsics, look_at
 from strata.errors import InputError
 from strata.model.dynamic_model import DynamicModel
 from strata.model.mesh import TriangleMesh
@@ -166,3 +166,16 @@ def front_camera(size: tuple[int, int], distance: float = 4.0) -> Camera:
     K = np.array([[focal, 0.0, (w - 1) / 2], [0.0, focal, (h - 1) / 2], [0.0, 0.0, 1.0]])
     R = np.diag([1.0, -1.0, -1.0])
     return Camera(K, R, -R @ np.array([0.0, 0.0, distance]), w, h)
+
+
+def framing_camera(scene: Scene, width: int, height: int, direction: tuple[float, float, float] = (0.0, -0.35, 1.0),
+                   fov_degrees: float = 40.0) -> Camera:
+    """A camera looking at the scene's bounding-box centre from ``direction`` (world, y up), far enough that the
+    bounding sphere fills the narrower field of view."""
+    lo, hi = scene.bounds()
+    centre, radius = (lo + hi) / 2, max(float(np.linalg.norm(hi - lo)) / 2, 1e-6)
+    d = np.asarray(direction, np.float64) / np.linalg.norm(direction)
+    focal = 0.5 * min(width, height) / np.tan(np.radians(fov_degrees) / 2)
+    distance = radius / np.sin(np.radians(fov_degrees) / 2)
+    up = (0.0, 1.0, 0.0) if abs(d[1]) < 0.99 else (0.0, 0.0, -1.0)
+    return look_at(centre + distance * d, centre, up, intrinsics(focal, width, height), width, height, "view.png")

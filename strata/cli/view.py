@@ -1,0 +1,34 @@
+"""``strata view MODEL``: an interactive window on a model or scene (orbit, zoom, drag the light, switch
+technique). It needs a display; on a headless machine run it under Xvfb (``xvfb-run -a strata view …``).
+``--frames N`` draws N frames, saves ``--screenshot`` and closes.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from strata.cli.render import add_technique_options, parse_size, parse_vector
+from strata.export.scene_file import load_scene
+from strata.render.viewer import run_viewer
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser("view", help="interactive window: orbit, zoom, drag the light, switch technique",
+                                   description=__doc__.splitlines()[0].replace("``", ""))
+    parser.add_argument("model", metavar="MODEL", type=Path, help="a .glb model or a .json scene")
+    add_technique_options(parser)
+    parser.add_argument("--light", type=parse_vector, metavar="x,y,z", help="initial light (world direction)")
+    parser.add_argument("--size", type=parse_size, default=(960, 720), metavar="WxH", help="window size")
+    parser.add_argument("--frames", type=int, metavar="N", help="draw N frames, save the screenshot and close")
+    parser.add_argument("--screenshot", type=Path, default=Path("strata_view.png"), metavar="PNG",
+                        help="where S (or --frames) saves the window (default strata_view.png)")
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    scene = load_scene(args.model, args.light)
+    saved = run_viewer(scene, args.size, args.technique, args.granularity, args.frames, args.screenshot)
+    if saved is not None:
+        print(f"screenshot -> {saved}")
+    return 0

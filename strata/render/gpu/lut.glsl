@@ -1,0 +1,37 @@
+// Octahedral encoding (strata/model/octahedral.py) and the bilinear look-up of the coefficient table
+// (strata/model/direction_lut.py::lookup), NV layers of 4 coefficients each.
+uniform sampler2DArray lut;
+uniform float lut_res;     // R, the unpadded table's resolution
+uniform vec3 eye_model;    // camera centre in the model's frame
+uniform vec3 light_model;  // the first light's direction in the model's frame
+
+vec3 lookup_direction(vec3 p) {
+#if VIEW
+    return eye_model - p;
+#else
+    return light_model;
+#endif
+}
+
+float sgn(float a) { return a >= 0.0 ? 1.0 : -1.0; }
+
+vec2 encode(vec3 d) {
+#if SPHERE
+    vec3 p = d / (abs(d.x) + abs(d.y) + abs(d.z));
+    if (p.z < 0.0) return vec2((1.0 - abs(p.y)) * sgn(p.x), (1.0 - abs(p.x)) * sgn(p.y));
+    return p.xy;
+#else
+    float z = max(d.z, 0.0);
+    vec2 p = d.xy / (abs(d.x) + abs(d.y) + z);
+    return vec2(p.x + p.y, p.x - p.y);
+#endif
+}
+
+void lut_lookup(vec3 d, out vec4 c[NV]) {
+    vec2 t = (encode(d) + 1.0) * 0.5;
+#if SPHERE
+    // The table is padded by one texel across the fold: texel i of the map is texel i + 1 of the upload.
+    t = (t * lut_res + 1.0) / (lut_res + 2.0);
+#endif
+    for (int i = 0; i < NV; i++) c[i] = textureLod(lut, vec3(t, float(i)), 0.0);
+}
