@@ -41,6 +41,8 @@ from strata.eval.relight import (
 from strata.export.gltf import read_model_glb, write_model_glb
 from strata.model.dynamic_texture import DynamicTextureConfig
 from strata.model.relightable import fit_relightable
+from strata.render.scene import front_camera, single_model_scene
+from strata.render.techniques import TECHNIQUES, FrameRenderer
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -72,6 +74,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     group.add_argument("--light", type=parse_light, metavar="x,y,z", help="one light direction (camera frame)")
     group.add_argument("--lights", type=Path, metavar="lights.json", help="one PNG per entry, named by its file")
     render.add_argument("-o", "--output", type=Path, required=True, metavar="OUT.png|DIR")
+    render.add_argument("--technique", choices=TECHNIQUES, default="software",
+                        help="the CPU reference (default) or a GPU technique; all draw the model's quad from its "
+                             "own camera, pixel for pixel")
     render.set_defaults(func=run_render)
 
 
@@ -164,12 +169,19 @@ def run_render(args: argparse.Namespace) -> int:
         if not direction[2] < 0:
             raise InputError(args.lights or "--light", field, "the light is behind the surface (need z < 0: toward "
                              "the camera side)")
-    with atomic_path(args.output) as tmp:
-        if args.lights is not None:
-            tmp.mkdir()
-        for direction, out, _ in jobs:
-            target = tmp if args.light is not None else tmp / out.name
-            write_png(target, linear_to_srgb8(model.texture_at(to_surface_frame(direction[None])[0])))
+    camera = front_camera(model.texture.size)
+    renderer = FrameRenderer(args.technique, "object")
+    try:
+        renderer.check(single_model_scene(model, to_surface_frame(jobs[0][0][None])[0]))
+        with atomic_path(args.output) as tmp:
+            if args.lights is not None:
+                tmp.mkdir()
+            for direction, out, _ in jobs:
+                target = tmp if args.light is not None else tmp / out.name
+                frame = renderer.render(single_model_scene(model, to_surface_frame(direction[None])[0]), camera)
+                write_png(target, linear_to_srgb8(frame.colour))
+    finally:
+        renderer.release()
     print(f"rendered {len(jobs)} image{'s' if len(jobs) != 1 else ''} -> {args.output}")
     return 0
 

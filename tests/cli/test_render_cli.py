@@ -1,0 +1,118 @@
+"""`strata render` on a model and on a scene mixing dynamic-textured and ordinary objects, and its bad input."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import trimesh
+from PIL import Image
+
+from strata.capture.camera import intrinsics, look_at
+from strata.cli import main
+from strata.export.gltf import write_model_glb
+from strata.model.procedural import GlossyModel
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    d = tmp_path_factory.mktemp("render")
+    write_model_glb(d / "sphere.glb", GlossyModel(size=(16, 32), views=32, basis=(4, 1, 1), rings=8,
+                                                  segments=16).build().stored())
+    box = trimesh.creation.box(extents=(4.0, 0.2, 4.0))
+    box.export(d / "floor.ply")
+    Image.fromarray(np.tile(np.uint8([[40], [220]]), (4, 8)).astype(np.uint8)).save(d / "stripes.png")
+    scene = {"objects": [{"model": "sphere.glb", "rotate": [-90, 0, 0]},
+                         {"mesh": "floor.ply", "translate": [0, -1.2, 0],
+                          "material": {"colour": [0.2, 0.6, 0.3], "specular": 0.4}}],
+             "lights": [{"direction": [0.2, 1.0, 0.4]}], "background": [0.1, 0.1, 0.1]}
+    (d / "scene.json").write_text(json.dumps(scene))
+    cams = [look_at([0, 0.5, 4], [0, 0, 0], [0, 1, 0], intrinsics(60, 80, 60), 80, 60, "front.png"),
+            look_at([3, 1.0, 2], [0, 0, 0], [0, 1, 0], intrinsics(60, 80, 60), 80, 60, "side.png")]
+    (d / "cameras.json").write_text(json.dumps([c.to_dict() for c in cams]))
+    return d
+
+
+def run_bad(capsys, argv, out) -> str:
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1
+    assert not out.exists() and not list(out.parent.glob(f".{out.name}*"))
+    return err[0]
+
+
+def test_one_png_per_camera_with_depth_and_mask(files, tmp_path):
+    out = tmp_path / "frames"
+    assert main(["render", str(files / "scene.json"), "--cameras", str(files / "cameras.json"), "-o", str(out),
+                 "--technique", "software", "--aov", "depth,mask"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["front.depth.npy", "front.mask.png", "front.png",
+                                                     "side.depth.npy", "side.mask.png", "side.png"]
+    depth = np.load(out / "front.depth.npy")
+    mask = np.asarray(Image.open(out / "front.mask.png")) > 0
+    assert (np.isfinite(depth) == mask).all() and 0.2 < mask.mean() < 1.0
+    assert np.asarray(Image.open(out / "front.png")).shape == (60, 80, 3)
+
+
+def test_the_scene_mixes_the_dynamic_sphere_and_the_lit_floor(files, tmp_path):
+    out = tmp_path / "frames"
+    assert main(["render", str(files / "scene.json"), "--cameras", str(files / "cameras.json"), "--index", "0",
+                 "-o", str(out), "--technique", "software", "--size", "160x120"]) == 0
+    image = np.asarray(Image.open(out / "front.png")).astype(int)
+    assert image.shape == (120, 160, 3)
+    floor, sphere, background = image[110, 80], image[60, 80], image[2, 2]
+    assert floor[1] > floor[0] + 40  # green Phong floor in front, below the sphere
+    assert abs(background - 89).max() <= 1  # linear 0.1 is sRGB 89
+    assert abs(sphere - floor).max() > 20 and abs(sphere - background).max() > 20
+
+
+def test_without_cameras_one_framing_view(files, tmp_path):
+    out = tmp_path / "frames"
+    assert main(["render", str(files / "sphere.glb"), "-o", str(out), "--technique", "software", "--size",
+                 "64x48"]) == 0
+    image = np.asarray(Image.open(out / "view.png"))
+    assert image.shape == (48, 64, 3) and image[24, 32].max() > 30 and image[0, 0].max() == 0
+
+
+def test_missing_model_file(files, tmp_path, capsys):
+    out = tmp_path / "frames"
+    assert "nothing.glb: file: not found" in run_bad(capsys, ["render", str(files / "nothing.glb"), "-o", str(out),
+                                                             "--technique", "software"], out)
+
+
+def test_cameras_file_with_the_wrong_schema(files, tmp_path, capsys):
+    out = tmp_path / "frames"
+    bad = tmp_path / "cameras.json"
+    bad.write_text(json.dumps([{"file": "a.png", "K": [[1, 0], [0, 1]], "R": np.eye(3).tolist(), "t": [0, 0, 0],
+                                "width": 8, "height": 8}]))
+    assert "a.png.K: expected shape (3, 3)" in run_bad(capsys, ["render", str(files / "sphere.glb"), "--cameras",
+                                                              str(bad), "-o", str(out), "--technique", "software"], out)
+    bad.write_text(json.dumps({"cameras": []}))
+    assert "expected a non-empty JSON list" in run_bad(capsys, ["render", str(files / "sphere.glb"), "--cameras",
+                                                              str(bad), "-o", str(out), "--technique", "software"], out)
+
+
+def test_scene_that_references_a_missing_file(files, tmp_path, capsys):
+    out = tmp_path / "frames"
+    scene = tmp_path / "scene.json"
+    scene.write_text(json.dumps({"objects": [{"model": str(files / "sphere.glb")}, {"mesh": "gone.ply"}]}))
+    line = run_bad(capsys, ["render", str(scene), "-o", str(out), "--technique", "software"], out)
+    assert "objects[1].mesh" in line and "gone.ply not found" in line
+    scene.write_text(json.dumps({"objects": [{"mesh": str(files / "floor.ply"),
+                                              "material": {"texture": "none.png"}}]}))
+    line = run_bad(capsys, ["render", str(scene), "-o", str(out), "--technique", "software"], out)
+    assert "objects[0].material.texture" in line
+
+
+def test_bad_scene_fields(files, tmp_path, capsys):
+    out = tmp_path / "frames"
+    scene = tmp_path / "scene.json"
+    for doc, field in (({"objects": []}, "objects"),
+                       ({"objects": [{"model": "sphere.glb", "mesh": "floor.ply"}]}, "objects[0]"),
+                       ({"objects": [{"mesh": str(files / "floor.ply"), "scale": -1}]}, "objects[0].scale"),
+                       ({"objects": [{"mesh": str(files / "floor.ply")}], "lights": [{"direction": [0, 0, 0]}]},
+                        "lights[0].direction"),
+                       ({"objects": [{"mesh": str(files / "floor.ply"), "translate": [0, "x", 0]}]},
+                        "objects[0].translate")):
+        scene.write_text(json.dumps(doc))
+        assert f": {field}" in run_bad(capsys, ["render", str(scene), "-o", str(out), "--technique", "software"], out)
