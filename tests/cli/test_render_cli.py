@@ -60,10 +60,10 @@ def test_the_scene_mixes_the_dynamic_sphere_and_the_lit_floor(files, tmp_path):
                  "-o", str(out), "--technique", "software", "--size", "160x120"]) == 0
     image = np.asarray(Image.open(out / "front.png")).astype(int)
     assert image.shape == (120, 160, 3)
-    floor, sphere, background = image[110, 80], image[60, 80], image[2, 2]
+    floor, sphere, background = image[110, 80], image[45:75, 65:95], image[2, 2]
     assert floor[1] > floor[0] + 40  # green Phong floor in front, below the sphere
     assert abs(background - 89).max() <= 1  # linear 0.1 is sRGB 89
-    assert abs(sphere - floor).max() > 20 and abs(sphere - background).max() > 20
+    assert sphere.std() > 10 and abs(sphere - background).max(axis=2).mean() > 20  # the painted glossy sphere
 
 
 def test_without_cameras_one_framing_view(files, tmp_path):
