@@ -54,3 +54,16 @@ def test_not_a_model_file(tmp_path):
     plain.write_bytes(scene.export(file_type="glb"))
     with pytest.raises(InputError, match=EXTENSION):
         read_model_glb(plain)
+
+
+def test_a_view_dependent_sphere_keeps_its_mesh_and_parameter(tmp_path):
+    from strata.model.procedural import GlossyModel
+
+    model = GlossyModel(size=(16, 32), views=32, basis=(4, 1, 1), rings=6, segments=12).build().stored()
+    back = read_model_glb(write_model_glb(tmp_path / "s.glb", model))
+    assert back.parameter == "view" and back.lut.domain == "sphere"
+    for name in ("positions", "faces", "uvs", "normals"):
+        np.testing.assert_array_equal(getattr(back.mesh, name), getattr(model.mesh, name))
+    d = np.array([0.3, -0.5, 0.81]) / np.linalg.norm([0.3, -0.5, 0.81])
+    np.testing.assert_allclose(back.texture_at(d), model.texture_at(d), atol=1e-6)
+    assert len(trimesh.load(tmp_path / "s.glb", force="mesh").faces) == len(model.mesh.faces)
