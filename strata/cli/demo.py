@@ -4,7 +4,10 @@
 2. computes its visual hull by marching intersections and, as the baseline, by voxel carving;
 3. decimates the hull, writes it as PLY, and measures it: reprojected silhouette IoU in every view, volume
    against the true object's, agreement of the two hull methods;
-4. writes a picture: input views, their masks, and the hull shaded from the same cameras.
+4. writes a picture: input views, their masks, and the hull shaded from the same cameras;
+5. fits a view-dependent dynamic texture to a procedural glossy sphere (model.glb), places it beside the hull
+   on a textured floor (scene.json), and renders the scene with the CPU reference and, where OpenGL is
+   available, the GPU ``single`` technique (scene.png), reporting how far the two agree.
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ import json
 import time
 from pathlib import Path
 
+import numpy as np
 import trimesh
 from tqdm import tqdm
 
@@ -21,12 +25,19 @@ from strata.capture.formats.native import read_native
 from strata.capture.hull import HullConfig, visual_hull
 from strata.capture.images import write_png
 from strata.capture.synthetic import write_synthetic_capture
+from strata.colour import linear_to_srgb8
 from strata.errors import InputError, atomic_path
+from strata.eval.relight import psnr
 from strata.eval.silhouette import reprojection_iou
 from strata.eval.volume import volume_iou
+from strata.export.gltf import write_model_glb
 from strata.export.mesh import write_mesh
+from strata.export.scene_file import load_scene
+from strata.model.procedural import GlossyModel
 from strata.model.simplify import decimate
 from strata.render.preview import contact_sheet, shade
+from strata.render.scene import framing_camera
+from strata.render.techniques import FrameRenderer
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -49,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
     with atomic_path(out) as tmp:
         tmp.mkdir()
         report = _run(tmp, args)
-    print(f"demo: wrote {out}/ (capture/, hull.ply, hull.png, demo.json)")
+    print(f"demo: wrote {out}/ (capture/, hull.ply, hull.png, model.glb, scene.json, scene.png, demo.json)")
     for line in report:
         print("  " + line)
     return 0
@@ -98,6 +109,7 @@ def _run(out: Path, args: argparse.Namespace) -> list[str]:
         "reprojection_iou_min": float(ious.min()),
         "mi_voxel_volume_iou": agreement,
     }
+    render_lines = _render_scene(out, vertices, summary)
     (out / "demo.json").write_text(json.dumps(summary, indent=1))
     mi_time, vox_time = sum(mi.seconds.values()), sum(results["voxel"].seconds.values())
     return [
@@ -109,4 +121,49 @@ def _run(out: Path, args: argparse.Namespace) -> list[str]:
         f"volume {mesh.volume:.4f}",
         f"silhouette IoU of the hull in the {len(capture)} input views: mean {ious.mean():.4f}, "
         f"worst {ious.min():.4f} (view {capture.cameras[int(ious.argmin())].name})",
+        *render_lines,
     ]
+
+
+def _render_scene(out: Path, hull_vertices: np.ndarray, summary: dict) -> list[str]:
+    """The glossy sphere model, the hull and a floor in one scene, drawn by the CPU and (if it can) the GPU."""
+    t0 = time.perf_counter()
+    write_model_glb(out / "model.glb", GlossyModel().build().stored())
+    seconds_model = time.perf_counter() - t0
+    lo, hi = hull_vertices.min(axis=0), hull_vertices.max(axis=0)
+    size = float((hi - lo).max())
+    checker = ((np.add.outer(np.arange(8), np.arange(8)) % 2) * 120 + 80).astype(np.uint8)
+    write_png(out / "floor.png", np.repeat(np.repeat(checker, 16, 0), 16, 1))
+    (out / "floor.obj").write_text("v -1 -1 0\nv 1 -1 0\nv 1 1 0\nv -1 1 0\nvt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\n"
+                                   "f 1/1 2/2 3/3\nf 1/1 3/3 4/4\n")
+    centre = (lo + hi) / 2
+    scene = {"objects": [
+        {"mesh": "hull.ply", "material": {"colour": [0.7, 0.55, 0.4], "specular": 0.3, "shininess": 24}},
+        {"model": "model.glb", "scale": 0.3 * size, "translate": (centre + np.array([0.85 * size, 0, 0])).tolist()},
+        {"mesh": "floor.obj", "scale": 1.1 * size, "translate": [centre[0] + 0.4 * size, centre[1], float(lo[2])],
+         "material": {"texture": "floor.png", "ambient": 0.3, "diffuse": 0.7}}],
+        "lights": [{"direction": [0.4, -0.45, 0.8]}], "background": [0.02, 0.02, 0.03], "up": [0, 0, 1]}
+    (out / "scene.json").write_text(json.dumps(scene, indent=1))
+    loaded = load_scene(out / "scene.json")
+    camera = framing_camera(loaded, 480, 320, direction=(0.3, -1.0, 0.55))
+    t0 = time.perf_counter()
+    cpu = linear_to_srgb8(FrameRenderer("software").render(loaded, camera).colour)
+    seconds_cpu = time.perf_counter() - t0
+    tiles, line = [cpu], "GPU: not available here"
+    try:
+        gpu = FrameRenderer("single")
+        t0 = time.perf_counter()
+        frame = gpu.render(loaded, camera)
+        seconds_gpu = time.perf_counter() - t0
+        gpu.release()
+        agreement = psnr(linear_to_srgb8(frame.colour), cpu, np.ones(cpu.shape[:2], bool))
+        tiles.append(linear_to_srgb8(frame.colour))
+        summary["render"] = {"software_seconds": seconds_cpu, "single_seconds": seconds_gpu,
+                             "single_vs_software_psnr": agreement}
+        line = f"GPU single technique agrees with the CPU reference at {agreement:.1f} dB PSNR"
+    except Exception as exc:  # no OpenGL context on this machine: the CPU render stands alone
+        line = f"GPU: not available here ({type(exc).__name__}: {exc})"
+        summary["render"] = {"software_seconds": seconds_cpu, "gpu": line}
+    write_png(out / "scene.png", contact_sheet(tiles, cols=len(tiles)))
+    return [f"model.glb: glossy sphere, view-dependent dynamic texture fitted in {seconds_model:.1f} s; "
+            f"scene.png: it beside the hull on a textured floor, CPU reference {seconds_cpu:.2f} s", line]

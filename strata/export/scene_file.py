@@ -13,19 +13,21 @@ linear RGB; directions are world-frame unit vectors pointing toward the light.
     {"mesh": "box.obj", "transform": [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 2], [0, 0, 0, 1]]}
   ],
   "lights": [{"direction": [0.3, 0.5, 0.8], "colour": [1, 1, 1]}],
-  "ambient": [1, 1, 1], "background": [0, 0, 0]
+  "ambient": [1, 1, 1], "background": [0, 0, 0], "up": [0, 1, 0]
 }
 ```
 
 An object's transform is either ``transform`` (a 4×4 model → world similarity) or ``scale``, then ``rotate``
 (degrees about x, then y, then z), then ``translate``. ``mesh`` files are read by trimesh (PLY, OBJ, STL, glTF
 …); a mesh with texture coordinates uses its file's texture unless the material names one (sRGB images are
-converted to linear). Without ``lights`` a scene gets one light from the default direction.
+converted to linear). Without ``lights`` a scene gets one light from the default direction. ``up`` is the
+world's up axis, which framing and orbiting cameras keep upright (default +y).
 """
 
 from __future__ import annotations
 
 import os
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -57,8 +59,7 @@ def load_scene(path: str | os.PathLike, light: np.ndarray | None = None) -> Scen
     else:
         raise InputError(path, "file", "expected a .glb model or a .json scene")
     if light is not None:
-        scene = Scene(scene.objects, (DirectionalLight(np.asarray(light, np.float64)),), scene.ambient,
-                      scene.background)
+        scene = replace(scene, lights=(DirectionalLight(np.asarray(light, np.float64)),))
     return scene.validated(path)
 
 
@@ -92,7 +93,8 @@ def _texture(file: Path, path: Path, field: str) -> np.ndarray:
     if not file.is_file():
         raise InputError(path, field, f"{file} not found")
     pixels = read_image(file)
-    return srgb_to_linear(pixels[..., :3] / 255.0).astype(np.float32)
+    rgb = np.repeat(pixels[..., :1], 3, axis=2) if pixels.shape[2] < 3 else pixels[..., :3]  # grey → RGB
+    return srgb_to_linear(rgb / 255.0).astype(np.float32)
 
 
 def _read_mesh(file: Path, path: Path, where: str) -> tuple[TriangleMesh, np.ndarray | None]:
@@ -157,11 +159,12 @@ def _read_scene_json(path: Path) -> Scene:
                          tuple(_vector(light.get("colour", [1, 1, 1]), path, f"lights[{j}].colour")))
         for j, light in enumerate(doc.get("lights", [{"direction": DEFAULT_LIGHT.tolist()}])))
     return Scene(tuple(objects), lights, tuple(_vector(doc.get("ambient", [1, 1, 1]), path, "ambient")),
-                 tuple(_vector(doc.get("background", [0, 0, 0]), path, "background")))
+                 tuple(_vector(doc.get("background", [0, 0, 0]), path, "background")),
+                 tuple(_unit(doc.get("up", [0, 1, 0]), path, "up", "")))
 
 
-def _unit(value: object, path: Path, where: str) -> np.ndarray:
-    d = _vector(value, path, f"{where}.direction")
+def _unit(value: object, path: Path, where: str, field: str = ".direction") -> np.ndarray:
+    d = _vector(value, path, f"{where}{field}")
     if not np.linalg.norm(d) > 0:
-        raise InputError(path, f"{where}.direction", "must not be zero")
+        raise InputError(path, f"{where}{field}", "must not be zero")
     return d / np.linalg.norm(d)

@@ -105,6 +105,7 @@ class Scene:
     lights: tuple[DirectionalLight, ...] = ()
     ambient: tuple[float, float, float] = (1.0, 1.0, 1.0)
     background: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    up: tuple[float, float, float] = (0.0, 1.0, 0.0)  # the world's up, for cameras that frame or orbit the scene
 
     def validated(self, source: object = "scene") -> Scene:
         """The scene, or :class:`InputError` naming the first object or light that is unusable."""
@@ -168,14 +169,19 @@ def front_camera(size: tuple[int, int], distance: float = 4.0) -> Camera:
     return Camera(K, R, -R @ np.array([0.0, 0.0, distance]), w, h)
 
 
-def framing_camera(scene: Scene, width: int, height: int, direction: tuple[float, float, float] = (0.0, -0.35, 1.0),
+def framing_camera(scene: Scene, width: int, height: int, direction: tuple[float, float, float] | None = None,
                    fov_degrees: float = 40.0) -> Camera:
-    """A camera looking at the scene's bounding-box centre from ``direction`` (world, y up), far enough that the
-    bounding sphere fills the narrower field of view."""
+    """A camera looking at the scene's bounding-box centre from ``direction`` (world; default: a little above
+    the front, judged by ``scene.up``), far enough that the bounding sphere fills the narrower field of view."""
     lo, hi = scene.bounds()
     centre, radius = (lo + hi) / 2, max(float(np.linalg.norm(hi - lo)) / 2, 1e-6)
+    up = np.asarray(scene.up, np.float64)
+    if direction is None:
+        front = np.array([0.0, 0.0, 1.0]) if abs(up[2]) < 0.9 else np.array([0.0, -1.0, 0.0])
+        direction = front + 0.35 * up
     d = np.asarray(direction, np.float64) / np.linalg.norm(direction)
     focal = 0.5 * min(width, height) / np.tan(np.radians(fov_degrees) / 2)
     distance = radius / np.sin(np.radians(fov_degrees) / 2)
-    up = (0.0, 1.0, 0.0) if abs(d[1]) < 0.99 else (0.0, 0.0, -1.0)
+    if abs(d @ up) > 0.99:  # looking along the up axis: any perpendicular will do for the image's up
+        up = np.cross(up, [1.0, 0.0, 0.0]) if abs(up[0]) < 0.9 else np.cross(up, [0.0, 1.0, 0.0])
     return look_at(centre + distance * d, centre, up, intrinsics(focal, width, height), width, height, "view.png")

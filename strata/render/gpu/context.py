@@ -105,6 +105,7 @@ def _release(value: Any) -> None:
     elif isinstance(value, dict):
         for v in value.values():
             _release(v)
+        value.clear()  # a later finalizer of the same owner then finds nothing to release twice
     elif hasattr(value, "release") and hasattr(value, "mglo"):
         value.release()
     elif hasattr(value, "__dict__"):
@@ -181,13 +182,12 @@ def column_major(m: np.ndarray) -> np.ndarray:
 
 
 def set_uniforms(program: moderngl.Program, **values: Any) -> None:
-    """Write uniforms that the program has (the linker drops unused ones): ints as int32, the rest float32;
-    arrays are flattened and cut to the active array's size."""
+    """Write uniforms that the program has (the linker drops unused ones), converted to the uniform's own type
+    (int32 for ints, bools and samplers, float32 otherwise); arrays are flattened and cut to the active size."""
     for name, value in values.items():
         u = program.get(name, None)
         if u is None:
             continue
-        a = np.asarray(value)
-        a = a.astype(np.int32) if np.issubdtype(a.dtype, np.integer) or a.dtype == bool else a.astype(np.float32)
+        a = np.asarray(value, np.int32 if u.fmt.endswith("i") else np.float32)
         data = np.ascontiguousarray(a).tobytes()
         u.write(data[:u.array_length * u.dimension * 4])

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -29,11 +29,12 @@ _SHADERS = Path(__file__).parent
 
 @dataclass
 class Orbit:
-    """A camera on a sphere about ``target``: azimuth and elevation (radians) about the world y axis, and the
-    distance. Dragging by (dx, dy) pixels turns it by ``speed`` radians per pixel."""
+    """A camera on a sphere about ``target``: azimuth and elevation (radians) about the world's ``up`` axis, and
+    the distance. Dragging by (dx, dy) pixels turns it by ``speed`` radians per pixel."""
 
     target: np.ndarray
     distance: float
+    up: tuple[float, float, float] = (0.0, 1.0, 0.0)
     azimuth: float = 0.0
     elevation: float = 0.35
     fov_degrees: float = 40.0
@@ -43,7 +44,7 @@ class Orbit:
     def framing(cls, scene: Scene) -> Orbit:
         lo, hi = scene.bounds()
         radius = max(float(np.linalg.norm(hi - lo)) / 2, 1e-6)
-        return cls((lo + hi) / 2, radius / math.sin(math.radians(40.0) / 2))
+        return cls((lo + hi) / 2, radius / math.sin(math.radians(40.0) / 2), tuple(scene.up))
 
     def drag(self, dx: float, dy: float) -> None:
         self.azimuth -= dx * self.speed
@@ -53,10 +54,16 @@ class Orbit:
         self.distance *= 0.9 ** steps
 
     def camera(self, width: int, height: int) -> Camera:
+        up = np.asarray(self.up, np.float64) / np.linalg.norm(self.up)
+        front = np.array([0.0, 0.0, 1.0]) if abs(up[2]) < 0.9 else np.array([0.0, -1.0, 0.0])
+        front -= (front @ up) * up
+        front /= np.linalg.norm(front)
+        side = np.cross(up, front)
         ce, se = math.cos(self.elevation), math.sin(self.elevation)
-        eye = self.target + self.distance * np.array([ce * math.sin(self.azimuth), se, ce * math.cos(self.azimuth)])
+        offset = ce * (math.cos(self.azimuth) * front + math.sin(self.azimuth) * side) + se * up
         focal = 0.5 * min(width, height) / math.tan(math.radians(self.fov_degrees) / 2)
-        return look_at(eye, self.target, (0.0, 1.0, 0.0), intrinsics(focal, width, height), width, height)
+        return look_at(self.target + self.distance * offset, self.target, up, intrinsics(focal, width, height),
+                       width, height)
 
 
 def trackball_light(light: np.ndarray, camera: Camera, dx: float, dy: float, speed: float = 0.01) -> np.ndarray:
@@ -84,7 +91,7 @@ class ViewerState:
     def lit_scene(self) -> Scene:
         lights = (DirectionalLight(self.light, self.scene.lights[0].colour if self.scene.lights else (1, 1, 1)),
                   *self.scene.lights[1:])
-        return Scene(self.scene.objects, lights, self.scene.ambient, self.scene.background)
+        return replace(self.scene, lights=lights)
 
     def effective_granularity(self) -> Granularity:
         """The blend and packed techniques take one direction per object (their coefficients are per pass)."""

@@ -1,0 +1,104 @@
+"""The single-pass technique: planes in texture arrays and the coefficient table sampled in the shader (thesis §4.5.3).
+
+Each channel's planes (the mean, then the basis images; float32) are the layers of one texture array at the
+channel's resolution, sampled at uv ⊙ channel_uv_scale; the fragment computes
+t_c = plane_c,0 + Σ_p y_c,p plane_c,p and YUV → RGB in one pass. The coefficient table (R×R×k) is an RGBA32F
+texture array of ⌈k/4⌉ layers, texel (i, j) at x = i (along u), y = j (along v). The shader encodes the
+direction exactly as :mod:`strata.model.octahedral` and samples at t = (uv + 1)/2 with LINEAR filtering:
+
+* hemisphere: the R×R table with CLAMP_TO_EDGE, which is :func:`~strata.model.direction_lut.lookup`'s clip
+  of the texel position to [0, R − 1];
+* sphere: the (R + 2)² table padded across the map's fold, at s = (tR + 1)/(R + 2), which is lookup's
+  texel position shifted by the one-texel border (it never reaches the clamp).
+
+Granularities (§4.4): ``object`` — the table at the bounding-box direction (a uniform), ``vertex`` — sampled
+in the vertex shader, the ⌈k/4⌉ vec4 coefficients interpolated as varyings (bounded by
+GL_MAX_VERTEX_OUTPUT_COMPONENTS), ``pixel`` — from the interpolated model-frame position and the model-frame
+camera centre (view) or the model-frame light (light), per fragment.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from strata.colour import YUV_TO_RGB
+from strata.model.direction_lut import _padded_sphere_table
+from strata.model.dynamic_model import DynamicModel, channel_planes
+from strata.render.gpu.context import Limits, column_major, require, require_texture, set_uniforms
+from strata.render.scene import Granularity, SceneObject, object_direction
+from strata.render.software import channel_uv_scale
+
+if TYPE_CHECKING:
+    import moderngl
+
+    from strata.render.gpu.renderer import GpuRenderer, View
+
+GRANULARITIES: tuple[Granularity, ...] = ("object", "vertex", "pixel")
+SAMPLERS = 4  # three plane arrays and the table
+VERTEX_FIXED_COMPONENTS = 12  # v_uv, v_camz and v_model, each counted as a whole slot
+
+
+def _layers(model: DynamicModel) -> int:
+    return max(1, -(-sum(model.basis_counts) // 4))
+
+
+def vertex_components(model: DynamicModel) -> int:
+    """Output components the vertex shader needs at vertex granularity."""
+    return 4 * _layers(model) + VERTEX_FIXED_COMPONENTS
+
+
+def check(limits: Limits, model: DynamicModel, granularity: Granularity) -> None:
+    for c, ch in enumerate(model.texture.channels):
+        require_texture("single", limits, ch.mean.shape, f"the {'YUV'[c]} planes")
+        require("single", "GL_MAX_ARRAY_TEXTURE_LAYERS", 1 + len(ch.basis), limits.max_array_texture_layers,
+                f"the {'YUV'[c]} planes")
+    if model.lut is not None:
+        require_texture("single", limits, (model.lut.resolution + 2,) * 2, "the coefficient table")
+        require("single", "GL_MAX_ARRAY_TEXTURE_LAYERS", _layers(model), limits.max_array_texture_layers,
+                "the coefficient table")
+    require("single", "GL_MAX_TEXTURE_IMAGE_UNITS", SAMPLERS, limits.max_texture_image_units, "one pass")
+    if granularity == "vertex":
+        require("single", "GL_MAX_VERTEX_TEXTURE_IMAGE_UNITS", 1, limits.max_vertex_texture_image_units,
+                "the table lookup in the vertex shader")
+        need = vertex_components(model)
+        require("single", "GL_MAX_VERTEX_OUTPUT_COMPONENTS", need, limits.max_vertex_output_components,
+                f"per-vertex interpolation of {sum(model.basis_counts)} coefficients")
+        require("single", "GL_MAX_FRAGMENT_INPUT_COMPONENTS", need, limits.max_fragment_input_components,
+                f"per-vertex interpolation of {sum(model.basis_counts)} coefficients")
+
+
+def _upload(r: GpuRenderer, model: DynamicModel) -> tuple[list[moderngl.TextureArray], moderngl.TextureArray]:
+    planes = [r.cache.texture_array(p[..., None]) for p in channel_planes(model.texture)]
+    nv = _layers(model)
+    if model.lut is None:
+        table = np.zeros((1, 1, 4 * nv), np.float32)
+    else:
+        t = model.lut.table if model.lut.domain == "hemisphere" else _padded_sphere_table(model.lut.table)
+        table = np.zeros((*t.shape[:2], 4 * nv), np.float32)
+        table[..., :t.shape[2]] = t
+    # (i, j, 4·nv) → (layer, row j, column i, 4)
+    lut = r.cache.texture_array(table.reshape(*table.shape[:2], nv, 4).transpose(2, 1, 0, 3))
+    return planes, lut
+
+
+def draw(r: GpuRenderer, view: View, obj: SceneObject, granularity: Granularity) -> None:
+    model = obj.model
+    planes, lut = r.cache.get(model, "single", lambda: _upload(r, model))
+    ky, ku, kv = model.basis_counts
+    defines = {"GRANULARITY": ("object", "vertex", "pixel").index(granularity), "KY": ky, "KU": ku, "KV": kv,
+               "K": ky + ku + kv, "NV": _layers(model), "VIEW": int(model.parameter == "view"),
+               "SPHERE": int(model.lut is not None and model.lut.domain == "sphere")}
+    prog = r.program("single.vert", "single.frag", defines)
+    for unit, tex in enumerate([*planes, lut]):
+        tex.use(unit)
+    scene, camera = view.scene, view.camera
+    light = obj.to_model_direction(scene.lights[0].direction) if scene.lights else np.zeros(3)
+    set_uniforms(prog, **view.object_uniforms(obj), planes_y=0, planes_u=1, planes_v=2, lut=3,
+                 lut_res=0 if model.lut is None else model.lut.resolution, scale_y=channel_uv_scale(model, 0),
+                 scale_u=channel_uv_scale(model, 1), scale_v=channel_uv_scale(model, 2),
+                 object_dir=object_direction(obj, scene, camera), eye_model=obj.to_model_point(camera.centre),
+                 light_model=light, yuv_to_rgb=column_major(YUV_TO_RGB))
+    r.first_pass()
+    r.mesh_vao(prog, obj.mesh).render()
