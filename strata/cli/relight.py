@@ -28,6 +28,7 @@ from strata.capture.formats import load_capture
 from strata.capture.formats.native import read_lights
 from strata.capture.images import write_png
 from strata.capture.light_estimation import Circle, chrome_light, luminance, matte_light
+from strata.cli.render import parse_vector
 from strata.colour import linear_to_srgb8, srgb_to_linear
 from strata.errors import InputError, atomic_path
 from strata.eval.relight import (
@@ -71,7 +72,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                                 description="Render a relightable model under new light directions.")
     render.add_argument("model", metavar="MODEL.glb", type=Path)
     group = render.add_mutually_exclusive_group(required=True)
-    group.add_argument("--light", type=parse_light, metavar="x,y,z", help="one light direction (camera frame)")
+    group.add_argument("--light", type=parse_vector, metavar="x,y,z", help="one light direction (camera frame)")
     group.add_argument("--lights", type=Path, metavar="lights.json", help="one PNG per entry, named by its file")
     render.add_argument("-o", "--output", type=Path, required=True, metavar="OUT.png|DIR")
     render.add_argument("--technique", choices=TECHNIQUES, default="software",
@@ -88,16 +89,6 @@ def parse_basis(text: str) -> tuple[int, int, int]:
     if len(counts) != 3 or min(counts) < 0:
         raise argparse.ArgumentTypeError(f"expected three counts ≥ 0, got {text!r}")
     return counts
-
-
-def parse_light(text: str) -> np.ndarray:
-    try:
-        d = np.array([float(v) for v in text.split(",")])
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected x,y,z, got {text!r}") from None
-    if d.shape != (3,) or not np.all(np.isfinite(d)) or not np.linalg.norm(d) > 0:
-        raise argparse.ArgumentTypeError(f"expected a finite non-zero x,y,z, got {text!r}")
-    return d / np.linalg.norm(d)
 
 
 def parse_sphere(text: str) -> tuple[str, Circle]:
