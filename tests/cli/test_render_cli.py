@@ -116,3 +116,17 @@ def test_bad_scene_fields(files, tmp_path, capsys):
                         "objects[0].translate")):
         scene.write_text(json.dumps(doc))
         assert f": {field}" in run_bad(capsys, ["render", str(scene), "-o", str(out), "--technique", "software"], out)
+
+
+def test_a_technique_the_context_cannot_run_names_the_gl_limit(tmp_path, capsys):
+    from strata.model.procedural import random_dynamic_model
+
+    model = tmp_path / "wide.glb"
+    write_model_glb(model, random_dynamic_model((100, 20, 20), size=(16, 16)).stored())  # 140 coefficients
+    out = tmp_path / "frames"
+    line = run_bad(capsys, ["render", str(model), "-o", str(out), "--technique", "single", "--granularity", "vertex",
+                            "--size", "32x24"], out)
+    assert "GL_MAX_VERTEX_OUTPUT_COMPONENTS" in line
+    line = run_bad(capsys, ["render", str(model), "-o", str(out), "--technique", "blend", "--granularity", "pixel",
+                            "--size", "32x24"], out)
+    assert "blend" in line and "pixel" in line
