@@ -9,12 +9,12 @@ import trimesh
 from strata.capture.camera import intrinsics, look_at
 from strata.capture.formats import load_capture
 from strata.capture.hull import HullConfig, visual_hull
+from strata.capture.rasterize import rasterize
 from strata.capture.segment import threshold_recipe
 from strata.capture.synthetic import render_view, turntable_cameras
 from strata.errors import InputError
 from strata.eval.silhouette import reprojection_iou
 from strata.eval.volume import volume_iou
-from strata.render.rasterize import rasterize
 
 
 @pytest.fixture(scope="module")

@@ -7,8 +7,8 @@ import pytest
 import trimesh
 
 from strata.capture.camera import intrinsics, look_at
+from strata.capture.rasterize import rasterize
 from strata.render.preview import BACKGROUND, contact_sheet, shade
-from strata.render.rasterize import rasterize
 
 
 def test_shade_lights_the_side_facing_the_light():

@@ -7,13 +7,13 @@ import pytest
 from lit_captures import relief_capture
 
 from strata.capture.camera import intrinsics, look_at
+from strata.capture.rasterize import rasterize
 from strata.colour import linear_to_srgb8, srgb_to_linear
 from strata.eval.relight import psnr, to_surface_frame
 from strata.model.dynamic_texture import DynamicTextureConfig
 from strata.model.mesh import quad
 from strata.model.procedural import GlossyModel
 from strata.model.relightable import fit_relightable
-from strata.render.rasterize import rasterize
 from strata.render.scene import (
     DirectionalLight,
     Material,

@@ -7,7 +7,7 @@ import pytest
 import trimesh
 
 from strata.capture.camera import Camera, intrinsics, look_at
-from strata.render.rasterize import rasterize
+from strata.capture.rasterize import rasterize
 
 
 def sphere_camera(direction: np.ndarray, distance: float, focal: float, size: int) -> Camera:

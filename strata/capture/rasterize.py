@@ -1,4 +1,5 @@
-"""Z-buffered triangle rasterization: the visibility pass of the CPU reference renderer.
+"""Z-buffered triangle rasterization: what a camera sees of a mesh — for warping photos into texture space,
+for silhouette checks, and as the visibility pass of the CPU reference renderer.
 
 Camera convention (:mod:`strata.capture.camera`): x_c = R X + t, homogeneous pixel h = K x_c, pixel
 u = h_xy / h_z, pixel centres at integer coordinates. A pixel is covered by a triangle when its centre lies
