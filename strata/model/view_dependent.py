@@ -1,0 +1,69 @@
+"""A view-dependent dynamic texture on a captured mesh, and the flat texture it is measured against
+(thesis §4.7, §6.1.2).
+
+The photos warped into texture space (:class:`~strata.model.view_textures.ViewTextures`) are the training
+images. Each has the texels its view saw (weight > 0); the others are missing and filled as
+``DynamicTextureConfig.missing`` says (``mean``: the texel's mean over the views that saw it, §6.1.2; ``em``:
+the low-rank imputation of :mod:`strata.model.dynamic_texture`). Each view's coefficients, as functions of
+its direction in the mesh's frame, are interpolated by a cubic RBF over the sphere and baked into an
+octahedral LUT. The renderer looks them up per pixel at the direction toward the viewer.
+
+The **flat texture** is the per-texel weighted mean of the views (weights: cos θ), as a model with no basis.
+
+After fitting, every plane is extended into the texels no view saw and the gutters between charts
+(nearest seen texel), so bilinear sampling and box-filtered chroma never pull in empty texels.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from strata.colour import rgb_to_yuv
+from strata.model.direction_lut import build_lut, fit
+from strata.model.dynamic_model import DynamicModel
+from strata.model.dynamic_texture import ChannelBasis, DynamicTexture, DynamicTextureConfig, fit_dynamic_texture
+from strata.model.mesh import TriangleMesh
+from strata.model.texture_warp import fill_gutters
+from strata.model.view_textures import ViewTextures
+
+LUT_RESOLUTION = 32
+
+
+def _seen_at(seen: np.ndarray, factor: int, shape: tuple[int, int]) -> np.ndarray:
+    h, w = seen.shape
+    padded = np.zeros((shape[0] * factor, shape[1] * factor), bool)
+    padded[:h, :w] = seen
+    return padded.reshape(shape[0], factor, shape[1], factor).any(axis=(1, 3))
+
+
+def _filled(texture: DynamicTexture, seen: np.ndarray) -> DynamicTexture:
+    channels = []
+    for ch in texture.channels:
+        valid = _seen_at(seen, ch.factor, ch.mean.shape)
+        planes = np.concatenate([ch.mean[None], ch.basis])
+        planes = np.moveaxis(fill_gutters(np.moveaxis(planes, 0, -1), valid), -1, 0)
+        channels.append(replace(ch, mean=np.ascontiguousarray(planes[0]), basis=np.ascontiguousarray(planes[1:])))
+    return replace(texture, channels=tuple(channels))
+
+
+def fit_view_dependent(views: ViewTextures, mesh: TriangleMesh, config: DynamicTextureConfig | None = None,
+                       lut_resolution: int = LUT_RESOLUTION) -> DynamicModel:
+    """The view-dependent dynamic model of ``mesh`` (atlased, UVs matching ``views``) from its warped views."""
+    texture = fit_dynamic_texture(lambda i: views.textures[i], len(views), config,
+                                  masks=lambda i: views.weights[i] > 0)
+    seen = (views.weights > 0).any(axis=0)
+    coefficients = np.concatenate([ch.coefficients for ch in texture.channels], axis=1)
+    lut = build_lut(fit(views.directions, coefficients), lut_resolution, "sphere") if coefficients.shape[1] else None
+    return DynamicModel(mesh, _filled(texture, seen), lut, "view")
+
+
+def flat_model(views: ViewTextures, mesh: TriangleMesh) -> DynamicModel:
+    """The flat-texture baseline: the weighted mean of the views on the same mesh, with no basis."""
+    mean, seen = views.flat()
+    yuv = fill_gutters(rgb_to_yuv(mean).astype(np.float32), seen)
+    empty = np.zeros((0, *mean.shape[:2]), np.float32)
+    channels = tuple(ChannelBasis(np.ascontiguousarray(yuv[..., c]), empty, np.zeros((len(views), 0), np.float32),
+                                  np.zeros(0, np.float32), 1) for c in range(3))
+    return DynamicModel(mesh, DynamicTexture(channels, mean.shape[:2]), None, "view")
