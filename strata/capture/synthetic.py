@@ -3,8 +3,10 @@
 The object is a signed distance field: a box with a round tunnel through it (a concavity that the
 silhouettes do reveal, from views along the tunnel) and a sphere on top. Views on two rings around the
 vertical axis are rendered by sphere tracing the field (march t ← t + f(o + t d) until f < ε), shaded with
-a Lambert term under a fixed light and a procedural albedo, and stored as RGBA with alpha = the exact
-silhouette, so masks come with the capture.
+a Lambert term under a fixed light and a procedural albedo — plus, with ``gloss`` k_s > 0, a Blinn–Phong
+highlight k_s max(n·h, 0)^40 (h halfway between the light and the direction to the camera) that moves over
+the object from view to view — and stored as RGBA with alpha = the exact silhouette, so masks come with the
+capture.
 """
 
 from __future__ import annotations
@@ -50,7 +52,8 @@ def turntable_cameras(views: int = 32, size: tuple[int, int] = (320, 240), dista
     return cameras
 
 
-def render_view(camera: Camera, light: np.ndarray | None = None, iterations: int = 160) -> np.ndarray:
+def render_view(camera: Camera, light: np.ndarray | None = None, iterations: int = 160,
+                gloss: float = 0.0) -> np.ndarray:
     """RGBA uint8 image of the object by sphere tracing; alpha is 255 exactly where the ray hits."""
     light = np.array([0.4, -0.5, 0.8]) if light is None else np.asarray(light, dtype=np.float64)
     light = light / np.linalg.norm(light)
@@ -80,6 +83,11 @@ def render_view(camera: Camera, light: np.ndarray | None = None, iterations: int
     stripes = 0.5 + 0.5 * np.sign(np.sin(12.0 * p[:, 2]) * np.sin(12.0 * p[:, 0] + 3.0 * p[:, 1]))
     albedo = np.where(stripes[:, None] > 0.5, [0.75, 0.45, 0.2], [0.25, 0.45, 0.7])
     linear = albedo * (0.2 + 0.8 * np.clip(normal @ light, 0.0, None))[:, None]
+    if gloss > 0:
+        half = light - dirs[hit]  # −d points from the surface toward the camera
+        half /= np.linalg.norm(half, axis=1, keepdims=True)
+        lit = normal @ light > 0
+        linear = linear + gloss * np.where(lit, np.clip(np.einsum("ij,ij->i", normal, half), 0, None) ** 40, 0)[:, None]
     rgba = np.zeros((len(dirs), 4), dtype=np.uint8)
     rgba[hit, :3] = linear_to_srgb8(linear)
     rgba[hit, 3] = 255
@@ -87,7 +95,7 @@ def render_view(camera: Camera, light: np.ndarray | None = None, iterations: int
 
 
 def write_synthetic_capture(dest: str | os.PathLike, views: int = 32, size: tuple[int, int] = (320, 240),
-                            progress=None) -> Path:
+                            progress=None, gloss: float = 0.0) -> Path:
     """Write the demo object's capture as a native folder (RGBA images, masks, cameras.json)."""
     dest = Path(dest)
     cameras = turntable_cameras(views, size)
@@ -95,7 +103,7 @@ def write_synthetic_capture(dest: str | os.PathLike, views: int = 32, size: tupl
         (tmp / "images").mkdir(parents=True)
         (tmp / "masks").mkdir()
         for cam in cameras:
-            rgba = render_view(cam)
+            rgba = render_view(cam, gloss=gloss)
             write_png(tmp / "images" / cam.name, rgba)
             write_png(tmp / "masks" / cam.name, rgba[:, :, 3] >= 128)
             if progress is not None:

@@ -16,7 +16,8 @@ from strata.errors import InputError
 
 # Each entry is a module strata/cli/<name>.py; a new command is one new module and one entry here.
 COMMAND_MODULES: tuple[str, ...] = ("demo", "import_capture", "calibrate", "segment", "hull", "relight", "render",
-                                    "view", "planar")
+                                    "view", "planar",
+                                    "capture", "eval")
 
 
 def build_parser() -> argparse.ArgumentParser:

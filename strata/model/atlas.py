@@ -105,8 +105,8 @@ def build_atlas(mesh: TriangleMesh, max_side: int, texels_per_unit: float | None
                          f"padding it needs at least {least}×{least} texels, more than {max_side}²")
     uv = uvs.astype(np.float64)
     new_faces = indices.reshape(-1, 3).astype(np.int32)
-    texel_area = 0.5 * np.abs(np.cross(uv[new_faces[:, 1]] - uv[new_faces[:, 0]],
-                                       uv[new_faces[:, 2]] - uv[new_faces[:, 0]])) * width * height
+    d1, d2 = uv[new_faces[:, 1]] - uv[new_faces[:, 0]], uv[new_faces[:, 2]] - uv[new_faces[:, 0]]
+    texel_area = 0.5 * np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) * width * height
     density = math.sqrt(texel_area.sum() / area)
     sigma = texel_area / np.maximum(face_area * density**2, 1e-30)
     good = face_area > 0

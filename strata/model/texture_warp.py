@@ -21,8 +21,9 @@ sample comes from level ⌊log₂ ρ⌋ of a pyramid of 2× box reductions, so t
 instead of aliasing. The texel's weight is cos θ = n_f·(C − X)/|C − X| (grazing views count less), 0 where
 unseen.
 
-Surface texels that no view sees take, in every view, what the nearest seen surface point (in 3D) got; the
-space between charts is filled afterwards by :func:`fill_gutters`.
+For surface texels that no view sees, the result names the nearest seen surface point (in 3D), whose
+observations :meth:`ViewTextures.filled` lends them. The space between charts is filled after fitting by
+:func:`fill_gutters`.
 
 The view's direction, for the dynamic texture's look-up table, is from the mesh's bounding-box centre toward
 the camera centre in the mesh's (world) frame.
@@ -159,25 +160,22 @@ def warp_views(photos: Callable[[int], np.ndarray], silhouettes: Sequence[np.nda
             raise InputError(camera.name or f"view {i}", "visibility", "this view sees none of the mesh")
         if progress is not None:
             progress(1)
-    _extend_to_unseen(textures, weights, surface)
     directions = np.array([c.centre - centre for c in cameras])
     directions /= np.linalg.norm(directions, axis=1, keepdims=True)
     return ViewTextures(textures.reshape(len(cameras), h, w, 3), weights.reshape(len(cameras), h, w), directions,
-                        tuple(c.name for c in cameras))
+                        tuple(c.name for c in cameras), _nearest_seen(weights, surface, h * w))
 
 
-def _extend_to_unseen(textures: np.ndarray, weights: np.ndarray, surface: SurfaceMap) -> None:
-    """Surface texels that no view sees (under the object, in deep folds of the hull) copy, in every view, the
-    colour and weight of the nearest seen surface point in 3D. Their neighbours in texture space may belong
-    to another chart, so 3D is the only meaningful neighbourhood."""
+def _nearest_seen(weights: np.ndarray, surface: SurfaceMap, texels: int) -> np.ndarray:
+    """For each surface texel no view sees (under the object, in deep folds of the hull), the nearest seen
+    surface texel in 3D: its neighbours in texture space may belong to another chart, so 3D is the
+    meaningful neighbourhood. −1 elsewhere."""
+    fill = np.full(texels, -1, np.int64)
     seen = (weights[:, surface.texel] > 0).any(axis=0)
-    if seen.all() or not seen.any():
-        return
-    _, nearest = cKDTree(surface.points[seen]).query(surface.points[~seen])
-    source = surface.texel[np.flatnonzero(seen)[nearest]]
-    target = surface.texel[~seen]
-    textures[:, target] = textures[:, source]
-    weights[:, target] = weights[:, source]
+    if seen.any() and not seen.all():
+        _, nearest = cKDTree(surface.points[seen]).query(surface.points[~seen])
+        fill[surface.texel[~seen]] = surface.texel[np.flatnonzero(seen)[nearest]]
+    return fill
 
 
 def fill_gutters(image: np.ndarray, valid: np.ndarray) -> np.ndarray:

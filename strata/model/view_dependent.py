@@ -51,6 +51,7 @@ def _filled(texture: DynamicTexture, seen: np.ndarray) -> DynamicTexture:
 def fit_view_dependent(views: ViewTextures, mesh: TriangleMesh, config: DynamicTextureConfig | None = None,
                        lut_resolution: int = LUT_RESOLUTION) -> DynamicModel:
     """The view-dependent dynamic model of ``mesh`` (atlased, UVs matching ``views``) from its warped views."""
+    views = views.filled()
     texture = fit_dynamic_texture(lambda i: views.textures[i], len(views), config,
                                   masks=lambda i: views.weights[i] > 0)
     seen = (views.weights > 0).any(axis=0)
@@ -61,7 +62,7 @@ def fit_view_dependent(views: ViewTextures, mesh: TriangleMesh, config: DynamicT
 
 def flat_model(views: ViewTextures, mesh: TriangleMesh) -> DynamicModel:
     """The flat-texture baseline: the weighted mean of the views on the same mesh, with no basis."""
-    mean, seen = views.flat()
+    mean, seen = views.filled().flat()
     yuv = fill_gutters(rgb_to_yuv(mean).astype(np.float32), seen)
     empty = np.zeros((0, *mean.shape[:2]), np.float32)
     channels = tuple(ChannelBasis(np.ascontiguousarray(yuv[..., c]), empty, np.zeros((len(views), 0), np.float32),

@@ -203,6 +203,5 @@ def _save(ctx, path: Path) -> Path:
     width, height = ctx.screen.viewport[2:]
     rows = np.frombuffer(ctx.screen.read(components=3), np.uint8).reshape(height, width, 3)
     with atomic_path(path) as tmp:
-        write_png(tmp.with_suffix(".png"), rows[::-1])  # GL's first row is the window's bottom
-        tmp.with_suffix(".png").rename(tmp)
+        write_png(tmp, rows[::-1])  # GL's first row is the window's bottom
     return path

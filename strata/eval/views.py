@@ -1,0 +1,101 @@
+"""Held-out-view evaluation of captured models: the view-dependent dynamic texture against the flat texture and
+view-dependent texture mapping (thesis §6.1.2, Fig. 6.7).
+
+For every fold, the model is built from the training views only (hull, atlas, warping, fits) and each
+held-out view is rendered from its own camera. The render is compared with the photo inside the photo's
+silhouette: PSNR and SSIM of the 8-bit sRGB images. A dynamic texture is drawn by the CPU reference
+renderer with per-pixel view directions. The flat texture (the weighted mean of the warped views) uses the
+same mesh and atlas. VDTM blends the three training views nearest each pixel's viewing direction
+(:mod:`strata.render.vdtm`).
+
+**Bytes** count what each method keeps beyond the mesh, which all share. For DT and flat that is the stored
+8-bit planes with their scales and the float16 LUT. For VDTM it is every training view's texture at 8 bits
+with an 8-bit weight.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from strata.capture.camera import Camera
+from strata.colour import linear_to_srgb8
+from strata.eval.relight import masked_ssim, psnr
+from strata.model.dynamic_model import DynamicModel
+from strata.model.dynamic_texture import DynamicTextureConfig
+from strata.model.view_dependent import fit_view_dependent, flat_model
+from strata.model.view_textures import ViewTextures
+from strata.render.scene import Granularity, Scene, SceneObject
+from strata.render.software import render
+from strata.render.vdtm import render_vdtm, vdtm_nbytes
+
+DEFAULT_BASES: tuple[tuple[int, int, int], ...] = ((4, 1, 1), (8, 2, 2), (16, 4, 4))
+
+
+@dataclass(frozen=True, eq=False)
+class Method:
+    """A way to draw held-out views from the warped training views: ``draw(camera) → linear RGB``, its bytes."""
+
+    name: str
+    draw: Callable[[Camera], np.ndarray]
+    nbytes: int
+
+
+def methods_for(views: ViewTextures, mesh, bases: Sequence[tuple[int, int, int]] = DEFAULT_BASES,
+                missing: str = "mean", model: DynamicModel | None = None, granularity: Granularity = "object"
+                ) -> list[Method]:
+    """DT at each basis size (or the given ``model``), flat texture and VDTM, all on ``mesh`` (atlased); the DT
+    drawn at ``granularity``."""
+    def dynamic(m: DynamicModel) -> Callable[[Camera], np.ndarray]:
+        scene = Scene((SceneObject.dynamic(m),))
+        return lambda camera: render(scene, camera, granularity).colour
+
+    methods = []
+    models = [model] if model is not None else [
+        fit_view_dependent(views, mesh, DynamicTextureConfig(basis=b, missing=missing)).stored()
+        for b in bases if max(b) < len(views)]
+    for m in models:
+        methods.append(Method("DT " + "/".join(map(str, m.basis_counts)), dynamic(m), m.nbytes()))
+    flat = flat_model(views, mesh).stored()
+    methods.append(Method("flat", dynamic(flat), flat.nbytes()))
+    filled = views.filled()
+    methods.append(Method("VDTM", lambda camera: render_vdtm(mesh, filled, camera).colour, vdtm_nbytes(views)))
+    return methods
+
+
+Scores = dict[str, dict[str, list]]
+
+
+def score_views(methods: Sequence[Method], cameras: Sequence[Camera], photos: Sequence[np.ndarray],
+                masks: Sequence[np.ndarray], keep: int = 0) -> tuple[Scores, list[list[np.ndarray]]]:
+    """Per method, PSNR and SSIM lists over the held-out views; and, for the first ``keep`` views, the tiles
+    photo | each method's render."""
+    scores = {m.name: {"psnr": [], "ssim": [], "bytes": [m.nbytes]} for m in methods}
+    tiles = []
+    for j, (camera, photo, mask) in enumerate(zip(cameras, photos, masks, strict=True)):
+        row = [np.where(mask[..., None], photo[..., :3], 0).astype(np.uint8)]
+        for m in methods:
+            image = linear_to_srgb8(m.draw(camera))
+            scores[m.name]["psnr"].append(psnr(image, photo[..., :3], mask))
+            scores[m.name]["ssim"].append(masked_ssim(image, photo[..., :3], mask))
+            row.append(image)
+        if j < keep:
+            tiles.append(row)
+    return scores, tiles
+
+
+def merge(total: Scores, fold: Scores) -> Scores:
+    """Scores of several folds together (bytes: one entry per fold)."""
+    for name, s in fold.items():
+        entry = total.setdefault(name, {"psnr": [], "ssim": [], "bytes": []})
+        for key in ("psnr", "ssim", "bytes"):
+            entry[key] += s[key]
+    return total
+
+
+def summarize(scores: Scores) -> list[dict]:
+    """Per method: mean PSNR and SSIM over the held-out views, mean bytes over the folds."""
+    return [{"method": name, "psnr": float(np.mean(s["psnr"])), "ssim": float(np.mean(s["ssim"])),
+             "bytes": int(np.mean(s["bytes"])), "views": len(s["psnr"])} for name, s in scores.items()]

@@ -1,0 +1,93 @@
+"""The whole capture system: photos with silhouettes and cameras → a view-dependent model (thesis §6.1.2,
+Fig. 6.4–6.7).
+
+Stages: visual hull by marching intersections (:mod:`strata.capture.hull`); decimation to about ``faces``
+triangles (:mod:`strata.model.simplify`); a texture atlas sized from the photos' footprint
+(:mod:`strata.model.atlas`); occlusion-aware warping of every photo into it
+(:mod:`strata.model.texture_warp`); the view-dependent dynamic texture over the views' directions
+(:mod:`strata.model.view_dependent`). Each stage's time and peak memory go to a :class:`~strata.profile.
+StageLog`. The warped views are returned too, since the flat-texture and VDTM baselines are made from them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from strata.capture.camera import Camera
+from strata.capture.hull import HullConfig, visual_hull
+from strata.model.atlas import Atlas, build_atlas
+from strata.model.dynamic_model import DynamicModel
+from strata.model.dynamic_texture import DynamicTextureConfig
+from strata.model.mesh import TriangleMesh
+from strata.model.simplify import decimate
+from strata.model.texture_warp import WarpConfig, texels_per_unit_of, warp_views
+from strata.model.view_dependent import fit_view_dependent
+from strata.model.view_textures import ViewTextures
+from strata.profile import StageLog
+
+
+@dataclass(frozen=True)
+class CaptureConfig:
+    """Hull resolution (rays per axis), target faces, largest texture side, basis per channel, missing-texel
+    fill, warping tolerances."""
+
+    resolution: int = 256
+    faces: int = 20000
+    texture: int = 1024
+    basis: tuple[int, int, int] = (16, 4, 4)
+    missing: str = "mean"
+    warp: WarpConfig = field(default_factory=WarpConfig)
+
+
+@dataclass(frozen=True, eq=False)
+class CaptureResult:
+    model: DynamicModel
+    views: ViewTextures
+    atlas: Atlas
+    log: StageLog
+
+
+def capture_mesh(cameras: Sequence[Camera], masks: Sequence[np.ndarray], config: CaptureConfig, log: StageLog,
+                 progress: Callable[[str, int, int], object] | None = None, source: str = "capture") -> TriangleMesh:
+    """Hull and decimate: the macro-scale mesh of the silhouettes."""
+    with log.stage("hull") as entry:
+        hull = visual_hull(cameras, masks, HullConfig(resolution=config.resolution),
+                           None if progress is None else lambda n=1: progress("hull", n, len(cameras)), source=source)
+        entry["faces"] = len(hull.faces)
+    with log.stage("simplify") as entry:
+        vertices, faces = decimate(hull.vertices, hull.faces, min(config.faces, len(hull.faces)))
+        entry["faces"] = len(faces)
+    return TriangleMesh(vertices, faces).validated(source)
+
+
+def texture_views(mesh: TriangleMesh, photos: Callable[[int], np.ndarray], masks: Sequence[np.ndarray],
+                  cameras: Sequence[Camera], config: CaptureConfig, log: StageLog,
+                  progress: Callable[[str, int, int], object] | None = None) -> tuple[Atlas, ViewTextures]:
+    """Atlas the mesh at the photos' footprint and warp every photo into it."""
+    lo, hi = mesh.bounds()
+    with log.stage("atlas") as entry:
+        atlas = build_atlas(mesh, config.texture, texels_per_unit_of(cameras, (lo + hi) / 2))
+        entry["charts"] = atlas.charts
+    with log.stage("warp") as entry:
+        views = warp_views(photos, masks, cameras, atlas.mesh, atlas.size, atlas.texels_per_unit, config.warp,
+                           None if progress is None else lambda n: progress("warp", n, len(cameras)))
+        entry["bytes"] = views.textures.nbytes + views.weights.nbytes
+    return atlas, views
+
+
+def build_capture_model(photos: Callable[[int], np.ndarray], masks: Sequence[np.ndarray], cameras: Sequence[Camera],
+                        config: CaptureConfig = CaptureConfig(),
+                        progress: Callable[[str, int, int], object] | None = None,
+                        source: str = "capture") -> CaptureResult:
+    """Every stage, from sRGB photos (``photos(i)``), silhouettes and cameras to the stored model."""
+    log = StageLog()
+    mesh = capture_mesh(cameras, masks, config, log, progress, source)
+    atlas, views = texture_views(mesh, photos, masks, cameras, config, log, progress)
+    with log.stage("texture") as entry:
+        model = fit_view_dependent(views, atlas.mesh, DynamicTextureConfig(basis=config.basis,
+                                                                           missing=config.missing)).stored()
+        entry["bytes"] = model.nbytes()
+    return CaptureResult(model, views, atlas, log)

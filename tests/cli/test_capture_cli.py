@@ -1,0 +1,88 @@
+"""`strata capture` and `strata eval views` end to end on a small glossy synthetic turntable, and bad input."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from strata.capture.images import write_png
+from strata.capture.synthetic import write_synthetic_capture
+from strata.cli import main
+from strata.export.gltf import read_model_glb, write_model_glb
+
+SMALL = ["--resolution", "64", "--faces", "1500", "--texture", "128"]
+
+
+@pytest.fixture(scope="module")
+def capture_dir(tmp_path_factory):
+    return write_synthetic_capture(tmp_path_factory.mktemp("cap") / "capture", views=16, size=(160, 120), gloss=0.6)
+
+
+@pytest.fixture(scope="module")
+def model_file(capture_dir, tmp_path_factory):
+    out = tmp_path_factory.mktemp("model") / "model.glb"
+    assert main(["capture", str(capture_dir), "-o", str(out), "--basis", "4,1,1", *SMALL]) == 0
+    return out
+
+
+def run_bad(capsys, argv, out) -> str:
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1
+    assert not out.exists() and not list(out.parent.glob(f".{out.name}*"))
+    return err[0]
+
+
+def test_capture_writes_a_view_dependent_model_and_its_stage_table(model_file, capsys):
+    model = read_model_glb(model_file)
+    assert model.parameter == "view" and model.lut.domain == "sphere" and model.basis_counts == (4, 1, 1)
+    assert 1000 < len(model.mesh.faces) <= 1500 and max(model.texture.size) <= 128
+    stages = json.loads(model_file.with_suffix(".json").read_text())["stages"]
+    assert list(stages) == ["hull", "simplify", "atlas", "warp", "texture", "write"]
+    assert all(s["seconds"] >= 0 and s["peak_mb"] > 0 for s in stages.values())
+
+
+def test_held_out_views_dt_beats_flat_on_a_glossy_object(capture_dir, tmp_path, capsys):
+    out = tmp_path / "eval"
+    assert main(["eval", "views", str(capture_dir), "--holdout", "4", "--folds", "1", "--bases", "4,1,1:8,2,2",
+                 "-o", str(out), *SMALL]) == 0
+    rows = {r["method"]: r for r in json.loads((out / "views_eval.json").read_text())}
+    assert set(rows) == {"DT 4/1/1", "DT 8/2/2", "flat", "VDTM"} and rows["flat"]["views"] == 4
+    assert rows["DT 8/2/2"]["psnr"] > rows["flat"]["psnr"] + 0.5
+    assert rows["flat"]["psnr"] > 20 and rows["VDTM"]["bytes"] > 5 * rows["DT 4/1/1"]["bytes"]
+    assert (out / "views_eval.png").is_file() and (out / "views_pictures.png").is_file()
+
+
+def test_masks_that_give_an_empty_hull(capture_dir, tmp_path, capsys):
+    masks = tmp_path / "masks"
+    masks.mkdir()
+    for k, name in enumerate(sorted(p.name for p in (capture_dir / "images").iterdir())):
+        m = np.zeros((120, 160), bool)
+        m[5:15, (k * 9) % 140:(k * 9) % 140 + 10] = True  # a small patch that moves from view to view
+        write_png(masks / name, m)
+    out = tmp_path / "m.glb"
+    line = run_bad(capsys, ["capture", str(capture_dir), "--masks", str(masks), "-o", str(out), *SMALL], out)
+    assert "silhouettes" in line or "bounding box" in line
+
+
+def test_an_atlas_that_cannot_fit_the_texture(capture_dir, tmp_path, capsys):
+    out = tmp_path / "m.glb"
+    line = run_bad(capsys, ["capture", str(capture_dir), "-o", str(out), "--resolution", "64", "--faces", "1500",
+                            "--texture", "16"], out)
+    assert "--resolution" in line and "charts" in line
+
+
+def test_a_view_that_sees_none_of_the_mesh(capture_dir, model_file, tmp_path, capsys):
+    model = read_model_glb(model_file)
+    shifted = tmp_path / "elsewhere.glb"
+    mesh = model.mesh
+    far = type(mesh)(mesh.positions + np.float32([0, 0, 50]), mesh.faces, mesh.uvs, mesh.normals)
+    write_model_glb(shifted, type(model)(far, model.texture, model.lut, model.parameter))
+    test = tmp_path / "test.json"
+    test.write_text(json.dumps([json.loads((capture_dir / "cameras.json").read_text())[0]]))
+    out = tmp_path / "eval"
+    line = run_bad(capsys, ["eval", "views", str(capture_dir), str(shifted), "--test", str(test), "-o", str(out)],
+                   out)
+    assert "visibility: this view sees none of the mesh" in line

@@ -1,0 +1,64 @@
+"""Occlusion-aware warping gives back a known texture, only where a view sees the surface."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from strata.capture.camera import intrinsics, look_at
+from strata.colour import linear_to_srgb8, srgb_to_linear
+from strata.errors import InputError
+from strata.model.mesh import uv_sphere
+from strata.model.texture_warp import fill_gutters, surface_map, warp_views
+from strata.render.scene import Material, Scene, SceneObject
+from strata.render.software import render
+
+SIZE = (32, 64)
+
+
+@pytest.fixture(scope="module")
+def setup():
+    mesh = uv_sphere(1.0, 24, 48)
+    v, u = np.mgrid[0:SIZE[0], 0:SIZE[1]]
+    texture = np.stack([0.5 + 0.4 * np.sin(u / 5.0), 0.5 + 0.4 * np.cos(v / 4.0), 0.3 + 0 * u], -1).astype(np.float32)
+    cameras = [look_at(3.5 * np.array([np.cos(a), np.sin(a), 0.4]), [0, 0, 0], [0, 0, 1], intrinsics(90, 96, 96), 96,
+                       96, f"v{k}.png") for k, a in enumerate(np.linspace(0, 2 * np.pi, 6, endpoint=False))]
+    scene = Scene((SceneObject(mesh, material=Material((1, 1, 1), texture, ambient=1, diffuse=0)),))
+    frames = [render(scene, c) for c in cameras]
+    photos = [linear_to_srgb8(f.colour) for f in frames]
+    return mesh, texture, cameras, photos, [f.mask for f in frames]
+
+
+def test_warped_views_match_the_texture_where_seen(setup):
+    mesh, texture, cameras, photos, masks = setup
+    views = warp_views(lambda i: photos[i], masks, cameras, mesh, SIZE, texels_per_unit=10.0)
+    seen = views.weights > 0
+    assert 0.2 < seen.mean(axis=(1, 2)).min() and seen.mean(axis=(1, 2)).max() < 0.6  # about a hemisphere each
+    error = np.abs(views.textures - texture)[seen]
+    assert np.median(error) < 0.01 and np.percentile(error, 90) < 0.05
+    np.testing.assert_allclose(np.linalg.norm(views.directions, axis=1), 1)
+
+
+def test_texels_facing_away_get_no_weight(setup):
+    mesh, _, cameras, photos, masks = setup
+    views = warp_views(lambda i: photos[i], masks, cameras, mesh, SIZE, texels_per_unit=10.0)
+    surface = surface_map(mesh, SIZE)
+    for i, camera in enumerate(cameras):
+        away = surface.face_normals @ camera.R[2] > 0.3  # normals along the viewing direction: the far side
+        assert not views.weights[i].reshape(-1)[surface.texel[away]].any()
+
+
+def test_a_view_that_sees_none_of_the_mesh(setup):
+    mesh, _, cameras, photos, masks = setup
+    away = look_at([0, 0, 5], [0, 0, 10], [0, 1, 0], intrinsics(90, 96, 96), 96, 96, "away.png")
+    with pytest.raises(InputError, match=r"away\.png: visibility: this view sees none of the mesh"):
+        warp_views(lambda i: photos[i], masks, [*cameras[:2], away], mesh, SIZE, 10.0)
+
+
+def test_gutters_take_the_nearest_valid_texel():
+    image = np.zeros((4, 5, 1), np.float32)
+    image[1, 1], image[2, 3] = 1, 2
+    valid = image[..., 0] > 0
+    filled = fill_gutters(image, valid)[..., 0]
+    assert filled[0, 0] == 1 and filled[3, 4] == 2 and filled[1, 1] == 1 and filled[2, 3] == 2
+    assert srgb_to_linear(0.0) == 0  # (the module's sampling runs in linear light)
