@@ -1,13 +1,19 @@
 """``strata demo -o DIR``: the pipeline so far on a capture it makes itself (no data needed).
 
-1. renders a synthetic turntable capture of a procedural object with a tunnel (exact masks, known cameras);
+1. renders a synthetic turntable capture of a glossy procedural object with a tunnel (exact masks, known
+   cameras; the highlight moves from view to view);
 2. computes its visual hull by marching intersections and, as the baseline, by voxel carving;
 3. decimates the hull, writes it as PLY, and measures it: reprojected silhouette IoU in every view, volume
    against the true object's, agreement of the two hull methods;
 4. writes a picture: input views, their masks, and the hull shaded from the same cameras;
-5. fits a view-dependent dynamic texture to a procedural glossy sphere (model.glb), places it beside the hull
-   on a textured floor (scene.json), and renders the scene with the CPU reference and, where OpenGL is
-   available, the GPU ``single`` technique (scene.png), reporting how far the two agree.
+5. runs the whole capture system (:mod:`strata.model.capture_model`) on all views but every eighth:
+   hull, atlas, occlusion-aware warping and a view-dependent dynamic texture (captured.glb); it renders the
+   held-out views with it, the flat texture and VDTM, and scores them against the photos (novel_views.png,
+   views_eval.json);
+6. fits a view-dependent dynamic texture to a procedural glossy sphere (model.glb), places it and the
+   captured model beside the Phong-lit hull on a textured floor (scene.json), and renders the scene with the
+   CPU reference and, where OpenGL is available, the GPU ``single`` technique (scene.png), reporting how far
+   the two agree.
 """
 
 from __future__ import annotations
@@ -29,10 +35,12 @@ from strata.colour import linear_to_srgb8
 from strata.errors import InputError, atomic_path
 from strata.eval.relight import psnr
 from strata.eval.silhouette import reprojection_iou
+from strata.eval.views import methods_for, score_views, summarize
 from strata.eval.volume import volume_iou
 from strata.export.gltf import write_model_glb
 from strata.export.mesh import write_mesh
 from strata.export.scene_file import load_scene
+from strata.model.capture_model import CaptureConfig, build_capture_model
 from strata.model.procedural import GlossyModel
 from strata.model.simplify import decimate
 from strata.render.preview import contact_sheet, shade
@@ -45,7 +53,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                                    description=__doc__.splitlines()[0].replace("``", ""))
     parser.add_argument("-o", "--output", metavar="DIR", type=Path, default=Path("demo_out"),
                         help="folder for the capture, the hull and the pictures (replaced if it exists)")
-    parser.add_argument("--views", type=int, default=32, help="number of synthetic views")
+    parser.add_argument("--views", type=int, default=48, help="number of synthetic views")
     parser.add_argument("--resolution", "-n", type=int, default=192, help="hull resolution (rays per axis)")
     parser.add_argument("--faces", type=int, default=8000, help="faces of the decimated hull")
     parser.set_defaults(func=run)
@@ -60,7 +68,8 @@ def run(args: argparse.Namespace) -> int:
     with atomic_path(out) as tmp:
         tmp.mkdir()
         report = _run(tmp, args)
-    print(f"demo: wrote {out}/ (capture/, hull.ply, hull.png, model.glb, scene.json, scene.png, demo.json)")
+    print(f"demo: wrote {out}/ (capture/, hull.ply, hull.png, captured.glb, novel_views.png, views_eval.json, "
+          "model.glb, scene.json, scene.png, demo.json)")
     for line in report:
         print("  " + line)
     return 0
@@ -69,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
 def _run(out: Path, args: argparse.Namespace) -> list[str]:
     t0 = time.perf_counter()
     with tqdm(total=args.views, desc="rendering synthetic capture", unit="view", leave=False, disable=None) as bar:
-        write_synthetic_capture(out / "capture", views=args.views, progress=bar.update)
+        write_synthetic_capture(out / "capture", views=args.views, progress=bar.update, gloss=0.6)
     capture = read_native(out / "capture")
     masks = capture.all_masks()
     seconds_capture = time.perf_counter() - t0
@@ -109,6 +118,7 @@ def _run(out: Path, args: argparse.Namespace) -> list[str]:
         "reprojection_iou_min": float(ious.min()),
         "mi_voxel_volume_iou": agreement,
     }
+    capture_lines = _capture_model(out, capture, masks, args, summary)
     render_lines = _render_scene(out, vertices, summary)
     (out / "demo.json").write_text(json.dumps(summary, indent=1))
     mi_time, vox_time = sum(mi.seconds.values()), sum(results["voxel"].seconds.values())
@@ -121,12 +131,37 @@ def _run(out: Path, args: argparse.Namespace) -> list[str]:
         f"volume {mesh.volume:.4f}",
         f"silhouette IoU of the hull in the {len(capture)} input views: mean {ious.mean():.4f}, "
         f"worst {ious.min():.4f} (view {capture.cameras[int(ious.argmin())].name})",
+        *capture_lines,
         *render_lines,
     ]
 
 
+def _capture_model(out: Path, capture, masks: list[np.ndarray], args: argparse.Namespace, summary: dict
+                   ) -> list[str]:
+    """The capture system on 7 of every 8 views; the eighth are novel views to score DT, flat and VDTM on."""
+    held = np.arange(0, len(capture), 8)
+    train = np.setdiff1d(np.arange(len(capture)), held)
+    config = CaptureConfig(resolution=args.resolution, faces=args.faces, texture=512, basis=(16, 4, 4))
+    with tqdm(total=2 * len(train), desc="capture system", unit="step", leave=False, disable=None) as bar:
+        result = build_capture_model(lambda j: capture.image(int(train[j]))[..., :3], [masks[i] for i in train],
+                                     [capture.cameras[i] for i in train], config, lambda stage, n, total: bar.update(n))
+    write_model_glb(out / "captured.glb", result.model)
+    methods = methods_for(result.views, result.model.mesh, model=result.model)
+    scores, tiles = score_views(methods, [capture.cameras[i] for i in held], [capture.image(i) for i in held],
+                                [masks[i] for i in held], keep=3)
+    rows = summarize(scores)
+    (out / "views_eval.json").write_text(json.dumps(rows, indent=1))
+    write_png(out / "novel_views.png", contact_sheet([t for row in tiles for t in row], cols=len(tiles[0])))
+    summary["capture_system"] = {"stages": result.log.stages, "atlas": result.atlas.summary(), "held_out": rows}
+    seconds = sum(s["seconds"] for s in result.log.stages.values())
+    table = ", ".join(f"{r['method']} {r['psnr']:.2f} dB ({r['bytes'] / 1e3:.0f} kB)" for r in rows)
+    return [f"capture system on {len(train)} views ({seconds:.1f} s): {result.atlas.summary()}",
+            f"{len(held)} novel views (photo | DT | flat | VDTM in novel_views.png): {table}"]
+
+
 def _render_scene(out: Path, hull_vertices: np.ndarray, summary: dict) -> list[str]:
-    """The glossy sphere model, the hull and a floor in one scene, drawn by the CPU and (if it can) the GPU."""
+    """The glossy sphere, the captured model, the Phong-lit hull and a floor in one scene, drawn by the CPU
+    and (if it can) the GPU."""
     t0 = time.perf_counter()
     write_model_glb(out / "model.glb", GlossyModel().build().stored())
     seconds_model = time.perf_counter() - t0
@@ -140,7 +175,9 @@ def _render_scene(out: Path, hull_vertices: np.ndarray, summary: dict) -> list[s
     scene = {"objects": [
         {"mesh": "hull.ply", "material": {"colour": [0.7, 0.55, 0.4], "specular": 0.3, "shininess": 24}},
         {"model": "model.glb", "scale": 0.3 * size, "translate": (centre + np.array([0.85 * size, 0, 0])).tolist()},
-        {"mesh": "floor.obj", "scale": 1.1 * size, "translate": [centre[0] + 0.4 * size, centre[1], float(lo[2])],
+        {"model": "captured.glb", "translate": [0.0, 1.1 * size, 0.0]},
+        {"mesh": "floor.obj", "scale": 1.3 * size,
+         "translate": [centre[0] + 0.4 * size, centre[1] + 0.55 * size, float(lo[2])],
          "material": {"texture": "floor.png", "ambient": 0.3, "diffuse": 0.7}}],
         "lights": [{"direction": [0.4, -0.45, 0.8]}], "background": [0.02, 0.02, 0.03], "up": [0, 0, 1]}
     (out / "scene.json").write_text(json.dumps(scene, indent=1))
