@@ -32,8 +32,9 @@ def test_charts_fill_one_page_without_overlap(blob):
     flat = np.column_stack([uv[:, 0] * w - 0.5, uv[:, 1] * h - 0.5, np.ones(len(uv))])
     identity = Camera(np.eye(3), np.eye(3), np.zeros(3), w, h)
     together = rasterize(flat, atlas.mesh.faces, identity).mask.sum()
-    uv_area = 0.5 * np.abs(np.cross(flat[atlas.mesh.faces[:, 1], :2] - flat[atlas.mesh.faces[:, 0], :2],
-                                    flat[atlas.mesh.faces[:, 2], :2] - flat[atlas.mesh.faces[:, 0], :2])).sum()
+    f = atlas.mesh.faces
+    d1, d2 = flat[f[:, 1], :2] - flat[f[:, 0], :2], flat[f[:, 2], :2] - flat[f[:, 0], :2]
+    uv_area = 0.5 * np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]).sum()
     assert together == pytest.approx(uv_area, rel=0.03)
     lo, hi = atlas.stretch_range
     assert 0.5 < lo <= 1 <= hi < 2
