@@ -9,9 +9,10 @@ so the atlased mesh has more vertices than the input but the same triangles.
 **Resolution.** The texture should hold what the photos saw and no more. A photo sees a surface at depth z
 with about f/z pixels per unit length, so ``texels_per_unit`` (the median of f/z over the views, at the
 object's centre) gives the texture side √(A·t²/u) for surface area A and chart utilization u. That side is
-capped by the requested maximum. xatlas is asked to pack at that side; when charts plus padding do not fit,
-it is asked again at fewer texels per unit. That includes the case where xatlas spills charts onto a second
-page, whose UVs would overlap the first. The atlas is refused, with the size it needs, when xatlas still
+capped by the requested maximum. xatlas is asked for one page of that side and picks the density itself.
+Padding makes it overshoot, so the side asked for shrinks by the overshoot until the page fits. (Given a
+density instead, xatlas spills the charts that do not fit onto further pages, whose UVs overlap the first.)
+The atlas is refused, with the size it needs, when xatlas still
 overshoots, or when the texture has fewer than (2·padding + 4)² texels per chart. Below that xatlas shrinks
 charts to a few texels, and their padding overlaps.
 
@@ -86,17 +87,20 @@ def build_atlas(mesh: TriangleMesh, max_side: int, texels_per_unit: float | None
     side = max_side
     if texels_per_unit is not None:
         side = int(min(max_side, max(MIN_SIDE, math.ceil(math.sqrt(area / 0.7) * texels_per_unit))))
-    tpu = 0.0  # xatlas then picks the density that fills ``side``
-    for _ in range(4):
-        result = _run_guarded(mesh.positions.astype(np.float32), faces, side, tpu)
+    # xatlas, given a side and no density, picks the density that packs every chart onto one page of about that
+    # side; padding makes it overshoot, so the side asked for shrinks until the page fits
+    for _ in range(6):
+        result = _run_guarded(mesh.positions.astype(np.float32), faces, side, 0.0)
         mapping, indices, uvs, charts, width, height, utilization, pages = result
         if max(width, height) <= max_side and pages == 1:
             break
-        # it did not fit (too large, or spilled onto several pages whose UVs would overlap): ask again with the
-        # density scaled down by the overshoot
-        tpu = (tpu or math.sqrt(utilization * width * height / area)) * 0.95 \
-            * min(max_side / max(width, height), 1 / math.sqrt(pages))
+        side = int(side * min(max_side / max(width, height), 1.0) * 0.98)
+        if side < MIN_SIDE:
+            break
     else:
+        raise InputError("--resolution", "resolution", f"the atlas of {charts} charts needs {width}×{height} texels "
+                         f"with {PADDING}-texel padding; {max_side}² does not fit it")
+    if max(width, height) > max_side or pages != 1:
         raise InputError("--resolution", "resolution", f"the atlas of {charts} charts needs {width}×{height} texels "
                          f"with {PADDING}-texel padding; {max_side}² does not fit it")
     least = math.ceil(math.sqrt(charts) * (2 * PADDING + 4))

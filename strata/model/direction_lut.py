@@ -18,7 +18,10 @@ passes through every sample when (W, c_0, c) solve the (n + 4)² system
 for all k coefficient channels at once. Chordal rather than geodesic distance makes this a Euclidean RBF in
 R³ restricted to the sphere, so r³ is conditionally positive definite of order 2 (Micchelli 1986) and the
 system is non-singular whenever the samples do not all lie on one plane; for φ(θ) = θ³ no such guarantee is
-known on the sphere. Near a sample θ and r agree to second order, so the interpolant is the same in
+known on the sphere. Samples on one plane are common: a turntable ring of views at one elevation. Then the
+affine functions 1, x, y, z are dependent on the samples, and P loses rank. The linear term is then taken in
+the span of P's significant right singular vectors (singular values above 10⁻⁶ of the largest), which
+removes the dependent combination and keeps the system solvable. Near a sample θ and r agree to second order, so the interpolant is the same in
 character.
 
 Table. The R×R×k float32 table holds f at the texel centres of the octahedral map of the sphere or the
@@ -96,21 +99,24 @@ def fit(dirs: np.ndarray, values: np.ndarray) -> DirectionRBF:
     if y.ndim != 2 or len(y) != len(d):
         raise InputError("sample values", "shape", f"expected ({len(d)}, k) values, got {np.shape(values)}")
     n = len(d)
-    p = _poly(d)
-    if np.linalg.matrix_rank(p) < 4:
-        raise InputError("sample directions", "rank", "the directions all lie on one plane; need 4 that do not")
+    if n < 3:
+        raise InputError("sample directions", "count", f"need at least 3 directions, got {n}")
+    _, sv, vt = np.linalg.svd(_poly(d), full_matrices=False)
+    basis = vt[sv > 1e-6 * sv[0]].T  # (4, r): the affine functions the samples can tell apart
+    p = _poly(d) @ basis
+    r = p.shape[1]
     gram = d @ d.T
     np.fill_diagonal(gram, -1.0)
     i, j = np.unravel_index(np.argmax(gram), gram.shape)
     if gram[i, j] > 1.0 - 1e-12:
         raise InputError("sample directions", f"direction {max(i, j)}", f"coincides with direction {min(i, j)}")
-    a = np.zeros((n + 4, n + 4))
+    a = np.zeros((n + r, n + r))
     a[:n, :n] = _cubic_kernel(d, d)
     a[:n, n:] = p
     a[n:, :n] = p.T
-    rhs = np.vstack([y, np.zeros((4, y.shape[1]))])
+    rhs = np.vstack([y, np.zeros((r, y.shape[1]))])
     sol = np.linalg.solve(a, rhs)
-    return DirectionRBF(directions=d, values=y, weights=sol[:n], poly=sol[n:])
+    return DirectionRBF(directions=d, values=y, weights=sol[:n], poly=basis @ sol[n:])
 
 
 def direct(rbf: DirectionRBF, dirs: np.ndarray) -> np.ndarray:

@@ -90,12 +90,24 @@ def test_bad_sample_directions_raise_input_error():
     d[3] *= 1.1
     with pytest.raises(InputError, match="direction 3"):
         dl.fit(d, np.zeros(10))
-    circle = np.column_stack([np.cos(np.arange(8)), np.sin(np.arange(8)), np.zeros(8)])
-    with pytest.raises(InputError, match="plane"):
-        dl.fit(circle, np.zeros(8))
+    with pytest.raises(InputError, match="at least 3"):
+        dl.fit(d[:2], np.zeros(2))
     with pytest.raises(InputError, match="shape"):
         dl.fit(random_directions(10, "sphere", 8), np.zeros((9, 2)))
     twice = random_directions(10, "sphere", 9)
     twice[7] = twice[2]
     with pytest.raises(InputError, match="coincide"):
         dl.fit(twice, np.zeros(10))
+
+
+def test_a_ring_of_directions_at_one_elevation_interpolates():
+    # a turntable ring: every direction has z = 0.5, so 1, x, y, z are dependent on the samples
+    phi = np.linspace(0, 2 * np.pi, 14, endpoint=False)
+    dirs = np.stack([np.sqrt(0.75) * np.cos(phi), np.sqrt(0.75) * np.sin(phi), np.full(14, 0.5)], axis=1)
+    values = np.stack([np.cos(phi), np.sin(2 * phi)], axis=1)
+    rbf = dl.fit(dirs, values)
+    np.testing.assert_allclose(dl.direct(rbf, dirs), values, atol=1e-8)
+    between = np.stack([np.sqrt(0.75) * np.cos(phi + 0.22), np.sqrt(0.75) * np.sin(phi + 0.22), np.full(14, 0.5)], 1)
+    assert np.abs(dl.direct(rbf, between)).max() < 1.5  # no blow-up between the samples
+    table = dl.build_lut(rbf, 32, "sphere").table
+    assert np.isfinite(table).all() and np.abs(table).max() < 20
