@@ -18,10 +18,13 @@ passes through every sample when (W, c_0, c) solve the (n + 4)² system
 for all k coefficient channels at once. Chordal rather than geodesic distance makes this a Euclidean RBF in
 R³ restricted to the sphere, so r³ is conditionally positive definite of order 2 (Micchelli 1986) and the
 system is non-singular whenever the samples do not all lie on one plane; for φ(θ) = θ³ no such guarantee is
-known on the sphere. Samples on one plane are common: a turntable ring of views at one elevation. Then the
-affine functions 1, x, y, z are dependent on the samples, and P loses rank. The linear term is then taken in
-the span of P's significant right singular vectors (singular values above 10⁻⁶ of the largest), which
-removes the dependent combination and keeps the system solvable. Near a sample θ and r agree to second order, so the interpolant is the same in
+known on the sphere. Samples on or near one plane are common: a turntable ring of views at one elevation. Then
+the affine functions 1, x, y, z are (nearly) dependent on the samples, and P loses rank. Its weakest
+direction would then be fitted to the ring's small wobble and extrapolated wildly off the ring: on
+Middlebury's dino, a linear coefficient of 3·10⁵ made the table overflow float16. So the linear term is
+taken in the span of P's right singular vectors whose singular values exceed 0.01 of the largest. This drops
+the nearly dependent combination: on the dino ring the smallest ratio is 2·10⁻⁴, while the light cap of the
+relighting tests has 0.12 and keeps all four. Near a sample θ and r agree to second order, so the interpolant is the same in
 character.
 
 Table. The R×R×k float32 table holds f at the texel centres of the octahedral map of the sphere or the
@@ -102,7 +105,7 @@ def fit(dirs: np.ndarray, values: np.ndarray) -> DirectionRBF:
     if n < 3:
         raise InputError("sample directions", "count", f"need at least 3 directions, got {n}")
     _, sv, vt = np.linalg.svd(_poly(d), full_matrices=False)
-    basis = vt[sv > 1e-6 * sv[0]].T  # (4, r): the affine functions the samples can tell apart
+    basis = vt[sv > 0.01 * sv[0]].T  # (4, r): the affine functions the samples tell apart well
     p = _poly(d) @ basis
     r = p.shape[1]
     gram = d @ d.T
