@@ -30,7 +30,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-from workers import REPO, peak_rss_mb, reset_peak_rss, rss_mb, spawn
+from workers import REPO, peak_rss_mb, rss_mb, spawn
+
+from strata.profile import reset_peak_rss
 
 RESULT_MARK = "DYNTEX_BENCH_RESULT "
 RANK, NOISE = 8, 0.01

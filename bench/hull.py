@@ -45,7 +45,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-from workers import REPO, peak_rss_mb, reset_peak_rss, rss_mb, run_child, spawn
+from workers import REPO, peak_rss_mb, rss_mb, run_child, spawn
+
+from strata.profile import reset_peak_rss
 
 DEFAULT_DATA = (REPO / ".." / "shared" / "data" / "nerf_synthetic_lego_train").resolve()
 OUT_DIR = REPO / "bench" / "out"

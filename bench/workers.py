@@ -29,16 +29,6 @@ def peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def reset_peak_rss() -> bool:
-    """Reset the kernel's RSS high-water mark (so ru_maxrss restarts from now); False where not allowed."""
-    try:
-        with open("/proc/self/clear_refs", "w") as f:
-            f.write("5")
-        return True
-    except OSError:
-        return False
-
-
 def run_child(script: str, argv: list[str], mark: str, what: str) -> dict[str, Any]:
     """Run ``script ARGV`` in a fresh interpreter and return the JSON it prints after ``mark``."""
     proc = subprocess.run([sys.executable, str(Path(script).resolve()), *argv], capture_output=True, text=True,

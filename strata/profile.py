@@ -14,7 +14,8 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 
-def _reset_peak() -> bool:
+def reset_peak_rss() -> bool:
+    """Reset the kernel's RSS high-water mark (so ru_maxrss restarts from now); False where not allowed."""
     try:
         with open("/proc/self/clear_refs", "w") as f:
             f.write("5")
@@ -42,7 +43,7 @@ class StageLog:
 
     @contextlib.contextmanager
     def stage(self, name: str) -> Iterator[dict[str, float]]:
-        _reset_peak()
+        reset_peak_rss()
         start = time.perf_counter()
         entry: dict[str, float] = {}
         yield entry

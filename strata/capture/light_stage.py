@@ -74,12 +74,14 @@ SUPERSAMPLE = 4
 MIN_TRAIN = 6
 
 
-def light_directions(train: int, test: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """Surface-frame unit directions (train×3, test×3) on the elevation ≥ 15° cap (see the module docstring)."""
+def spiral_directions(train: int, test: int, seed: int, elevations_deg: tuple[float, float]
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """Unit directions (train×3, test×3) on a Fibonacci spiral over the cap between two elevations, equal-area
+    steps in z; the held-out ones spread over the whole spiral (see the module docstring)."""
     n = train + test
-    z0 = math.sin(math.radians(MIN_ELEVATION_DEG))
+    z0, z1 = (math.sin(math.radians(e)) for e in elevations_deg)
     k = np.arange(n)
-    z = z0 + (1.0 - z0) * (k + 0.5) / n
+    z = z0 + (z1 - z0) * (k + 0.5) / n
     phi = k * math.pi * (3.0 - math.sqrt(5.0)) + np.random.default_rng(seed).uniform(0.0, 2.0 * math.pi)
     s = np.sqrt(1.0 - z * z)
     dirs = np.stack([s * np.cos(phi), s * np.sin(phi), z], 1)
@@ -87,6 +89,11 @@ def light_directions(train: int, test: int, seed: int = 0) -> tuple[np.ndarray, 
     if test:
         held[np.round(np.linspace(0, n - 1, test)).astype(int)] = True
     return dirs[~held], dirs[held]
+
+
+def light_directions(train: int, test: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Surface-frame unit directions (train×3, test×3) on the elevation ≥ 15° cap (see the module docstring)."""
+    return spiral_directions(train, test, seed, (MIN_ELEVATION_DEG, 90.0))
 
 
 def scene_layout(width: int, height: int) -> dict:

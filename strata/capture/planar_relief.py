@@ -61,7 +61,7 @@ from numba import njit, prange
 
 from strata.capture.camera import Camera, intrinsics, look_at
 from strata.capture.images import write_png
-from strata.capture.light_stage import relief_height, shadow_visibility
+from strata.capture.light_stage import relief_height, shadow_visibility, spiral_directions
 from strata.colour import linear_to_srgb8
 from strata.errors import InputError, atomic_path
 
@@ -97,17 +97,7 @@ def light_direction() -> np.ndarray:
 
 def view_directions(train: int, test: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """Unit plate-frame directions toward the cameras (train×3, test×3), see the module docstring."""
-    n = train + test
-    z0, z1 = (math.sin(math.radians(e)) for e in ELEVATIONS_DEG)
-    k = np.arange(n)
-    z = z0 + (z1 - z0) * (k + 0.5) / n
-    phi = k * math.pi * (3.0 - math.sqrt(5.0)) + np.random.default_rng(seed).uniform(0.0, 2.0 * math.pi)
-    s = np.sqrt(1.0 - z * z)
-    dirs = np.stack([s * np.cos(phi), s * np.sin(phi), z], 1)
-    held = np.zeros(n, dtype=bool)
-    if test:
-        held[np.round(np.linspace(0, n - 1, test)).astype(int)] = True
-    return dirs[~held], dirs[held]
+    return spiral_directions(train, test, seed, ELEVATIONS_DEG)
 
 
 def view_camera(direction: np.ndarray, size: tuple[int, int], name: str = "") -> Camera:

@@ -15,7 +15,6 @@ import argparse
 import json
 from pathlib import Path
 
-import matplotlib
 import numpy as np
 from PIL import Image
 from tqdm import tqdm
@@ -26,6 +25,7 @@ from strata.cli.capture import StageBars, add_capture_options, config_of, silhou
 from strata.cli.relight import parse_basis
 from strata.cli.render import read_cameras
 from strata.errors import InputError, atomic_path
+from strata.eval.plots import plot_psnr_vs_size
 from strata.eval.relight import folds
 from strata.eval.views import DEFAULT_BASES, merge, methods_for, score_views, summarize
 from strata.export.gltf import read_model_glb
@@ -140,22 +140,9 @@ def _write_outputs(out: Path, rows: list[dict], pictures: list[list[np.ndarray]]
     out.mkdir(parents=True, exist_ok=True)
     with atomic_path(out / "views_eval.json") as tmp:
         tmp.write_text(json.dumps(rows, indent=1))
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6, 4))
-    for r in rows:
-        ax.plot(r["bytes"], r["psnr"], "o" if r["method"].startswith("DT") else "s", label=r["method"])
-    ax.set_xscale("log")
-    ax.set_xlabel("bytes kept (beyond the mesh)")
-    ax.set_ylabel("held-out PSNR (dB)")
-    ax.set_title(f"held-out views: {Path(title).name}")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
     with atomic_path(out / "views_eval.png") as tmp:
-        fig.savefig(tmp, format="png", dpi=120)
-    plt.close(fig)
+        plot_psnr_vs_size(rows, tmp, f"held-out views: {Path(title).name}", "bytes", "bytes kept (beyond the mesh)",
+                          log_x=True)
     if pictures:
         scale = min(1.0, 320 / max(pictures[0][0].shape[:2]))
         tiles = [np.asarray(Image.fromarray(t).resize((round(t.shape[1] * scale), round(t.shape[0] * scale)),

@@ -20,7 +20,6 @@ import argparse
 import json
 from pathlib import Path
 
-import matplotlib
 import numpy as np
 from tqdm import tqdm
 
@@ -31,6 +30,7 @@ from strata.capture.planar_relief import SPLIT_FILE, write_planar_relief_capture
 from strata.cli.relight import parse_basis
 from strata.colour import linear_to_srgb8
 from strata.errors import InputError, atomic_path
+from strata.eval.plots import plot_psnr_vs_size
 from strata.eval.relight import masked_ssim, psnr
 from strata.export.gltf import write_model_glb
 from strata.model.dynamic_model import DynamicModel
@@ -199,7 +199,8 @@ def run_eval(args: argparse.Namespace) -> int:
                                        "texture_size": args.size, "granularity": args.granularity, "methods": rows},
                                       indent=1))
         with atomic_path(args.output / "planar_eval.png") as tmp:
-            _plot(rows, str(args.capture), tmp)
+            plot_psnr_vs_size(rows, tmp, f"planar view variation: {args.capture.name}", "bytes",
+                              "model size (bytes: 8-bit planes + float16 LUT)")
         picks = sorted(set(np.round(np.linspace(0, len(test) - 1, min(EXAMPLE_VIEWS, len(test)))).astype(int)))
         dt = rows[len(bases) - 1]["method"]
         strip = np.concatenate([np.concatenate([capture.image(test[k])[..., :3], renders[dt][k], renders["flat"][k]],
@@ -209,25 +210,3 @@ def run_eval(args: argparse.Namespace) -> int:
         print(f"  wrote planar_eval.json, planar_eval.png and planar_views.png (photo | {dt} | flat) to "
               f"{args.output}")
     return 0
-
-
-def _plot(rows: list[dict], title: str, path: Path) -> None:
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6, 4))
-    dt = [r for r in rows if r["method"] != "flat"]
-    ax.plot([r["bytes"] / 1024 for r in dt], [r["psnr"] for r in dt], "o-", label="view-dependent dynamic texture")
-    for r in dt:
-        ax.annotate(r["method"][3:], (r["bytes"] / 1024, r["psnr"]), textcoords="offset points", xytext=(4, -10),
-                    fontsize=7)
-    flat = [r for r in rows if r["method"] == "flat"]
-    ax.plot([r["bytes"] / 1024 for r in flat], [r["psnr"] for r in flat], "s", label="flat texture")
-    ax.set_xlabel("model size (KiB, 8-bit planes + float16 LUT)")
-    ax.set_ylabel("held-out PSNR (dB)")
-    ax.set_title(f"planar view variation: {Path(title).name}")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, format="png", dpi=120)
-    plt.close(fig)

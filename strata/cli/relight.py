@@ -20,7 +20,6 @@ import argparse
 import json
 from pathlib import Path
 
-import matplotlib
 import numpy as np
 from tqdm import tqdm
 
@@ -31,6 +30,7 @@ from strata.capture.light_estimation import Circle, chrome_light, luminance, mat
 from strata.cli.render import parse_vector
 from strata.colour import linear_to_srgb8, srgb_to_linear
 from strata.errors import InputError, atomic_path
+from strata.eval.plots import plot_psnr_vs_size
 from strata.eval.relight import (
     DEFAULT_BASES,
     baseline_methods,
@@ -196,29 +196,7 @@ def run_eval(args: argparse.Namespace) -> int:
         with atomic_path(args.output / "relight_eval.json") as tmp:
             tmp.write_text(json.dumps(rows, indent=1))
         with atomic_path(args.output / "relight_eval.png") as tmp:
-            _plot(rows, str(args.capture), tmp)
+            plot_psnr_vs_size(rows, tmp, f"relighting: {args.capture.name}", "bytes_per_pixel",
+                              "bytes per pixel (8-bit planes)")
         print(f"  wrote {args.output / 'relight_eval.json'} and {args.output / 'relight_eval.png'}")
     return 0
-
-
-def _plot(rows: list[dict], title: str, path: Path) -> None:
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6, 4))
-    dt = [r for r in rows if r["method"].startswith("DT")]
-    ax.plot([r["bytes_per_pixel"] for r in dt], [r["psnr"] for r in dt], "o-", label="dynamic texture")
-    for r in dt:
-        ax.annotate(r["method"][3:], (r["bytes_per_pixel"], r["psnr"]), textcoords="offset points", xytext=(4, -10),
-                    fontsize=7)
-    for r in rows:
-        if not r["method"].startswith("DT"):
-            ax.plot(r["bytes_per_pixel"], r["psnr"], "s", label=r["method"])
-    ax.set_xlabel("bytes per pixel (8-bit planes)")
-    ax.set_ylabel("held-out PSNR (dB)")
-    ax.set_title(f"relighting: {Path(title).name}")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, format="png", dpi=120)
-    plt.close(fig)

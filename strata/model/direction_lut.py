@@ -24,8 +24,8 @@ direction would then be fitted to the ring's small wobble and extrapolated wildl
 Middlebury's dino, a linear coefficient of 3·10⁵ made the table overflow float16. So the linear term is
 taken in the span of P's right singular vectors whose singular values exceed 0.01 of the largest. This drops
 the nearly dependent combination: on the dino ring the smallest ratio is 2·10⁻⁴, while the light cap of the
-relighting tests has 0.12 and keeps all four. Near a sample θ and r agree to second order, so the interpolant is the same in
-character.
+relighting tests has 0.12 and keeps all four. Near a sample θ and r agree to second order, so the
+interpolant is the same in character.
 
 Table. The R×R×k float32 table holds f at the texel centres of the octahedral map of the sphere or the
 hemisphere (:mod:`strata.model.octahedral`). :func:`lookup` samples it bilinearly with texel centres at

@@ -27,15 +27,7 @@ def model_file(capture_dir, tmp_path_factory):
     return out
 
 
-def run_bad(capsys, argv, out) -> str:
-    assert main(argv) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1
-    assert not out.exists() and not list(out.parent.glob(f".{out.name}*"))
-    return err[0]
-
-
-def test_capture_writes_a_view_dependent_model_and_its_stage_table(model_file, capsys):
+def test_capture_writes_a_view_dependent_model_and_its_stage_table(model_file):
     model = read_model_glb(model_file)
     assert model.parameter == "view" and model.lut.domain == "sphere" and model.basis_counts == (4, 1, 1)
     assert 1000 < len(model.mesh.faces) <= 1550 and max(model.texture.size) <= 128  # the decimator stops near F
@@ -44,7 +36,7 @@ def test_capture_writes_a_view_dependent_model_and_its_stage_table(model_file, c
     assert all(s["seconds"] >= 0 and s["peak_mb"] > 0 for s in stages.values())
 
 
-def test_held_out_views_dt_beats_flat_on_a_glossy_object(capture_dir, tmp_path, capsys):
+def test_held_out_views_dt_beats_flat_on_a_glossy_object(capture_dir, tmp_path):
     out = tmp_path / "eval"
     # 42 views build, 6 are held out; measured: DT 16/4/4 +0.95 dB over flat, VDTM +1.4 dB at 25× DT's bytes
     assert main(["eval", "views", str(capture_dir), "--holdout", "6", "--folds", "1", "--bases", "4,1,1:16,4,4",
@@ -57,7 +49,7 @@ def test_held_out_views_dt_beats_flat_on_a_glossy_object(capture_dir, tmp_path, 
     assert (out / "views_eval.png").is_file() and (out / "views_pictures.png").is_file()
 
 
-def test_masks_that_give_an_empty_hull(capture_dir, tmp_path, capsys):
+def test_masks_that_give_an_empty_hull(capture_dir, tmp_path, run_bad):
     masks = tmp_path / "masks"
     masks.mkdir()
     for k, name in enumerate(sorted(p.name for p in (capture_dir / "images").iterdir())):
@@ -65,18 +57,18 @@ def test_masks_that_give_an_empty_hull(capture_dir, tmp_path, capsys):
         m[5:15, (k * 9) % 140:(k * 9) % 140 + 10] = True  # a small patch that moves from view to view
         write_png(masks / name, m)
     out = tmp_path / "m.glb"
-    line = run_bad(capsys, ["capture", str(capture_dir), "--masks", str(masks), "-o", str(out), *SMALL], out)
+    line = run_bad(["capture", str(capture_dir), "--masks", str(masks), "-o", str(out), *SMALL], out)
     assert "silhouettes" in line or "bounding box" in line
 
 
-def test_an_atlas_that_cannot_fit_the_texture(capture_dir, tmp_path, capsys):
+def test_an_atlas_that_cannot_fit_the_texture(capture_dir, tmp_path, run_bad):
     out = tmp_path / "m.glb"
-    line = run_bad(capsys, ["capture", str(capture_dir), "-o", str(out), "--resolution", "64", "--faces", "1500",
+    line = run_bad(["capture", str(capture_dir), "-o", str(out), "--resolution", "64", "--faces", "1500",
                             "--texture", "16"], out)
     assert "--resolution" in line and "charts" in line
 
 
-def test_a_view_that_sees_none_of_the_mesh(capture_dir, model_file, tmp_path, capsys):
+def test_a_view_that_sees_none_of_the_mesh(capture_dir, model_file, tmp_path, run_bad):
     model = read_model_glb(model_file)
     shifted = tmp_path / "elsewhere.glb"
     mesh = model.mesh
@@ -85,6 +77,6 @@ def test_a_view_that_sees_none_of_the_mesh(capture_dir, model_file, tmp_path, ca
     test = tmp_path / "test.json"
     test.write_text(json.dumps([json.loads((capture_dir / "cameras.json").read_text())[0]]))
     out = tmp_path / "eval"
-    line = run_bad(capsys, ["eval", "views", str(capture_dir), str(shifted), "--test", str(test), "-o", str(out)],
+    line = run_bad(["eval", "views", str(capture_dir), str(shifted), "--test", str(test), "-o", str(out)],
                    out)
     assert "visibility: this view sees none of the mesh" in line

@@ -18,14 +18,6 @@ def capture_dir(tmp_path_factory):
     return write_synthetic_capture(tmp_path_factory.mktemp("cap") / "capture", views=12, size=(160, 120))
 
 
-def run_bad(capsys, argv, out):
-    assert main(argv) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1
-    assert not out.exists() and not list(out.parent.glob(f".{out.name}*"))
-    return err[0]
-
-
 def test_hull_writes_a_watertight_mesh_and_summary(capture_dir, tmp_path, capsys):
     out = tmp_path / "hull.ply"
     assert main(["hull", str(capture_dir), "-o", str(out), "--resolution", "64"]) == 0
@@ -35,60 +27,60 @@ def test_hull_writes_a_watertight_mesh_and_summary(capture_dir, tmp_path, capsys
     assert mesh.is_watertight and mesh.volume > 0.3
 
 
-def test_voxel_method_and_decimation(capture_dir, tmp_path, capsys):
+def test_voxel_method_and_decimation(capture_dir, tmp_path):
     out = tmp_path / "hull.obj"
     assert main(["hull", str(capture_dir), "-o", str(out), "-n", "48", "--method", "voxel", "--faces", "500"]) == 0
     assert len(trimesh.load(out, force="mesh").faces) <= 550  # a few collapses may be refused to stay manifold
 
 
-def test_count_mismatch(capture_dir, tmp_path, capsys):
+def test_count_mismatch(capture_dir, tmp_path, run_bad):
     bad = tmp_path / "cap"
     shutil.copytree(capture_dir, bad)
     cams = json.loads((bad / "cameras.json").read_text())
     (bad / "cameras.json").write_text(json.dumps(cams[:-1]))
-    err = run_bad(capsys, ["hull", str(bad), "-o", str(tmp_path / "h.ply")], tmp_path / "h.ply")
+    err = run_bad(["hull", str(bad), "-o", str(tmp_path / "h.ply")], tmp_path / "h.ply")
     assert "cameras.json" in err and "cameras" in err
 
 
-def test_truncated_image(capture_dir, tmp_path, capsys):
+def test_truncated_image(capture_dir, tmp_path, run_bad):
     bad = tmp_path / "cap"
     shutil.copytree(capture_dir, bad)
     victim = sorted((bad / "masks").iterdir())[3]
     victim.write_bytes(victim.read_bytes()[:200])
-    err = run_bad(capsys, ["hull", str(bad), "-o", str(tmp_path / "h.ply")], tmp_path / "h.ply")
+    err = run_bad(["hull", str(bad), "-o", str(tmp_path / "h.ply")], tmp_path / "h.ply")
     assert victim.name in err
 
 
-def test_non_finite_camera(capture_dir, tmp_path, capsys):
+def test_non_finite_camera(capture_dir, tmp_path, run_bad):
     bad = tmp_path / "cap"
     shutil.copytree(capture_dir, bad)
     text = (bad / "cameras.json").read_text()
     cams = json.loads(text)
     cams[2]["t"][0] = float("nan")
     (bad / "cameras.json").write_text(json.dumps(cams))
-    err = run_bad(capsys, ["hull", str(bad), "-o", str(tmp_path / "h.ply")], tmp_path / "h.ply")
+    err = run_bad(["hull", str(bad), "-o", str(tmp_path / "h.ply")], tmp_path / "h.ply")
     assert "view_002.png.t" in err
 
 
-def test_empty_mask(capture_dir, tmp_path, capsys):
+def test_empty_mask(capture_dir, tmp_path, run_bad):
     from strata.capture.images import write_png
 
     bad = tmp_path / "cap"
     shutil.copytree(capture_dir, bad)
     write_png(bad / "masks" / "view_005.png", np.zeros((120, 160), dtype=bool))
-    err = run_bad(capsys, ["hull", str(bad), "-o", str(tmp_path / "h.ply")], tmp_path / "h.ply")
+    err = run_bad(["hull", str(bad), "-o", str(tmp_path / "h.ply")], tmp_path / "h.ply")
     assert "view_005.png" in err and "mask" in err
 
 
-def test_bbox_no_camera_sees(capture_dir, tmp_path, capsys):
+def test_bbox_no_camera_sees(capture_dir, tmp_path, run_bad):
     out = tmp_path / "h.ply"
-    err = run_bad(capsys, ["hull", str(capture_dir), "-o", str(out), "--bbox", "100,100,100,101,101,101"], out)
+    err = run_bad(["hull", str(capture_dir), "-o", str(out), "--bbox", "100,100,100,101,101,101"], out)
     assert "--bbox" in err and "no camera sees" in err
 
 
-def test_unknown_layout(tmp_path, capsys):
+def test_unknown_layout(tmp_path, run_bad):
     (tmp_path / "junk").mkdir()
     (tmp_path / "junk" / "notes.txt").write_text("hello")
     out = tmp_path / "h.ply"
-    err = run_bad(capsys, ["hull", str(tmp_path / "junk"), "-o", str(out)], out)
+    err = run_bad(["hull", str(tmp_path / "junk"), "-o", str(out)], out)
     assert "layout" in err

@@ -28,15 +28,6 @@ def capture(tmp_path_factory):
     return write_planar_relief_capture(tmp_path_factory.mktemp("planar") / "plate", 24, 4, (160, 120))
 
 
-def run_bad(capsys, argv, out=None) -> str:
-    assert main(argv) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1
-    if out is not None:
-        assert not out.exists() and not list(out.parent.glob(f".{out.name}*"))
-    return err[0]
-
-
 def test_make_writes_a_native_capture_with_split_and_corners(tmp_path):
     dest = tmp_path / "plate"
     assert main(["planar", "make", str(dest), "--train", "6", "--test", "2", "--image-size", "160x120"]) == 0
@@ -81,7 +72,7 @@ def test_eval_with_holdout_uses_the_rest_for_training(capture, capsys):
     assert "25 training views, 3 held out" in capsys.readouterr().out
 
 
-def test_a_photo_without_its_markers_is_named_and_nothing_is_written(capture, tmp_path, capsys):
+def test_a_photo_without_its_markers_is_named_and_nothing_is_written(capture, tmp_path, run_bad):
     bad = tmp_path / "bad"
     bad.mkdir()
     (bad / "images").mkdir()
@@ -92,23 +83,23 @@ def test_a_photo_without_its_markers_is_named_and_nothing_is_written(capture, tm
     pixels[:, :] = pixels[0, 0]  # background only: no markers at all
     write_png(bad / "images" / "train_004.png", pixels)
     out = tmp_path / "model.glb"
-    line = run_bad(capsys, ["planar", "build", str(bad), "-o", str(out)], out)
+    line = run_bad(["planar", "build", str(bad), "-o", str(out)], out)
     assert "train_004.png" in line and "markers" in line
-    line = run_bad(capsys, ["planar", "eval", str(bad), "--holdout", "2", "-o", str(tmp_path / "ev")],
+    line = run_bad(["planar", "eval", str(bad), "--holdout", "2", "-o", str(tmp_path / "ev")],
                    tmp_path / "ev")
     assert "train_004.png" in line
-    assert "--holdout" in run_bad(capsys, ["planar", "eval", str(bad)])  # no split.json in this copy
+    assert "--holdout" in run_bad(["planar", "eval", str(bad)])  # no split.json in this copy
 
 
-def test_bad_split_and_options_are_one_line(capture, tmp_path, capsys):
+def test_bad_split_and_options_are_one_line(capture, tmp_path, run_bad):
     split = tmp_path / "split.json"
     split.write_text(json.dumps({"test": ["nope.png"]}))
-    assert "nope.png" in run_bad(capsys, ["planar", "eval", str(capture), "--test", str(split)])
+    assert "nope.png" in run_bad(["planar", "eval", str(capture), "--test", str(split)])
     split.write_text(json.dumps({"train": ["train_000.png", "test_000.png"], "test": ["test_000.png"]}))
-    assert "both" in run_bad(capsys, ["planar", "eval", str(capture), "--test", str(split)])
-    assert "--holdout" in run_bad(capsys, ["planar", "eval", str(capture), "--holdout", "0"])
-    assert "nowhere" in run_bad(capsys, ["planar", "eval", str(tmp_path / "nowhere")])
+    assert "both" in run_bad(["planar", "eval", str(capture), "--test", str(split)])
+    assert "--holdout" in run_bad(["planar", "eval", str(capture), "--holdout", "0"])
+    assert "nowhere" in run_bad(["planar", "eval", str(tmp_path / "nowhere")])
     out = tmp_path / "m.glb"
-    assert "basis" in run_bad(capsys, ["planar", "build", str(capture), "-o", str(out), "--basis", "40,1,1"], out)
-    assert ".glb" in run_bad(capsys, ["planar", "build", str(capture), "-o", str(tmp_path / "m.txt")])
-    assert "train" in run_bad(capsys, ["planar", "make", str(tmp_path / "few"), "--train", "3"], tmp_path / "few")
+    assert "basis" in run_bad(["planar", "build", str(capture), "-o", str(out), "--basis", "40,1,1"], out)
+    assert ".glb" in run_bad(["planar", "build", str(capture), "-o", str(tmp_path / "m.txt")])
+    assert "train" in run_bad(["planar", "make", str(tmp_path / "few"), "--train", "3"], tmp_path / "few")

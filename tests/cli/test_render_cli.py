@@ -34,14 +34,6 @@ def files(tmp_path_factory):
     return d
 
 
-def run_bad(capsys, argv, out) -> str:
-    assert main(argv) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1
-    assert not out.exists() and not list(out.parent.glob(f".{out.name}*"))
-    return err[0]
-
-
 def test_one_png_per_camera_with_depth_and_mask(files, tmp_path):
     out = tmp_path / "frames"
     assert main(["render", str(files / "scene.json"), "--cameras", str(files / "cameras.json"), "-o", str(out),
@@ -74,37 +66,37 @@ def test_without_cameras_one_framing_view(files, tmp_path):
     assert image.shape == (48, 64, 3) and image[24, 32].max() > 30 and image[0, 0].max() == 0
 
 
-def test_missing_model_file(files, tmp_path, capsys):
+def test_missing_model_file(files, tmp_path, run_bad):
     out = tmp_path / "frames"
-    assert "nothing.glb: file: not found" in run_bad(capsys, ["render", str(files / "nothing.glb"), "-o", str(out),
+    assert "nothing.glb: file: not found" in run_bad(["render", str(files / "nothing.glb"), "-o", str(out),
                                                              "--technique", "software"], out)
 
 
-def test_cameras_file_with_the_wrong_schema(files, tmp_path, capsys):
+def test_cameras_file_with_the_wrong_schema(files, tmp_path, run_bad):
     out = tmp_path / "frames"
     bad = tmp_path / "cameras.json"
     bad.write_text(json.dumps([{"file": "a.png", "K": [[1, 0], [0, 1]], "R": np.eye(3).tolist(), "t": [0, 0, 0],
                                 "width": 8, "height": 8}]))
-    assert "a.png.K: expected shape (3, 3)" in run_bad(capsys, ["render", str(files / "sphere.glb"), "--cameras",
+    assert "a.png.K: expected shape (3, 3)" in run_bad(["render", str(files / "sphere.glb"), "--cameras",
                                                               str(bad), "-o", str(out), "--technique", "software"], out)
     bad.write_text(json.dumps({"cameras": []}))
-    assert "expected a non-empty JSON list" in run_bad(capsys, ["render", str(files / "sphere.glb"), "--cameras",
+    assert "expected a non-empty JSON list" in run_bad(["render", str(files / "sphere.glb"), "--cameras",
                                                               str(bad), "-o", str(out), "--technique", "software"], out)
 
 
-def test_scene_that_references_a_missing_file(files, tmp_path, capsys):
+def test_scene_that_references_a_missing_file(files, tmp_path, run_bad):
     out = tmp_path / "frames"
     scene = tmp_path / "scene.json"
     scene.write_text(json.dumps({"objects": [{"model": str(files / "sphere.glb")}, {"mesh": "gone.ply"}]}))
-    line = run_bad(capsys, ["render", str(scene), "-o", str(out), "--technique", "software"], out)
+    line = run_bad(["render", str(scene), "-o", str(out), "--technique", "software"], out)
     assert "objects[1].mesh" in line and "gone.ply not found" in line
     scene.write_text(json.dumps({"objects": [{"mesh": str(files / "floor.ply"),
                                               "material": {"texture": "none.png"}}]}))
-    line = run_bad(capsys, ["render", str(scene), "-o", str(out), "--technique", "software"], out)
+    line = run_bad(["render", str(scene), "-o", str(out), "--technique", "software"], out)
     assert "objects[0].material.texture" in line
 
 
-def test_bad_scene_fields(files, tmp_path, capsys):
+def test_bad_scene_fields(files, tmp_path, run_bad):
     out = tmp_path / "frames"
     scene = tmp_path / "scene.json"
     for doc, field in (({"objects": []}, "objects"),
@@ -115,18 +107,18 @@ def test_bad_scene_fields(files, tmp_path, capsys):
                        ({"objects": [{"mesh": str(files / "floor.ply"), "translate": [0, "x", 0]}]},
                         "objects[0].translate")):
         scene.write_text(json.dumps(doc))
-        assert f": {field}" in run_bad(capsys, ["render", str(scene), "-o", str(out), "--technique", "software"], out)
+        assert f": {field}" in run_bad(["render", str(scene), "-o", str(out), "--technique", "software"], out)
 
 
-def test_a_technique_the_context_cannot_run_names_the_gl_limit(tmp_path, capsys):
+def test_a_technique_the_context_cannot_run_names_the_gl_limit(tmp_path, run_bad):
     from strata.model.procedural import random_dynamic_model
 
     model = tmp_path / "wide.glb"
     write_model_glb(model, random_dynamic_model((100, 20, 20), size=(16, 16)).stored())  # 140 coefficients
     out = tmp_path / "frames"
-    line = run_bad(capsys, ["render", str(model), "-o", str(out), "--technique", "single", "--granularity", "vertex",
+    line = run_bad(["render", str(model), "-o", str(out), "--technique", "single", "--granularity", "vertex",
                             "--size", "32x24"], out)
     assert "GL_MAX_VERTEX_OUTPUT_COMPONENTS" in line
-    line = run_bad(capsys, ["render", str(model), "-o", str(out), "--technique", "blend", "--granularity", "pixel",
+    line = run_bad(["render", str(model), "-o", str(out), "--technique", "blend", "--granularity", "pixel",
                             "--size", "32x24"], out)
     assert "blend" in line and "pixel" in line
