@@ -203,4 +203,5 @@ def _render_scene(out: Path, hull_vertices: np.ndarray, summary: dict) -> list[s
         summary["render"] = {"software_seconds": seconds_cpu, "gpu": line}
     write_png(out / "scene.png", contact_sheet(tiles, cols=len(tiles)))
     return [f"model.glb: glossy sphere, view-dependent dynamic texture fitted in {seconds_model:.1f} s; "
-            f"scene.png: it beside the hull on a textured floor, CPU reference {seconds_cpu:.2f} s", line]
+            f"scene.png: it, the captured model and the hull on a textured floor, CPU reference {seconds_cpu:.2f} s",
+            line]
