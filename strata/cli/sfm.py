@@ -1,0 +1,103 @@
+"""``strata sfm TRACKS -o SFM.json``: shape and motion from point tracks by factorization (thesis §3.1).
+
+TRACKS is a track file (JSON, see :mod:`strata.capture.tracks`) or the CMU hotel MATLAB track file (``.mat``
+with ``Xs``, ``Ys``). Orthographic by default, ``--weak-perspective`` for a per-frame scale; robust (Cauchy IRLS,
+outlier points flagged) unless ``--no-robust``. Prints frames, points, inliers, residual RMS in pixels and the
+orthonormality error of the metric upgrade, and writes SFM.json (points, per-frame R, t and scale, residual,
+inliers, model). With ``--frames DIR --model MODEL.glb`` it also builds the textured model from the frames.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from strata.capture.factorization import factorize, write_sfm
+from strata.capture.images import read_image
+from strata.capture.tracks import Tracks, hotel_tracks, read_tracks
+from strata.errors import InputError
+
+
+class _NonFinite(Exception):
+    pass
+
+
+def _reject_constant(name: str) -> float:
+    raise _NonFinite(name)
+
+
+def load_tracks(path: Path) -> Tracks:
+    """A validated track file (JSON, with ``NaN``/``Infinity`` literals refused) or a hotel ``.mat`` file."""
+    if path.suffix.lower() == ".mat":
+        return hotel_tracks(path)
+    try:
+        json.loads(path.read_text(), parse_constant=_reject_constant)
+    except _NonFinite as exc:
+        raise InputError(path, "x/y", f"holds {exc.args[0]}, which is not a position (use null for a lost point)") \
+            from None
+    except (OSError, ValueError):
+        pass  # read_tracks reports a missing file or bad JSON
+    return read_tracks(path)
+
+
+def frame_reader(folder: Path, tracks: Tracks) -> Callable[[int], np.ndarray]:
+    """``frame(f)``: the image of track frame f from ``folder`` (the tracks' file names when they are all there,
+    else the folder's images in natural order, the first M of them), as uint8 grey H×W or RGB H×W×3."""
+    from strata.capture.tracking import frame_files
+
+    named = [folder / Path(name).name for name in tracks.files]
+    if len(named) == tracks.frames and all(p.is_file() for p in named):
+        paths = named
+    else:
+        paths = frame_files(folder)[:tracks.frames]
+        if len(paths) < tracks.frames:
+            raise InputError(folder, "--frames", f"holds {len(paths)} images for {tracks.frames} tracked frames")
+
+    def frame(f: int) -> np.ndarray:
+        pixels = read_image(paths[f])
+        return pixels[..., 0] if pixels.shape[2] == 1 else pixels[..., :3]
+
+    return frame
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser("sfm", help="shape and motion from point tracks (Tomasi–Kanade factorization)",
+                                   description=__doc__.splitlines()[0].replace("``", ""))
+    parser.add_argument("tracks", metavar="TRACKS", type=Path, help="track file (.json) or hotel tracks (.mat)")
+    parser.add_argument("-o", "--output", metavar="SFM.json", type=Path, required=True, help="result to write")
+    parser.add_argument("--weak-perspective", action="store_true", help="allow a per-frame scale (Poelman–Kanade)")
+    parser.add_argument("--no-robust", dest="robust", action="store_false",
+                        help="plain least squares: no outlier weighting or flagging")
+    parser.add_argument("--frames", metavar="FRAMES", type=Path, default=None,
+                        help="folder of the frame images (with --model)")
+    parser.add_argument("--model", metavar="MODEL.glb", type=Path, default=None,
+                        help="also write a textured model built from FRAMES")
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    if (args.frames is None) != (args.model is None):
+        raise InputError("--frames/--model", "options", "give both --frames and --model, or neither")
+    if args.frames is not None and not args.frames.is_dir():
+        raise InputError(args.frames, "--frames", "not a folder")
+    tracks = load_tracks(args.tracks)
+    model = "weak-perspective" if args.weak_perspective else "orthographic"
+    with tqdm(desc=f"factorization ({model})", unit="sweep", leave=False, disable=None) as bar:
+        result = factorize(tracks, model=model, robust=args.robust, source=args.tracks,
+                           on_sweep=lambda: bar.update())
+    if args.model is not None:
+        from strata.export.gltf import write_model_glb
+        from strata.model.sfm_model import build_sfm_model
+
+        write_model_glb(args.model, build_sfm_model(tracks, result, frame_reader(args.frames, tracks)))
+    write_sfm(args.output, result)
+    print(f"sfm {args.output}: {model}, {tracks.frames} frames, {tracks.points} points, "
+          f"{int(result.inliers.sum())} inliers, residual RMS {result.residual_rms:.3f} px, "
+          f"orthonormality error {result.orthonormality_error:.2g}"
+          + ("" if args.model is None else f", model {args.model}"))
+    return 0
