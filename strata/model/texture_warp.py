@@ -57,12 +57,15 @@ class WarpConfig:
 @dataclass(frozen=True, eq=False)
 class SurfaceMap:
     """Per texel of an H×W texture: ``valid`` (H, W), and for valid texels (in row-major order) the surface
-    ``points`` (n, 3), unit face normals ``face_normals`` (n, 3) and the ``texel`` flat indices (n,)."""
+    ``points`` (n, 3), unit face normals ``face_normals`` (n, 3), the ``texel`` flat indices (n,), and the
+    ``face`` (n,) and barycentrics ``bary`` (n, 3) of the texel centre in it."""
 
     valid: np.ndarray
     points: np.ndarray
     face_normals: np.ndarray
     texel: np.ndarray
+    face: np.ndarray
+    bary: np.ndarray
 
 
 def surface_map(mesh: TriangleMesh, size: tuple[int, int]) -> SurfaceMap:
@@ -80,7 +83,7 @@ def surface_map(mesh: TriangleMesh, size: tuple[int, int]) -> SurfaceMap:
     points = np.einsum("ni,nij->nj", bary, p[corners])
     fn = np.cross(p[corners[:, 1]] - p[corners[:, 0]], p[corners[:, 2]] - p[corners[:, 0]])
     fn /= np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-30)
-    return SurfaceMap(raster.mask, points, fn, texel)
+    return SurfaceMap(raster.mask, points, fn, texel, face, bary)
 
 
 def _pyramid(image: np.ndarray, levels: int) -> list[np.ndarray]:
@@ -94,7 +97,7 @@ def _pyramid(image: np.ndarray, levels: int) -> list[np.ndarray]:
     return out
 
 
-def _bilinear(image: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+def bilinear_at(image: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """Bilinear samples (n, C) of an H×W×C image at pixel coordinates (pixel centres at integers), clamped."""
     h, w = image.shape[:2]
     x, y = np.clip(x, 0, w - 1), np.clip(y, 0, h - 1)
@@ -139,7 +142,7 @@ def warp_view(photo: np.ndarray, silhouette: np.ndarray, camera: Camera, mesh: T
         if len(pick) == 0:
             continue
         scale = 2.0 ** -lvl
-        colour[pick] = _bilinear(image, (u[pick] + 0.5) * scale - 0.5, (v[pick] + 0.5) * scale - 0.5)
+        colour[pick] = bilinear_at(image, (u[pick] + 0.5) * scale - 0.5, (v[pick] + 0.5) * scale - 0.5)
     return colour, np.where(visible, np.clip(cos, 0, 1), 0.0).astype(np.float32)
 
 
