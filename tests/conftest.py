@@ -58,3 +58,8 @@ def sphere_views():
         eye = 4 * np.array([np.cos(a) * np.cos(el), np.sin(a) * np.cos(el), np.sin(el)])
         cams.append(look_at(eye, [0, 0, 0], [0, 0, 1], intrinsics(300, 320, 240), 320, 240))
     return cams, [sphere_mask(c, np.zeros(3), 1.0) for c in cams]
+
+
+@pytest.fixture(scope="session")
+def hotel_dir() -> Path:
+    return _data_dir("cmu_hotel_factorization")

@@ -94,8 +94,11 @@ def _poly(d: np.ndarray) -> np.ndarray:
     return np.hstack([np.ones((len(d), 1)), d])
 
 
-def fit(dirs: np.ndarray, values: np.ndarray) -> DirectionRBF:
-    """The cubic RBF through ``values`` (n, k) (or (n,)) at unit sample directions ``dirs`` (n, 3)."""
+def fit(dirs: np.ndarray, values: np.ndarray, smoothing: float = 0.0) -> DirectionRBF:
+    """The cubic RBF through ``values`` (n, k) (or (n,)) at unit sample directions ``dirs`` (n, 3).
+
+    ``smoothing`` λ > 0 adds λ·mean(Φ) to Φ's diagonal (a smoothing spline instead of an interpolant), for
+    samples so close together that the interpolant would oscillate between them."""
     d = check_directions(dirs, "sample directions")
     y = np.asarray(values, dtype=np.float64)
     y = y[:, None] if y.ndim == 1 else y
@@ -115,6 +118,7 @@ def fit(dirs: np.ndarray, values: np.ndarray) -> DirectionRBF:
         raise InputError("sample directions", f"direction {max(i, j)}", f"coincides with direction {min(i, j)}")
     a = np.zeros((n + r, n + r))
     a[:n, :n] = _cubic_kernel(d, d)
+    a[:n, :n] += smoothing * a[:n, :n].mean() * np.eye(n)
     a[:n, n:] = p
     a[n:, :n] = p.T
     rhs = np.vstack([y, np.zeros((r, y.shape[1]))])

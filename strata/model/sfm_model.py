@@ -14,7 +14,9 @@ vertex was lost. A triangle is seen in frame f when its image keeps the orientat
 [0, 1].
 
 **Directions.** An orthographic camera looks along R_f[2], so the direction toward it in the model frame is
-−R_f[2]. The dynamic texture is fitted over those directions (:mod:`strata.model.view_dependent`).
+−R_f[2]. The dynamic texture is fitted over those directions (:mod:`strata.model.view_dependent`). The
+model's frame is first turned so that their mean is +z, the centre of the octahedral table
+(:func:`facing_frame`).
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from collections.abc import Callable
 from dataclasses import replace
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from strata.capture.camera import Camera
 from strata.capture.factorization import SfmResult
@@ -90,6 +93,18 @@ def warp_frames(tracks: Tracks, result: SfmResult, mesh: TriangleMesh, size: tup
                         directions / np.linalg.norm(directions, axis=1, keepdims=True), tracks.files)
 
 
+def facing_frame(result: SfmResult) -> SfmResult:
+    """The same reconstruction in a world frame turned so that the frames' mean direction toward the camera is
+    +z. The octahedral direction table is finest and seamless around +z, its centre, and folds near −z, its
+    corners. A camera path that ran near −z was looked up across the folds: training frames came back up to
+    9 dB worse than the flat texture on the hotel."""
+    mean = -result.rotations[:, 2].mean(axis=0)
+    mean /= np.linalg.norm(mean)
+    turn, _ = Rotation.align_vectors([[0.0, 0.0, 1.0]], [mean])
+    q = turn.as_matrix()  # world → new world
+    return replace(result, points=result.points @ q.T, rotations=result.rotations @ q.T)
+
+
 def inlier_part(tracks: Tracks, result: SfmResult) -> tuple[Tracks, SfmResult]:
     """The tracks and the reconstruction without the points the factorization rejected as outliers."""
     keep = np.flatnonzero(result.inliers)
@@ -100,6 +115,7 @@ def build_sfm_model(tracks: Tracks, result: SfmResult, frame: Callable[[int], np
                     basis: tuple[int, int, int] = (8, 2, 2), faces: np.ndarray | None = None) -> DynamicModel:
     """The view-dependent model of a reconstruction from its frames (``frame(f)`` sRGB 8-bit, grey or RGB).
     Outlier points are left out unless ``faces`` (over all points) is given."""
+    result = facing_frame(result)
     if faces is None:
         tracks, result = inlier_part(tracks, result)
     mesh, size, _ = sfm_mesh(tracks, result, faces)
@@ -109,8 +125,9 @@ def build_sfm_model(tracks: Tracks, result: SfmResult, frame: Callable[[int], np
 
 
 def orthographic_camera(rotation: np.ndarray, translation: np.ndarray, scale: float, width: int, height: int,
-                        distance: float = 1e4, name: str = "") -> Camera:
-    """A pinhole camera that images like the scaled orthographic camera x = s R[:2] X + t, to within
-    (object size / ``distance``)²: it sits ``distance`` back along the viewing axis, with focal length s·distance."""
+                        distance: float = 1e6, name: str = "") -> Camera:
+    """A pinhole camera that images like the scaled orthographic camera x = s R[:2] X + t: it sits ``distance``
+    back along the viewing axis with focal length s·distance, so a point at depth z images off by the factor
+    1/(1 + z/distance), under 0.05 px for the hotel's 200-unit points."""
     K = np.array([[scale * distance, 0.0, translation[0]], [0.0, scale * distance, translation[1]], [0.0, 0.0, 1.0]])
     return Camera(K, np.asarray(rotation, np.float64), np.array([0.0, 0.0, distance]), width, height, name)

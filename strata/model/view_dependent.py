@@ -29,6 +29,10 @@ from strata.model.texture_warp import fill_gutters
 from strata.model.view_textures import ViewTextures
 
 LUT_RESOLUTION = 32
+# Views often come close together (a video: 0.4° apart on the hotel), where the interpolating RBF oscillates
+# wildly just off the samples (weights of 4·10⁶). A little smoothing (λ = 0.01, see direction_lut.fit) took
+# the hotel's held-out frames from 25.5 dB to 34.2 dB.
+SMOOTHING = 0.01
 
 
 def _seen_at(seen: np.ndarray, factor: int, shape: tuple[int, int]) -> np.ndarray:
@@ -48,15 +52,27 @@ def _filled(texture: DynamicTexture, seen: np.ndarray) -> DynamicTexture:
     return replace(texture, channels=tuple(channels))
 
 
+def lut_resolution_for(directions: np.ndarray) -> int:
+    """A table fine enough for the views' spread: about 10 texels across it (a texel near the map's centre,
+    +z, spans 2/R rad), between 32 and 128. A turntable all around gets 32; a video's narrow arc gets more."""
+    mean = directions.mean(axis=0)
+    mean /= max(np.linalg.norm(mean), 1e-12)
+    spread = float(np.arccos(np.clip(directions @ mean, -1, 1)).max())
+    return int(np.clip(20.0 / max(spread, 1e-6), LUT_RESOLUTION, 128))
+
+
 def fit_view_dependent(views: ViewTextures, mesh: TriangleMesh, config: DynamicTextureConfig | None = None,
-                       lut_resolution: int = LUT_RESOLUTION) -> DynamicModel:
-    """The view-dependent dynamic model of ``mesh`` (atlased, UVs matching ``views``) from its warped views."""
+                       lut_resolution: int | None = None, smoothing: float = SMOOTHING) -> DynamicModel:
+    """The view-dependent dynamic model of ``mesh`` (atlased, UVs matching ``views``) from its warped views; the
+    LUT resolution by default from the views' spread (:func:`lut_resolution_for`)."""
     views = views.filled()
     texture = fit_dynamic_texture(lambda i: views.textures[i], len(views), config,
                                   masks=lambda i: views.weights[i] > 0)
     seen = (views.weights > 0).any(axis=0)
     coefficients = np.concatenate([ch.coefficients for ch in texture.channels], axis=1)
-    lut = build_lut(fit(views.directions, coefficients), lut_resolution, "sphere") if coefficients.shape[1] else None
+    resolution = lut_resolution or lut_resolution_for(views.directions)
+    lut = build_lut(fit(views.directions, coefficients, smoothing), resolution, "sphere") \
+        if coefficients.shape[1] else None
     return DynamicModel(mesh, _filled(texture, seen), lut, "view")
 
 
