@@ -12,45 +12,18 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from strata.capture.factorization import SfmResult, align_similarity, factorize, metric_upgrade, read_sfm, write_sfm
+from strata.capture.synthetic_tracks import synthetic_tracks
 from strata.capture.tracks import Tracks, hotel_tracks
 from strata.errors import InputError
+from strata.eval.structure import structure_error
 
 HALF = 80.0  # points in a box of ±80 px: RMS radius 80 px
 NOISE = 0.5
 
 
 def synthetic(seed=0, frames=30, points=100, noise=NOISE, scales=None, outliers=0.0, missing=0.0, depth=HALF):
-    """Tracks of random box points under random orthographic (or scaled) cameras on a 500×500 image."""
-    rng = np.random.default_rng(seed)
-    pts = rng.uniform(-HALF, HALF, (points, 3))
-    pts[:, 2] *= depth / HALF
-    rot = Rotation.random(frames, random_state=seed).as_matrix()
-    s = np.ones(frames) if scales is None else rng.uniform(*scales, frames)
-    t = 250 + rng.uniform(-40, 40, (frames, 2))
-    x = s[:, None] * (rot[:, 0] @ pts.T) + t[:, :1] + rng.normal(0, noise, (frames, points))
-    y = s[:, None] * (rot[:, 1] @ pts.T) + t[:, 1:] + rng.normal(0, noise, (frames, points))
-    bad = np.zeros(points, dtype=bool)
-    if outliers:
-        bad[rng.choice(points, round(outliers * points), replace=False)] = True
-        for p in np.flatnonzero(bad):  # gross tracking errors: 20–50 px in about 60 % of the frames
-            hit = rng.random(frames) < 0.6
-            ang, mag = rng.uniform(0, 2 * np.pi, frames), rng.uniform(20, 50, frames)
-            x[hit, p] += (mag * np.cos(ang))[hit]
-            y[hit, p] += (mag * np.sin(ang))[hit]
-    if missing:
-        hole = rng.random((frames, points)) < missing
-        x[hole] = np.nan
-        y[hole] = np.nan
-    return Tracks(x, y, 500, 500), pts, s, bad
-
-
-def structure_error(result: SfmResult, truth: np.ndarray, keep=None) -> float:
-    """RMS point error after the best similarity (reflection allowed: depth reversal), over the RMS radius."""
-    keep = np.ones(len(truth), dtype=bool) if keep is None else keep
-    a, b = result.points[keep], truth[keep]
-    s, r, t = align_similarity(a, b, allow_reflection=True)
-    err = np.sqrt((((s * a @ r.T + t) - b) ** 2).sum(1).mean())
-    return float(err / np.sqrt(((b - b.mean(0)) ** 2).sum(1).mean()))
+    made = synthetic_tracks(seed, frames, points, noise, scales, outliers, missing, HALF, depth)
+    return made.tracks, made.points, made.scales, made.outliers
 
 
 def test_align_similarity_recovers_a_known_transform():
