@@ -10,7 +10,9 @@
    hull, atlas, occlusion-aware warping and a view-dependent dynamic texture (captured.glb); it renders the
    held-out views with it, the flat texture and VDTM, and scores them against the photos (novel_views.png,
    views_eval.json);
-6. fits a view-dependent dynamic texture to a procedural glossy sphere (model.glb), places it and the
+6. factors synthetic point tracks with known truth (noise, outliers, missing entries) by orthographic
+   structure from motion and reports the structure error;
+7. fits a view-dependent dynamic texture to a procedural glossy sphere (model.glb), places it and the
    captured model beside the Phong-lit hull on a textured floor (scene.json), and renders the scene with the
    CPU reference and, where OpenGL is available, the GPU ``single`` technique (scene.png), reporting how far
    the two agree.
@@ -27,14 +29,17 @@ import numpy as np
 import trimesh
 from tqdm import tqdm
 
+from strata.capture.factorization import factorize
 from strata.capture.formats.native import read_native
 from strata.capture.hull import HullConfig, visual_hull
 from strata.capture.images import write_png
 from strata.capture.synthetic import write_synthetic_capture
+from strata.capture.synthetic_tracks import synthetic_tracks
 from strata.colour import linear_to_srgb8
 from strata.errors import InputError, atomic_path
 from strata.eval.relight import psnr
 from strata.eval.silhouette import reprojection_iou
+from strata.eval.structure import structure_error
 from strata.eval.views import methods_for, score_views, summarize
 from strata.eval.volume import volume_iou
 from strata.export.gltf import write_model_glb
@@ -119,6 +124,7 @@ def _run(out: Path, args: argparse.Namespace) -> list[str]:
         "mi_voxel_volume_iou": agreement,
     }
     capture_lines = _capture_model(out, capture, masks, args, summary)
+    sfm_line = _structure_from_motion(summary)
     render_lines = _render_scene(out, vertices, summary)
     (out / "demo.json").write_text(json.dumps(summary, indent=1))
     mi_time, vox_time = sum(mi.seconds.values()), sum(results["voxel"].seconds.values())
@@ -132,8 +138,23 @@ def _run(out: Path, args: argparse.Namespace) -> list[str]:
         f"silhouette IoU of the hull in the {len(capture)} input views: mean {ious.mean():.4f}, "
         f"worst {ious.min():.4f} (view {capture.cameras[int(ious.argmin())].name})",
         *capture_lines,
+        sfm_line,
         *render_lines,
     ]
+
+
+def _structure_from_motion(summary: dict) -> str:
+    """Orthographic factorization of synthetic tracks: 30 frames × 100 points, σ = 0.5 px, 5 % gross outlier
+    points, 20 % of the entries missing."""
+    made = synthetic_tracks(seed=1, noise=0.5, outliers=0.05, missing=0.2)
+    result = factorize(made.tracks)
+    error = structure_error(result, made.points, ~made.outliers)
+    caught = int((~result.inliers & made.outliers).sum())
+    summary["sfm"] = {"structure_error": error, "residual_rms_px": result.residual_rms,
+                      "outliers_flagged": caught, "outliers": int(made.outliers.sum())}
+    return (f"orthographic SfM of {made.tracks.frames}×{made.tracks.points} synthetic tracks (σ 0.5 px, 20 % missing): "
+            f"structure error {100 * error:.2f} % of the size, residual {result.residual_rms:.2f} px, "
+            f"{caught}/{int(made.outliers.sum())} gross outliers flagged")
 
 
 def _capture_model(out: Path, capture, masks: list[np.ndarray], args: argparse.Namespace, summary: dict
