@@ -65,6 +65,7 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import least_squares
 
+from strata.capture.formats.native import read_json
 from strata.capture.tracks import Tracks
 from strata.errors import InputError, atomic_path
 
@@ -149,12 +150,7 @@ def write_sfm(path: str | os.PathLike, result: SfmResult) -> Path:
 
 def read_sfm(path: str | os.PathLike) -> SfmResult:
     path = Path(path)
-    try:
-        doc = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise InputError(path, "file", "not found") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(path, "JSON", f"not valid JSON ({exc})") from None
+    doc = read_json(path)
     if not isinstance(doc, dict):
         raise InputError(path, "SFM", "expected a JSON object")
     return SfmResult.from_dict(doc, path)

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from strata.capture.formats.native import read_json
 from strata.errors import InputError, atomic_path
 
 MIN_FRAMES, MIN_POINTS = 3, 4
@@ -86,12 +87,7 @@ class Tracks:
 def read_tracks(path: str | os.PathLike) -> Tracks:
     """Read and validate a track file."""
     path = Path(path)
-    try:
-        doc = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise InputError(path, "file", "not found") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(path, "JSON", f"not valid JSON ({exc})") from None
+    doc = read_json(path)
     if not isinstance(doc, dict):
         raise InputError(path, "tracks", "expected a JSON object with frames, points, x, y")
     arrays = {}

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from strata.capture.formats.native import read_json
 from strata.capture.tracking import TrackingConfig, open_frames, track_detailed
 from strata.capture.tracks import MIN_FRAMES, MIN_POINTS, write_tracks
 from strata.errors import InputError
@@ -37,12 +38,7 @@ def parse_range(text: str) -> tuple[int | None, int | None]:
 
 def read_points(path: Path) -> np.ndarray:
     """A JSON list of [x, y] pairs as (N,2) float64."""
-    try:
-        doc = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise InputError(path, "file", "not found") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(path, "JSON", f"not valid JSON ({exc})") from None
+    doc = read_json(path)
     if not isinstance(doc, list) or not doc:
         raise InputError(path, "points", "expected a non-empty list of [x, y] pairs")
     for k, p in enumerate(doc):

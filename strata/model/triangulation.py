@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from strata.capture.formats.native import read_json
 from strata.capture.tracks import Tracks
 from strata.errors import InputError, atomic_path
 
@@ -272,12 +273,7 @@ def triangle_at(faces: np.ndarray, positions: np.ndarray, x: float, y: float) ->
 def read_faces(path: str | os.PathLike, points: int) -> np.ndarray:
     """Read and validate a face file against ``points`` tracks."""
     path = Path(path)
-    try:
-        doc = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise InputError(path, "file", "not found") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(path, "JSON", f"not valid JSON ({exc})") from None
+    doc = read_json(path)
     if not isinstance(doc, dict) or "faces" not in doc:
         raise InputError(path, "faces", "expected a JSON object with points and faces")
     if "points" in doc and doc["points"] != points:
