@@ -63,3 +63,8 @@ def sphere_views():
 @pytest.fixture(scope="session")
 def hotel_dir() -> Path:
     return _data_dir("cmu_hotel_factorization")
+
+
+@pytest.fixture(scope="session")
+def bunny_dir() -> Path:
+    return _data_dir("stanford_bunny")

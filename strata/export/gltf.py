@@ -11,6 +11,13 @@ Layout (written by hand: the format is a 12-byte header, a JSON chunk and a bina
   to an RGBA 8-bit PNG, each plane p stored as q = round((p − bias)/scale) + 128 with its own scale and bias;
   and the coefficient LUT (R × R × k, float16, little-endian, over the octahedral map of the sphere or
   hemisphere of directions in the model's frame, toward the light or the viewer) in a buffer view.
+
+A displacement-mapped model (:func:`write_displaced_glb`, thesis §5) stores the base mesh with ``NORMAL``
+(the displacement directions) and ``TANGENT``; ``materials[0].extensions.STRATA_displacement`` holds the
+height as a 16-bit grey PNG, q = round((d/scale + 1)/2 · 65535), its ``scale``, the model-frame normal map
+(8-bit RGB PNG) and the per-triangle (min, max) of d (float32 buffer view); the material's ``normalTexture``
+is the same normal map in tangent space, so plain viewers bump-map the base mesh. A dynamic texture over the
+same mesh may sit beside it.
 """
 
 from __future__ import annotations
@@ -28,6 +35,7 @@ from PIL import Image
 from strata.colour import linear_to_srgb8
 from strata.errors import InputError, atomic_path
 from strata.model.direction_lut import DirectionLUT
+from strata.model.displacement import DisplacementMap, tangent_space_normals, vertex_tangents
 from strata.model.dynamic_model import PARAMETERS, DynamicModel, channel_planes
 from strata.model.dynamic_texture import ChannelBasis, DynamicTexture, QuantizedBasis, quantize_basis
 from strata.model.mesh import TriangleMesh
@@ -86,19 +94,23 @@ def _packed_images(builder: _Builder, planes: np.ndarray) -> tuple[list[int], Qu
     return images, q
 
 
-def write_model_glb(path: str | os.PathLike, model: DynamicModel) -> Path:
-    """Write ``model`` as a .glb (atomically)."""
-    path = Path(path)
-    tex, mesh = model.texture, model.mesh
-    h, w = tex.size
-    b = _Builder()
+def _primitive(b: _Builder, mesh: TriangleMesh, tangents: np.ndarray | None = None) -> dict:
     attributes = {"POSITION": b.accessor(mesh.positions.astype(np.float32), "VEC3", 5126, 34962, bounds=True),
                   "TEXCOORD_0": b.accessor(mesh.uvs.astype(np.float32), "VEC2", 5126, 34962)}
     if mesh.normals is not None:
         attributes["NORMAL"] = b.accessor(mesh.normals.astype(np.float32), "VEC3", 5126, 34962)
+    if tangents is not None:
+        attributes["TANGENT"] = b.accessor(tangents.astype(np.float32), "VEC4", 5126, 34962)
     wide = len(mesh.positions) > 65535
     idx = b.accessor(mesh.faces.reshape(-1).astype(np.uint32 if wide else np.uint16), "SCALAR",
                      5125 if wide else 5123, 34963)
+    return {"attributes": attributes, "indices": idx, "material": 0}
+
+
+def _dynamic_texture(b: _Builder, model: DynamicModel) -> tuple[int, dict]:
+    """The mean texture's image index and the STRATA_dynamic_texture extension object."""
+    tex = model.texture
+    h, w = tex.size
     base = b.image(linear_to_srgb8(tex.reconstruct([np.zeros(len(ch.basis)) for ch in tex.channels])))
     channels = []
     for name, ch, planes in zip(CHANNELS, tex.channels, channel_planes(tex), strict=True):
@@ -114,20 +126,12 @@ def write_model_glb(path: str | os.PathLike, model: DynamicModel) -> Path:
         extension["lut"] = {"bufferView": b.view(table.tobytes()), "resolution": int(table.shape[0]),
                             "components": int(table.shape[2]), "componentType": "float16",
                             "domain": model.lut.domain}
-    images = b.images
-    gltf = {
-        "asset": {"version": "2.0", "generator": "strata"},
-        "extensionsUsed": [EXTENSION],
-        "scene": 0, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0, "name": f"dynamic texture ({model.parameter})"}],
-        "meshes": [{"primitives": [{"attributes": attributes, "indices": idx,
-                                    "material": 0}]}],
-        "materials": [{"pbrMetallicRoughness": {"baseColorTexture": {"index": 0}, "metallicFactor": 0.0,
-                                                "roughnessFactor": 1.0},
-                       "extensions": {EXTENSION: extension}}],
-        "textures": [{"source": base, "sampler": 0}], "samplers": [{"magFilter": 9729, "minFilter": 9729}],
-        "images": images, "bufferViews": b.views, "accessors": b.accessors,
-        "buffers": [{"byteLength": len(b.blob)}],
-    }
+    return base, extension
+
+
+def _write_glb(path: Path, gltf: dict, b: _Builder) -> Path:
+    gltf.update({"images": b.images, "bufferViews": b.views, "accessors": b.accessors,
+                 "buffers": [{"byteLength": len(b.blob)}]})
     text = json.dumps(gltf).encode()
     text += b" " * (-len(text) % 4)
     blob = bytes(b.blob) + b"\0" * (-len(b.blob) % 4)
@@ -136,6 +140,24 @@ def write_model_glb(path: str | os.PathLike, model: DynamicModel) -> Path:
         tmp.write_bytes(struct.pack("<III", GLB_MAGIC, 2, total) + struct.pack("<II", len(text), JSON_CHUNK) + text
                         + struct.pack("<II", len(blob), BIN_CHUNK) + blob)
     return path
+
+
+def write_model_glb(path: str | os.PathLike, model: DynamicModel) -> Path:
+    """Write ``model`` as a .glb (atomically)."""
+    b = _Builder()
+    primitive = _primitive(b, model.mesh)
+    base, extension = _dynamic_texture(b, model)
+    gltf = {
+        "asset": {"version": "2.0", "generator": "strata"},
+        "extensionsUsed": [EXTENSION],
+        "scene": 0, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0, "name": f"dynamic texture ({model.parameter})"}],
+        "meshes": [{"primitives": [primitive]}],
+        "materials": [{"pbrMetallicRoughness": {"baseColorTexture": {"index": 0}, "metallicFactor": 0.0,
+                                                "roughnessFactor": 1.0},
+                       "extensions": {EXTENSION: extension}}],
+        "textures": [{"source": base, "sampler": 0}], "samplers": [{"magFilter": 9729, "minFilter": 9729}],
+    }
+    return _write_glb(Path(path), gltf, b)
 
 
 def _read_glb(path: Path) -> tuple[dict, bytes]:
@@ -196,7 +218,7 @@ def read_model_glb(path: str | os.PathLike) -> DynamicModel:
 
 
 _COMPONENTS = {5121: np.uint8, 5123: np.uint16, 5125: np.uint32, 5126: np.float32}
-_WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3}
+_WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4}
 
 
 def _read_mesh(path: Path, gltf: dict, view: Callable[[int], bytes]) -> TriangleMesh:
@@ -218,3 +240,92 @@ def _read_mesh(path: Path, gltf: dict, view: Callable[[int], bytes]) -> Triangle
     normals = accessor(attributes["NORMAL"], "NORMAL") if "NORMAL" in attributes else None
     return TriangleMesh(accessor(attributes["POSITION"], "POSITION"), accessor(primitive["indices"], "indices")
                         .reshape(-1, 3), accessor(attributes["TEXCOORD_0"], "TEXCOORD_0"), normals).validated(path)
+
+
+DISPLACEMENT = "STRATA_displacement"
+
+
+def write_displaced_glb(path: str | os.PathLike, dmap: DisplacementMap, appearance: DynamicModel | None = None) -> Path:
+    """Write the base mesh (with ``NORMAL`` and ``TANGENT``), its displacement map and normal maps, and
+    optionally a dynamic texture over the same mesh, as one .glb (atomically)."""
+    path = Path(path)
+    mesh = dmap.base
+    if appearance is not None and (appearance.mesh.faces.shape != mesh.faces.shape or appearance.mesh.uvs is None
+                                   or appearance.mesh.uvs.shape != mesh.uvs.shape
+                                   or not np.allclose(appearance.mesh.uvs, mesh.uvs, atol=1e-6)):
+        raise InputError("appearance", "mesh", "the dynamic texture's mesh is not the displacement's base mesh "
+                         "(its faces or texture coordinates differ)")
+    b = _Builder()
+    primitive = _primitive(b, mesh, vertex_tangents(mesh))
+    extensions, used, textures = {}, [DISPLACEMENT], []
+    material = {"pbrMetallicRoughness": {"metallicFactor": 0.0, "roughnessFactor": 1.0}}
+    if appearance is not None:
+        base_image, extensions[EXTENSION] = _dynamic_texture(b, appearance)
+        textures.append({"source": base_image, "sampler": 0})
+        material["pbrMetallicRoughness"]["baseColorTexture"] = {"index": len(textures) - 1}
+        used.insert(0, EXTENSION)
+    scale = dmap.scale
+    q = np.rint((dmap.height.astype(np.float64) / max(scale, 1e-30) + 1.0) / 2.0 * 65535.0)
+    q = q.clip(0, 65535).astype(np.uint16)
+    height_image = b.image(q)
+    model_normals = b.image(np.rint((dmap.normals + 1.0) / 2.0 * 255.0).clip(0, 255).astype(np.uint8))
+    textures.append({"source": b.image(np.rint((tangent_space_normals(dmap) + 1.0) / 2.0 * 255.0).clip(0, 255)
+                                       .astype(np.uint8)), "sampler": 0})
+    material["normalTexture"] = {"index": len(textures) - 1}
+    h, w = dmap.size
+    extensions[DISPLACEMENT] = {
+        "width": w, "height": h, "scale": scale, "image": height_image,
+        "encoding": "d = (2 q / 65535 - 1) * scale, q the 16-bit grey value; S = P + d N",
+        "direction": "N = the barycentric blend of the vertex NORMALs, not renormalized",
+        "normalImage": model_normals,
+        "normalEncoding": "n = 2 c / 255 - 1 per RGB channel, unit normals in the mesh's frame",
+        "faceRange": {"bufferView": b.view(dmap.face_range.astype("<f4").tobytes()), "count": len(dmap.face_range),
+                      "componentType": "float32", "layout": "(min d, max d) per triangle"},
+        "hitFraction": dmap.hit_fraction,
+    }
+    material["extensions"] = extensions
+    gltf = {
+        "asset": {"version": "2.0", "generator": "strata"}, "extensionsUsed": used,
+        "scene": 0, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0, "name": "displacement-mapped base mesh"}],
+        "meshes": [{"primitives": [primitive]}], "materials": [material],
+        "textures": textures, "samplers": [{"magFilter": 9729, "minFilter": 9729}],
+    }
+    return _write_glb(path, gltf, b)
+
+
+def read_displaced_glb(path: str | os.PathLike) -> DisplacementMap:
+    """Read the displacement map of a .glb written by :func:`write_displaced_glb`."""
+    path = Path(path)
+    gltf, blob = _read_glb(path)
+    try:
+        ext = gltf["materials"][0]["extensions"][DISPLACEMENT]
+    except (KeyError, IndexError, TypeError):
+        raise InputError(path, DISPLACEMENT, "the file holds no Strata displacement map") from None
+
+    def view(index: int) -> bytes:
+        v = gltf["bufferViews"][index]
+        return blob[v.get("byteOffset", 0):v.get("byteOffset", 0) + v["byteLength"]]
+
+    def image(index: int) -> np.ndarray:
+        try:
+            return np.asarray(Image.open(io.BytesIO(view(gltf["images"][index]["bufferView"]))))
+        except (KeyError, IndexError, OSError) as e:
+            raise InputError(path, f"{DISPLACEMENT}.images[{index}]", f"unreadable image ({e})") from None
+
+    mesh = _read_mesh(path, gltf, view)
+    if mesh.normals is None:
+        raise InputError(path, "NORMAL", "the base mesh has no normals (the displacement directions)")
+    size = (int(ext["height"]), int(ext["width"]))
+    q = image(ext["image"])
+    normals = image(ext["normalImage"])
+    if q.shape != size or normals.shape != (*size, 3):
+        raise InputError(path, DISPLACEMENT, f"image sizes {q.shape}, {normals.shape} disagree with {size}")
+    height = ((2.0 * q.astype(np.float64) / 65535.0 - 1.0) * float(ext["scale"])).astype(np.float32)
+    spec = ext["faceRange"]
+    face_range = np.frombuffer(view(spec["bufferView"]), dtype="<f4").astype(np.float32)
+    if face_range.size != 2 * len(mesh.faces):
+        raise InputError(path, f"{DISPLACEMENT}.faceRange", f"{face_range.size} values for {len(mesh.faces)} faces")
+    n = normals.astype(np.float32) * (2.0 / 255.0) - 1.0
+    n /= np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-12)
+    return DisplacementMap(mesh, height, n.astype(np.float32), face_range.reshape(-1, 2),
+                           float(ext.get("hitFraction", 1.0)))
