@@ -1,0 +1,246 @@
+"""GPU ray casting of displacement-mapped meshes, the meso tier (thesis §5.2.2), matching
+:func:`strata.render.displacement_cpu.raycast_displaced` (tetrahedral mode).
+
+**Geometry.** Every prism of the displacement volume (full [−s, s] or tight per-triangle [min d, max d],
+``options.tight``) is split into its three tetrahedra exactly as the CPU reference does (by vertex index
+order, :func:`~strata.render.displacement_cpu.prism_tetrahedra`), and each tetrahedron is drawn as its four
+faces (12 object-space vertices; ``displace.vert``). The faces are rasterized with clip z forced to 0, so
+nothing is cut by a near or far plane; visibility comes from the fragment shader's own depth.
+
+**Per tetrahedron data** (an SSBO indexed by gl_VertexID / 12, computed on the CPU in float64 each frame
+because it depends on the camera centre): the rows of M⁻¹ with the ray origin's barycentrics λ_o in w, the
+rows of the object → (u, v, h) map G with the origin's texture point in w, and the base triangle.
+
+**Fragment** (``displace.frag``): the ray through the pixel centre, r = L⁻¹Rᵀ K⁻¹ (x, y, 1) (camera z 1 per
+unit t), enters and leaves the tetrahedron through its planes λ_k = 0; only the face the ray enters through
+does the work (the exit face when the camera is inside), so each tetrahedron is searched once per pixel.
+The segment is sampled at N points (``options.samples``, or the variable rate of §5.4.3 from its length in
+texels) against the R32F height texture (LINEAR, CLAMP_TO_EDGE: the CPU's bilinear), the first above →
+below crossing is secant-refined, and a fragment without a hit is discarded. gl_FragDepth = t / far (far
+beyond every prism vertex) with the ordinary LESS test keeps the nearest hit over all tetrahedra; the
+RGBA32F attachment receives (camera z, u, v, base triangle). The shading normal is looked up on the CPU
+from the hit's uv, as the reference does.
+
+Unlike the CPU reference there is no early z rejection between tetrahedra (a fragment cannot see the hits
+of the others), and stats hold only ``hits``.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import moderngl
+import numpy as np
+
+from strata.capture.camera import Camera
+from strata.render.displacement_cpu import (
+    DisplacedFrame,
+    RaycastOptions,
+    _finish,
+    _object_frame,
+    _ray_setup,
+    _tetrahedron_maps,
+    _volume_bounds,
+    planar_normals,
+)
+from strata.render.gpu.context import ResourceCache, column_major, create_context, set_uniforms, shader_source
+from strata.render.gpu.renderer import clip_matrix
+
+if TYPE_CHECKING:
+    from strata.model.displacement import DisplacementMap
+
+# the faces of a tetrahedron (v0, v1, v2, v3): face k is the one opposite vertex k
+_FACES = np.array([[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]], dtype=np.int64)
+
+
+class GpuDisplacement:
+    """Renders :class:`~strata.model.displacement.DisplacementMap` surfaces on a moderngl context (its own
+    headless EGL one by default)."""
+
+    def __init__(self, ctx: moderngl.Context | None = None):
+        self._own = ctx is None
+        self.ctx = create_context() if ctx is None else ctx
+        self.cache = ResourceCache(self.ctx)
+        self.program = self.ctx.program(vertex_shader=shader_source("displace.vert"),
+                                         fragment_shader=shader_source("displace.frag"))
+        self._planar: moderngl.Program | None = None
+        self._target: tuple[moderngl.Texture, moderngl.Renderbuffer, moderngl.Framebuffer] | None = None
+
+    def render(self, dmap: DisplacementMap, camera: Camera, options: RaycastOptions | None = None,
+               transform: np.ndarray | None = None) -> DisplacedFrame:
+        """The displaced surface of ``dmap`` (object frame; ``transform`` 4×4 object → world) seen by
+        ``camera``: depth (camera z, +∞ empty), uv, normal and base triangle per pixel."""
+        with self.ctx:  # current for the call (other contexts of the process may be current)
+            return self._render(dmap, camera, options or RaycastOptions(), transform)
+
+    def _render(self, dmap: DisplacementMap, camera: Camera, options: RaycastOptions,
+                transform: np.ndarray | None) -> DisplacedFrame:
+        if options.exact:
+            raise ValueError("the GPU ray caster does the tetrahedral approximation only, not exact mode")
+        mesh = dmap.base
+        if mesh.uvs is None or mesh.normals is None:
+            raise ValueError("the displacement map's base mesh needs uvs and normals")
+        linear, offset = _object_frame(transform)
+        origin, pixel_to_dir = _ray_setup(camera, linear, offset)
+        self.cache.collect()
+        vao, _vbo, maps = self.cache.get(dmap, ("tets", options.tight), lambda: self._geometry(dmap, options.tight))
+        verts, m_inv, g_map, tex0, faces = maps
+        height = self.cache.get(dmap, "height", lambda: self._height(dmap))
+        ssbo = self.cache.get(dmap, ("ssbo", options.tight), lambda: self.ctx.buffer(reserve=len(faces) * 112))
+
+        rel = origin - verts[:, 0]
+        data = np.zeros((len(faces), 7, 4), np.float64)
+        data[:, 0:3, :3] = m_inv
+        data[:, 0:3, 3] = np.einsum("kij,kj->ki", m_inv, rel)
+        data[:, 3:6, :3] = g_map
+        data[:, 3:6, 3] = tex0 + np.einsum("kij,kj->ki", g_map, rel)
+        data[:, 6, 0] = faces
+        ssbo.write(data.astype(np.float32).tobytes())
+
+        # depth scale: beyond every tetrahedron vertex's camera z
+        world = verts.reshape(-1, 3) @ linear.T + offset
+        z = camera.to_camera(world)[:, 2]
+        depth_far = max(float(z.max()), options.near) * 1.01 + 1e-6
+
+        ssbo.bind_to_storage_buffer(0)
+        h_abs = float(np.abs(dmap.height).max())
+        depth, uv, face = self._draw(self.program, vao, height, camera, linear, offset, depth_far, dict(
+            pixel_to_dir=column_major(pixel_to_dir), near_t=options.near, entry_tol=1e-5 * (h_abs + 1e-30),
+            samples=options.samples, variable_rate=int(options.variable), rate=options.samples_per_texel,
+            min_samples=options.min_samples, max_samples=options.max_samples))
+        return _finish(dmap.normals, depth, uv, face, linear, {})
+
+    def render_planar(self, height: np.ndarray, scale: float, rect_transform: np.ndarray, camera: Camera,
+                      n_samples: int = 32, near: float = 1e-6) -> DisplacedFrame:
+        """The GPU counterpart of :func:`~strata.render.displacement_cpu.raycast_planar`: ``height`` H×W in
+        [0, 1] displaced by ``scale`` along the rectangle's normal, local (u, v, w) → world by the affine
+        ``rect_transform``, ``n_samples`` samples per ray (ends included)."""
+        with self.ctx:
+            return self._render_planar(height, scale, rect_transform, camera, n_samples, near)
+
+    def _render_planar(self, height: np.ndarray, scale: float, rect_transform: np.ndarray, camera: Camera,
+                       n_samples: int, near: float) -> DisplacedFrame:
+        if n_samples < 2:
+            raise ValueError("n_samples must be ≥ 2")
+        if not scale > 0:
+            raise ValueError("scale must be positive")
+        hmap = np.ascontiguousarray(height, dtype=np.float32)
+        linear, offset = _object_frame(rect_transform)
+        origin, pixel_to_dir = _ray_setup(camera, linear, offset)
+        self.cache.collect()
+        if self._planar is None:
+            self._planar = self.ctx.program(vertex_shader=shader_source("displace_planar.vert"),
+                                            fragment_shader=shader_source("displace_planar.frag"))
+        box = np.array([[u, v, w] for u in (0, 1) for v in (0, 1) for w in (0.0, scale)], np.float64)
+        vbo = self.ctx.buffer(_box_faces(scale).tobytes())
+        vao = self.ctx.vertex_array(self._planar, [(vbo, "3f 3f", "in_position", "in_outward")])
+        tex = self._texture(hmap)
+        z = camera.to_camera(box @ linear.T + offset)[:, 2]
+        try:
+            depth, uv, face = self._draw(self._planar, vao, tex, camera, linear, offset,
+                                         max(float(z.max()), near) * 1.01 + 1e-6, dict(
+                                             pixel_to_dir=column_major(pixel_to_dir), origin=origin, scale=scale,
+                                             near_t=near, entry_tol=1e-5 * scale, samples=n_samples))
+        finally:
+            for obj in (vao, vbo, tex):
+                obj.release()
+        face[np.isfinite(depth)] = 0
+        return _finish(planar_normals(hmap.astype(np.float64), float(scale)), depth, uv, face, linear, {})
+
+    def release(self) -> None:
+        """Release every GL object (and the context, if this made it)."""
+        with self.ctx:
+            self.cache.release()
+            self.program.release()
+            if self._planar is not None:
+                self._planar.release()
+            if self._target is not None:
+                for obj in reversed(self._target):
+                    obj.release()
+                self._target = None
+        if self._own:
+            self.ctx.release()
+
+    # -- internals --------------------------------------------------------------------------------
+
+    def _geometry(self, dmap: DisplacementMap, tight: bool):
+        """The vertex array of every non-degenerate tetrahedron's faces and its per-tetrahedron maps."""
+        X, m_inv, g_map, tex0, ok = _tetrahedron_maps(dmap, _volume_bounds(dmap, tight))
+        faces = np.broadcast_to(np.arange(len(ok))[:, None], ok.shape)[ok]
+        verts, m_inv, g_map, tex0 = X[ok], m_inv[ok], g_map[ok], tex0[ok]
+        tris = verts[:, _FACES].reshape(-1, 3)  # (T · 12, 3)
+        vbo = self.ctx.buffer(tris.astype(np.float32).tobytes())
+        vao = self.ctx.vertex_array(self.program, [(vbo, "3f", "in_position")])
+        return vao, vbo, (verts, m_inv, g_map, tex0, faces)
+
+    def _draw(self, program: moderngl.Program, vao: moderngl.VertexArray, height: moderngl.Texture,
+              camera: Camera, linear: np.ndarray, offset: np.ndarray, depth_far: float, uniforms: dict
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Draw ``vao`` (object frame) into the RGBA32F target and read back depth (+∞ empty), uv and face."""
+        view = np.eye(4)
+        view[:3, :3], view[:3, 3] = camera.R, camera.t
+        model = np.eye(4)
+        model[:3, :3], model[:3, 3] = linear, offset
+        mvp = clip_matrix(camera, 1.0, 2.0) @ view @ model  # clip z is replaced in the vertex shaders
+        fbo = self._target_of(camera.width, camera.height)[2]
+        fbo.use()
+        fbo.clear(0.0, 0.0, 0.0, -1.0, depth=1.0)
+        self.ctx.enable(moderngl.DEPTH_TEST)
+        self.ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
+        self.ctx.depth_func = "<"
+        height.use(0)
+        set_uniforms(program, mvp=column_major(mvp), height=0, depth_far=depth_far, **uniforms)
+        vao.render(moderngl.TRIANGLES)
+        H, W = camera.height, camera.width
+        out = np.frombuffer(fbo.read(components=4, dtype="f4"), np.float32).reshape(H, W, 4).astype(np.float64)
+        hit = out[..., 0] > 0
+        depth = np.where(hit, out[..., 0], np.inf)
+        uv = np.where(hit[..., None], out[..., 1:3], 0.0)
+        face = np.where(hit, np.rint(out[..., 3]), -1).astype(np.int32)
+        return depth, uv, face
+
+    def _height(self, dmap: DisplacementMap) -> moderngl.Texture:
+        return self._texture(dmap.height)
+
+    def _texture(self, image: np.ndarray) -> moderngl.Texture:
+        h, w = image.shape
+        tex = self.ctx.texture((w, h), 1, np.ascontiguousarray(image, np.float32).tobytes(), dtype="f4",
+                               alignment=1)
+        tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
+        tex.repeat_x = tex.repeat_y = False
+        return tex
+
+    def _target_of(self, width: int, height: int):
+        if self._target is not None and self._target[0].size == (width, height):
+            return self._target
+        colour = self.ctx.texture((width, height), 4, dtype="f4")
+        colour.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        depth = self.ctx.depth_renderbuffer((width, height))
+        fbo = self.ctx.framebuffer([colour], depth)
+        fbo.use()
+        if self._target is not None:
+            for obj in reversed(self._target):
+                obj.release()
+        self._target = (colour, depth, fbo)
+        return self._target
+
+
+def _box_faces(scale: float) -> np.ndarray:
+    """(36, 6) float32: the 12 triangles of the box [0, 1]² × [0, scale], each vertex with its face's
+    outward normal."""
+    rows = []
+    for axis in range(3):
+        top = scale if axis == 2 else 1.0
+        for side, value in ((-1.0, 0.0), (1.0, top)):
+            a, b = [c for c in range(3) if c != axis]
+            extent = {c: (scale if c == 2 else 1.0) for c in (a, b)}
+            quad = []
+            for i, j in ((0, 0), (1, 0), (1, 1), (0, 1)):
+                p = np.zeros(3)
+                p[axis], p[a], p[b] = value, i * extent[a], j * extent[b]
+                quad.append(p)
+            normal = np.zeros(3)
+            normal[axis] = side
+            for k in (0, 1, 2, 0, 2, 3):
+                rows.append(np.concatenate([quad[k], normal]))
+    return np.asarray(rows, np.float32)
