@@ -91,14 +91,21 @@ class DisplacementMap:
 
 
 @njit(cache=True)
+def _cell_box(tri_lo, tri_hi, f, origin, cell, dims):
+    """The grid cells (inclusive index ranges per axis) that triangle f's bounding box overlaps."""
+    lo = np.empty(3, np.int64)
+    hi = np.empty(3, np.int64)
+    for a in range(3):
+        lo[a] = min(max(math.floor((tri_lo[f, a] - origin[a]) / cell), 0), dims[a] - 1)
+        hi[a] = min(max(math.floor((tri_hi[f, a] - origin[a]) / cell), 0), dims[a] - 1)
+    return lo, hi
+
+
+@njit(cache=True)
 def _grid_counts(tri_lo, tri_hi, origin, cell, dims):
     counts = np.zeros(dims[0] * dims[1] * dims[2] + 1, np.int64)
     for f in range(tri_lo.shape[0]):
-        lo = np.empty(3, np.int64)
-        hi = np.empty(3, np.int64)
-        for a in range(3):
-            lo[a] = min(max(math.floor((tri_lo[f, a] - origin[a]) / cell), 0), dims[a] - 1)
-            hi[a] = min(max(math.floor((tri_hi[f, a] - origin[a]) / cell), 0), dims[a] - 1)
+        lo, hi = _cell_box(tri_lo, tri_hi, f, origin, cell, dims)
         for i in range(lo[0], hi[0] + 1):
             for j in range(lo[1], hi[1] + 1):
                 for k in range(lo[2], hi[2] + 1):
@@ -111,11 +118,7 @@ def _grid_fill(tri_lo, tri_hi, origin, cell, dims, start):
     fill = start[:-1].copy()
     items = np.empty(start[-1], np.int32)
     for f in range(tri_lo.shape[0]):
-        lo = np.empty(3, np.int64)
-        hi = np.empty(3, np.int64)
-        for a in range(3):
-            lo[a] = min(max(math.floor((tri_lo[f, a] - origin[a]) / cell), 0), dims[a] - 1)
-            hi[a] = min(max(math.floor((tri_hi[f, a] - origin[a]) / cell), 0), dims[a] - 1)
+        lo, hi = _cell_box(tri_lo, tri_hi, f, origin, cell, dims)
         for i in range(lo[0], hi[0] + 1):
             for j in range(lo[1], hi[1] + 1):
                 for k in range(lo[2], hi[2] + 1):

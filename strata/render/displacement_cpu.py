@@ -129,6 +129,14 @@ class DisplacedFrame:
 
 
 @njit(cache=True, inline="always")
+def _pixel_direction(pixel_to_dir: np.ndarray, x: int, y: int) -> tuple[float, float, float]:
+    """The (unnormalized) object-frame direction of pixel (x, y)'s ray: pixel_to_dir · (x, y, 1)."""
+    return (pixel_to_dir[0, 0] * x + pixel_to_dir[0, 1] * y + pixel_to_dir[0, 2],
+            pixel_to_dir[1, 0] * x + pixel_to_dir[1, 1] * y + pixel_to_dir[1, 2],
+            pixel_to_dir[2, 0] * x + pixel_to_dir[2, 1] * y + pixel_to_dir[2, 2])
+
+
+@njit(cache=True, inline="always")
 def _height_at(height: np.ndarray, u: float, v: float) -> float:
     h, w = height.shape
     x0, x1, fx = _texel_position(u, w)
@@ -410,9 +418,7 @@ def _exact_kernel(band_start: np.ndarray, band_prisms: np.ndarray, boxes: np.nda
             for y in range(max(boxes[f, 2], r0), min(boxes[f, 3], r1) + 1):
                 for x in range(boxes[f, 0], boxes[f, 1] + 1):
                     stats[band, 0] += 1
-                    d = (pixel_to_dir[0, 0] * x + pixel_to_dir[0, 1] * y + pixel_to_dir[0, 2],
-                         pixel_to_dir[1, 0] * x + pixel_to_dir[1, 1] * y + pixel_to_dir[1, 2],
-                         pixel_to_dir[2, 0] * x + pixel_to_dir[2, 1] * y + pixel_to_dir[2, 2])
+                    d = _pixel_direction(pixel_to_dir, x, y)
                     t_in = near
                     t_out = np.inf
                     for c in range(3):
@@ -534,9 +540,7 @@ def _planar_kernel(box: np.ndarray, pixel_to_dir: np.ndarray, origin: np.ndarray
     for y in prange(box[2], box[3] + 1):
         for x in range(box[0], box[1] + 1):
             stats[y, 0] += 1
-            d = (pixel_to_dir[0, 0] * x + pixel_to_dir[0, 1] * y + pixel_to_dir[0, 2],
-                 pixel_to_dir[1, 0] * x + pixel_to_dir[1, 1] * y + pixel_to_dir[1, 2],
-                 pixel_to_dir[2, 0] * x + pixel_to_dir[2, 1] * y + pixel_to_dir[2, 2])
+            d = _pixel_direction(pixel_to_dir, x, y)
             t_in = near
             t_out = np.inf
             for c in range(3):
