@@ -5,7 +5,9 @@ MODEL is a ``.glb`` model file or a ``.json`` scene (:mod:`strata.export.scene_f
 scene. One PNG per camera is written, named by the camera's ``file``; ``--aov depth,mask`` adds
 ``NAME.depth.npy`` (camera z, float32, +inf where empty) and ``NAME.mask.png``. ``--technique`` picks the CPU
 reference (``software``) or a GPU technique (``blend``, ``packed``, ``single``); ``--granularity`` where the
-dynamic textures' directions are taken (object, vertex, pixel).
+dynamic textures' directions are taken (object, vertex, pixel). A displacement-mapped model (``strata
+displace``) is drawn by ``tetra``, ``planar``, ``pom``, ``bump`` or ``software-tetra``
+(:mod:`strata.render.displaced`); ``raster`` draws a mesh file (the scan itself, for comparison).
 """
 
 from __future__ import annotations
@@ -21,8 +23,10 @@ from strata.capture.formats.native import read_json
 from strata.capture.images import write_png
 from strata.colour import linear_to_srgb8
 from strata.errors import InputError, atomic_path
-from strata.export.scene_file import load_scene
-from strata.render.scene import GRANULARITIES, framing_camera
+from strata.export.gltf import read_displaced_glb
+from strata.export.scene_file import DEFAULT_LIGHT, load_scene
+from strata.render.displaced import DISPLACEMENT_TECHNIQUES, DisplacedRenderer
+from strata.render.scene import GRANULARITIES, Scene, SceneObject, framing_camera
 from strata.render.techniques import TECHNIQUES, FrameRenderer
 
 AOVS = ("depth", "mask")
@@ -52,9 +56,12 @@ def parse_aovs(text: str) -> tuple[str, ...]:
     return names
 
 
-def add_technique_options(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--technique", choices=TECHNIQUES, default="single",
-                        help="software (CPU reference) or a GPU technique (default single)")
+def add_technique_options(parser: argparse.ArgumentParser, displacement: bool = False) -> None:
+    choices = (*TECHNIQUES, *DISPLACEMENT_TECHNIQUES, "raster") if displacement else TECHNIQUES
+    parser.add_argument("--technique", choices=choices, default="single",
+                        help="software (CPU reference) or a GPU technique (default single)"
+                             + ("; tetra, planar, pom, bump, software-tetra for displaced models; raster for a mesh"
+                                if displacement else ""))
     parser.add_argument("--granularity", choices=GRANULARITIES, default="pixel",
                         help="where dynamic textures look up their direction (default pixel; blend and packed "
                              "take object)")
@@ -68,7 +75,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--cameras", type=Path, metavar="CAMERAS.json", help="native cameras.json (default: one "
                         "camera framing the scene)")
     parser.add_argument("--index", type=int, metavar="I", help="render only camera I of --cameras")
-    add_technique_options(parser)
+    add_technique_options(parser, displacement=True)
     parser.add_argument("--aov", type=parse_aovs, default=(), metavar="depth,mask", help="extra outputs per camera")
     parser.add_argument("--light", type=parse_vector, metavar="x,y,z",
                         help="one light toward world direction x,y,z, replacing the scene's")
@@ -94,7 +101,15 @@ def resized(camera: Camera, size: tuple[int, int]) -> Camera:
 
 
 def run(args: argparse.Namespace) -> int:
-    scene = load_scene(args.model, args.light)
+    displaced = args.technique in DISPLACEMENT_TECHNIQUES
+    if displaced:
+        dmap = read_displaced_glb(args.model)
+        scene = Scene((SceneObject(dmap.base),))
+        light = DEFAULT_LIGHT if args.light is None else args.light
+        renderer = DisplacedRenderer(args.technique)
+    else:
+        scene = load_scene(args.model, args.light)
+        renderer = FrameRenderer("single" if args.technique == "raster" else args.technique, args.granularity)
     if args.cameras is not None:
         cameras = read_cameras(args.cameras)
         if args.index is not None:
@@ -105,13 +120,13 @@ def run(args: argparse.Namespace) -> int:
             cameras = [resized(c, args.size) for c in cameras]
     else:
         cameras = [framing_camera(scene, *(args.size or (640, 480)))]
-    renderer = FrameRenderer(args.technique, args.granularity)
     try:
-        renderer.check(scene)
+        if not displaced:
+            renderer.check(scene)
         with atomic_path(args.output) as tmp:
             tmp.mkdir()
             for camera in tqdm(cameras, desc=f"rendering ({args.technique})", unit="view", disable=None):
-                frame = renderer.render(scene, camera)
+                frame = renderer.render(dmap, camera, light) if displaced else renderer.render(scene, camera)
                 stem = Path(camera.name or "view").stem
                 write_png(tmp / f"{stem}.png", linear_to_srgb8(frame.colour))
                 if "depth" in args.aov:
@@ -120,6 +135,6 @@ def run(args: argparse.Namespace) -> int:
                     write_png(tmp / f"{stem}.mask.png", frame.mask.astype(np.uint8) * 255)
     finally:
         renderer.release()
-    print(f"rendered {len(cameras)} view{'s' if len(cameras) != 1 else ''} of {args.model} with {args.technique} "
-          f"({args.granularity}) -> {args.output}")
+    print(f"rendered {len(cameras)} view{'s' if len(cameras) != 1 else ''} of {args.model} with {args.technique}"
+          f"{'' if displaced else f' ({args.granularity})'} -> {args.output}")
     return 0

@@ -1,8 +1,9 @@
 """Scene files: several models and ordinary meshes placed with transforms, and the lights (JSON).
 
 Accepted wherever a MODEL is (``strata render``, ``strata view``): a ``.glb`` model file is a scene of that
-one model at the origin; a ``.json`` file is read as below. Paths are relative to the scene file. Colours are
-linear RGB; directions are world-frame unit vectors pointing toward the light.
+one model at the origin, a mesh file (PLY, OBJ, STL, OFF) one ordinary mesh; a ``.json`` file is read as
+below. Paths are relative to the scene file. Colours are linear RGB; directions are world-frame unit vectors
+pointing toward the light.
 
 ```json
 {
@@ -42,6 +43,7 @@ from strata.export.gltf import read_model_glb
 from strata.model.mesh import TriangleMesh
 from strata.render.scene import DirectionalLight, Material, Scene, SceneObject
 
+MESH_FILES = (".ply", ".obj", ".stl", ".off")
 DEFAULT_LIGHT = np.array([0.3, 0.5, 0.81]) / np.linalg.norm([0.3, 0.5, 0.81])
 _MATERIAL_KEYS = {"colour", "texture", "ambient", "diffuse", "specular", "shininess"}
 
@@ -56,8 +58,12 @@ def load_scene(path: str | os.PathLike, light: np.ndarray | None = None) -> Scen
         scene = _read_scene_json(path)
     elif path.suffix.lower() == ".glb":
         scene = Scene((SceneObject.dynamic(read_model_glb(path), name=path.name),), (DirectionalLight(DEFAULT_LIGHT),))
+    elif path.suffix.lower() in MESH_FILES:
+        mesh, texture = _read_mesh(path, path, "mesh")
+        scene = Scene((SceneObject(mesh, material=Material(texture=texture), name=path.name),),
+                      (DirectionalLight(DEFAULT_LIGHT),))
     else:
-        raise InputError(path, "file", "expected a .glb model or a .json scene")
+        raise InputError(path, "file", f"expected a .glb model, a .json scene or a mesh ({', '.join(MESH_FILES)})")
     if light is not None:
         scene = replace(scene, lights=(DirectionalLight(np.asarray(light, np.float64)),))
     return scene.validated(path)

@@ -87,7 +87,11 @@ class RaycastOptions:
     """``samples``: N per tetrahedron segment (both ends included) when ``variable`` is off; with ``variable``,
     N = ⌈``samples_per_texel`` · texel length⌉ + 1 clamped to [``min_samples``, ``max_samples``] (§5.4.3).
     ``tight``: per-triangle [min d, max d] volumes (§5.4.2) instead of [−s, s]. ``exact``: solve the true surface
-    with ``exact_samples`` samples per prism (validation). ``near``: nearest camera depth considered."""
+    with ``exact_samples`` samples per prism (validation). ``near``: nearest camera depth considered.
+    GPU only (:class:`~strata.render.gpu.displace.GpuDisplacement`, ignored here; §5.4): ``early_z`` (a depth
+    pre-pass of the prism bottoms culls segments behind them), ``sort`` (tetrahedra drawn front to back),
+    ``silhouette_only`` (march only the prisms whose base vertices have |n·v| < ``silhouette_threshold`` or
+    straddle n·v = 0; bump mapping elsewhere)."""
 
     samples: int = 32
     variable: bool = False
@@ -98,12 +102,18 @@ class RaycastOptions:
     exact: bool = False
     exact_samples: int = 128
     near: float = 1e-6
+    early_z: bool = False
+    sort: bool = False
+    silhouette_only: bool = False
+    silhouette_threshold: float = 0.3
 
     def __post_init__(self) -> None:
         if self.samples < 2 or self.min_samples < 2 or self.max_samples < self.min_samples or self.exact_samples < 2:
             raise ValueError("sample counts must be ≥ 2 and max_samples ≥ min_samples")
         if not self.samples_per_texel > 0 or not self.near > 0:
             raise ValueError("samples_per_texel and near must be positive")
+        if not 0 <= self.silhouette_threshold <= 1:
+            raise ValueError("silhouette_threshold must be in [0, 1]")
 
 
 @dataclass(frozen=True, eq=False)

@@ -122,3 +122,50 @@ def test_a_technique_the_context_cannot_run_names_the_gl_limit(tmp_path, run_bad
     line = run_bad(["render", str(model), "-o", str(out), "--technique", "blend", "--granularity", "pixel",
                             "--size", "32x24"], out)
     assert "blend" in line and "pixel" in line
+
+
+def _relief_model(path):
+    """A 2 × 1.5 rectangle with two bumps as a displacement map (``planar`` and ``tetra`` can both draw it)."""
+    from strata.export.gltf import write_displaced_glb
+    from strata.model.displacement import DisplacementMap
+    from strata.model.mesh import quad
+
+    base = quad(2.0, 1.5)
+    v, u = np.mgrid[0:64, 0:64] / 63.0
+    height = (0.12 * np.exp(-((u - 0.3) ** 2 + (v - 0.5) ** 2) / 0.01)
+              + 0.08 * np.exp(-((u - 0.7) ** 2 + (v - 0.4) ** 2) / 0.02)).astype(np.float32)
+    normals = np.zeros((64, 64, 3), np.float32)
+    normals[..., 2] = 1
+    write_displaced_glb(path, DisplacementMap(base, height, normals, np.float32([[0, 0.12], [0, 0.12]])))
+
+
+def test_displaced_models_by_tetra_and_planar_agree(tmp_path):
+    model = tmp_path / "relief.glb"
+    _relief_model(model)
+    cams = [look_at([0.3, -3.0, 0.22], [0, 0, 0.04], [0, 0, 1], intrinsics(110, 96, 72), 96, 72, "grazing.png")]
+    (tmp_path / "cams.json").write_text(json.dumps([c.to_dict() for c in cams]))
+    masks = {}
+    for technique in ("tetra", "planar", "software-tetra", "bump"):
+        out = tmp_path / technique
+        assert main(["render", str(model), "--cameras", str(tmp_path / "cams.json"), "-o", str(out),
+                     "--technique", technique, "--aov", "mask"]) == 0
+        masks[technique] = np.asarray(Image.open(out / "grazing.mask.png")) > 0
+    iou = (masks["tetra"] & masks["planar"]).sum() / (masks["tetra"] | masks["planar"]).sum()
+    assert iou > 0.97 and (masks["tetra"] == masks["software-tetra"]).mean() > 0.99
+    assert masks["tetra"].sum() > masks["bump"].sum()  # the bumps rise above the base's silhouette
+
+
+def test_displacement_techniques_refuse_what_they_cannot_draw(files, tmp_path, run_bad):
+    out = tmp_path / "frames"
+    line = run_bad(["render", str(files / "sphere.glb"), "-o", str(out), "--technique", "tetra"], out)
+    assert "STRATA_displacement" in line
+    sphere = tmp_path / "sphere_d.glb"
+    from strata.export.gltf import write_displaced_glb
+    from strata.model.displacement import DisplacementMap
+    from strata.model.mesh import uv_sphere
+
+    base = uv_sphere(1.0, 4, 8)
+    write_displaced_glb(sphere, DisplacementMap(base, np.zeros((8, 8), np.float32), np.dstack([np.zeros((8, 8, 2)),
+                        np.ones((8, 8, 1))]).astype(np.float32), np.zeros((len(base.faces), 2), np.float32)))
+    line = run_bad(["render", str(sphere), "-o", str(out), "--technique", "planar"], out)
+    assert "planar" in line and "rectangle" in line

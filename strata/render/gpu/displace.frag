@@ -23,6 +23,9 @@ uniform int variable_rate;
 uniform float rate;
 uniform int min_samples;
 uniform int max_samples;
+uniform int early_z;
+uniform sampler2D occluder;  // early_z: camera z of the nearest camera-facing prism bottom (1e30 where none)
+uniform float occluder_tol;
 
 flat in int v_tet;
 flat in int v_face;
@@ -53,6 +56,8 @@ void main() {
     bool inside = plane_in <= near_t;
     if (inside ? !(b[v_face] < 0.0) : !(b[v_face] > 0.0)) discard;
     if (!(t_in < t_out)) discard;
+    // early z (§5.4): the segment starts behind a prism bottom, which lies behind the displaced surface
+    if (early_z != 0 && t_in > texelFetch(occluder, ivec2(gl_FragCoord.xy), 0).r * (1.0 + occluder_tol)) discard;
     vec3 tex_o = vec3(T.g[0].w, T.g[1].w, T.g[2].w);
     vec3 tex_d = vec3(dot(T.g[0].xyz, d), dot(T.g[1].xyz, d), dot(T.g[2].xyz, d));
     int n = samples;

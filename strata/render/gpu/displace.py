@@ -44,6 +44,7 @@ from strata.render.displacement_cpu import (
     planar_normals,
 )
 from strata.render.gpu.context import ResourceCache, column_major, create_context, set_uniforms, shader_source
+from strata.render.gpu.pom import GpuParallax
 from strata.render.gpu.renderer import clip_matrix
 
 if TYPE_CHECKING:
@@ -64,6 +65,9 @@ class GpuDisplacement:
         self.program = self.ctx.program(vertex_shader=shader_source("displace.vert"),
                                          fragment_shader=shader_source("displace.frag"))
         self._planar: moderngl.Program | None = None
+        self._inner: moderngl.Program | None = None
+        self._inner_target: tuple[moderngl.Texture, moderngl.Renderbuffer, moderngl.Framebuffer] | None = None
+        self._parallax: GpuParallax | None = None
         self._target: tuple[moderngl.Texture, moderngl.Renderbuffer, moderngl.Framebuffer] | None = None
 
     def render(self, dmap: DisplacementMap, camera: Camera, options: RaycastOptions | None = None,
@@ -102,13 +106,49 @@ class GpuDisplacement:
         z = camera.to_camera(world)[:, 2]
         depth_far = max(float(z.max()), options.near) * 1.01 + 1e-6
 
+        # the tetrahedra drawn, in order: all in build order, or the silhouette prisms' and / or sorted
+        ids = None
+        bump = None
+        if options.silhouette_only:
+            if transform is not None and not np.allclose(transform, np.eye(4)):
+                raise ValueError("silhouette_only draws the bump-mapped base in the object frame: no transform")
+            silhouette = self._silhouette_faces(mesh, origin, options.silhouette_threshold)
+            ids = np.flatnonzero(silhouette[faces])
+            bump = self._bump().render(dmap, camera, steps=0)
+        if options.sort:
+            z_row = camera.R[2] @ linear
+            centroid_z = verts.mean(axis=1) @ z_row
+            ids = np.arange(len(faces)) if ids is None else ids
+            ids = ids[np.argsort(centroid_z[ids], kind="stable")]
+
+        occluder = None
+        if options.early_z:
+            occluder = self._inner_pass(dmap, camera, options.tight, origin, linear, offset, depth_far)
+            occluder.use(1)
         ssbo.bind_to_storage_buffer(0)
         h_abs = float(np.abs(dmap.height).max())
-        depth, uv, face = self._draw(self.program, vao, height, camera, linear, offset, depth_far, dict(
-            pixel_to_dir=column_major(pixel_to_dir), near_t=options.near, entry_tol=1e-5 * (h_abs + 1e-30),
-            samples=options.samples, variable_rate=int(options.variable), rate=options.samples_per_texel,
-            min_samples=options.min_samples, max_samples=options.max_samples))
-        return _finish(dmap.normals, depth, uv, face, linear, {})
+        uniforms = dict(pixel_to_dir=column_major(pixel_to_dir), near_t=options.near, entry_tol=1e-5 * (h_abs + 1e-30),
+                        samples=options.samples, variable_rate=int(options.variable), rate=options.samples_per_texel,
+                        min_samples=options.min_samples, max_samples=options.max_samples,
+                        early_z=int(occluder is not None), occluder=1, occluder_tol=1e-5)
+        vertices = -1
+        if ids is not None:
+            vao, ibo = self.cache.get(dmap, ("tets_indexed", options.tight),
+                                      lambda: self._indexed(_vbo, len(faces)))
+            index = (ids[:, None] * 12 + np.arange(12)).astype(np.int32).ravel()
+            if len(index):
+                ibo.write(index.tobytes())
+            vertices = len(index)
+        if vertices == 0:
+            H, W = camera.height, camera.width
+            depth, uv, face = np.full((H, W), np.inf), np.zeros((H, W, 2)), np.full((H, W), -1, np.int32)
+        else:
+            depth, uv, face = self._draw(self.program, vao, height, camera, linear, offset, depth_far, uniforms,
+                                         vertices)
+        frame = _finish(dmap.normals, depth, uv, face, linear, {})
+        if bump is None:
+            return frame
+        return _composite(frame, bump, silhouette)
 
     def render_planar(self, height: np.ndarray, scale: float, rect_transform: np.ndarray, camera: Camera,
                       n_samples: int = 32, near: float = 1e-6) -> DisplacedFrame:
@@ -154,6 +194,15 @@ class GpuDisplacement:
             self.program.release()
             if self._planar is not None:
                 self._planar.release()
+            if self._inner is not None:
+                self._inner.release()
+            if self._parallax is not None:
+                self._parallax.release()
+                self._parallax = None
+            if self._inner_target is not None:
+                for obj in reversed(self._inner_target):
+                    obj.release()
+                self._inner_target = None
             if self._target is not None:
                 for obj in reversed(self._target):
                     obj.release()
@@ -174,14 +223,10 @@ class GpuDisplacement:
         return vao, vbo, (verts, m_inv, g_map, tex0, faces)
 
     def _draw(self, program: moderngl.Program, vao: moderngl.VertexArray, height: moderngl.Texture,
-              camera: Camera, linear: np.ndarray, offset: np.ndarray, depth_far: float, uniforms: dict
-              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+              camera: Camera, linear: np.ndarray, offset: np.ndarray, depth_far: float, uniforms: dict,
+              vertices: int = -1) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Draw ``vao`` (object frame) into the RGBA32F target and read back depth (+∞ empty), uv and face."""
-        view = np.eye(4)
-        view[:3, :3], view[:3, 3] = camera.R, camera.t
-        model = np.eye(4)
-        model[:3, :3], model[:3, 3] = linear, offset
-        mvp = clip_matrix(camera, 1.0, 2.0) @ view @ model  # clip z is replaced in the vertex shaders
+        mvp = _mvp(camera, linear, offset)
         fbo = self._target_of(camera.width, camera.height)[2]
         fbo.use()
         fbo.clear(0.0, 0.0, 0.0, -1.0, depth=1.0)
@@ -190,7 +235,7 @@ class GpuDisplacement:
         self.ctx.depth_func = "<"
         height.use(0)
         set_uniforms(program, mvp=column_major(mvp), height=0, depth_far=depth_far, **uniforms)
-        vao.render(moderngl.TRIANGLES)
+        vao.render(moderngl.TRIANGLES, vertices=vertices)
         H, W = camera.height, camera.width
         out = np.frombuffer(fbo.read(components=4, dtype="f4"), np.float32).reshape(H, W, 4).astype(np.float64)
         hit = out[..., 0] > 0
@@ -198,6 +243,68 @@ class GpuDisplacement:
         uv = np.where(hit[..., None], out[..., 1:3], 0.0)
         face = np.where(hit, np.rint(out[..., 3]), -1).astype(np.int32)
         return depth, uv, face
+
+    def _indexed(self, vbo: moderngl.Buffer, n_tets: int):
+        """A vertex array over the tetrahedra's face vertices drawn through an index buffer (a subset and / or
+        an order; gl_VertexID is then the index, so the SSBO lookup is unchanged)."""
+        ibo = self.ctx.buffer(reserve=max(n_tets, 1) * 12 * 4)
+        vao = self.ctx.vertex_array(self.program, [(vbo, "3f", "in_position")], index_buffer=ibo,
+                                    index_element_size=4)
+        return vao, ibo
+
+    def _silhouette_faces(self, mesh, origin: np.ndarray, threshold: float) -> np.ndarray:
+        """(F,) bool: base triangles near the silhouette, where some vertex has |n̂·v̂| < ``threshold`` (v̂ the
+        unit direction to the camera centre, object frame) or the vertices' n·v change sign."""
+        p = np.asarray(mesh.positions, np.float64)
+        n = np.asarray(mesh.normals, np.float64)
+        v = origin - p
+        c = (n * v).sum(1) / np.maximum(np.linalg.norm(n, axis=1) * np.linalg.norm(v, axis=1), 1e-300)
+        c = c[np.asarray(mesh.faces, np.int64)]
+        return (np.abs(c) < threshold).any(1) | ((c.min(1) < 0) & (c.max(1) > 0))
+
+    def _bump(self) -> GpuParallax:
+        if self._parallax is None:
+            self._parallax = GpuParallax(self.ctx)
+        return self._parallax
+
+    def _inner_pass(self, dmap: DisplacementMap, camera: Camera, tight: bool, origin: np.ndarray,
+                    linear: np.ndarray, offset: np.ndarray, depth_far: float) -> moderngl.Texture:
+        """The early-z pre-pass: the camera z of the nearest camera-facing prism bottom per pixel (R32F,
+        1e30 where none), the bottoms being the base pushed by d_lo (face_range[:, 0] − pad when tight)."""
+        bottoms = self.cache.get(dmap, ("bottoms", tight), lambda: _prism_bottoms(dmap, tight))
+        geo = np.cross(bottoms[:, 1] - bottoms[:, 0], bottoms[:, 2] - bottoms[:, 0])
+        facing = (geo * (origin - bottoms[:, 0])).sum(1) > 0
+        tris = np.ascontiguousarray(bottoms[facing].reshape(-1, 3), np.float32)
+        if self._inner is None:
+            self._inner = self.ctx.program(vertex_shader=shader_source("displace_inner.vert"),
+                                           fragment_shader=shader_source("displace_inner.frag"))
+        W, H = camera.width, camera.height
+        if self._inner_target is None or self._inner_target[0].size != (W, H):
+            if self._inner_target is not None:
+                for obj in reversed(self._inner_target):
+                    obj.release()
+            tex = self.ctx.texture((W, H), 1, dtype="f4")
+            tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+            rb = self.ctx.depth_renderbuffer((W, H))
+            self._inner_target = (tex, rb, self.ctx.framebuffer([tex], rb))
+        tex, _rb, fbo = self._inner_target
+        fbo.use()
+        fbo.clear(1e30, 0.0, 0.0, 0.0, depth=1.0)
+        if len(tris):
+            self.ctx.enable(moderngl.DEPTH_TEST)
+            self.ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
+            self.ctx.depth_func = "<"
+            z_row = np.append(camera.R[2] @ linear, camera.R[2] @ offset + camera.t[2])
+            set_uniforms(self._inner, mvp=column_major(_mvp(camera, linear, offset)), z_row=z_row,
+                         depth_far=depth_far)
+            vbo = self.ctx.buffer(tris.tobytes())
+            vao = self.ctx.vertex_array(self._inner, [(vbo, "3f", "in_position")])
+            try:
+                vao.render(moderngl.TRIANGLES)
+            finally:
+                vao.release()
+                vbo.release()
+        return tex
 
     def _height(self, dmap: DisplacementMap) -> moderngl.Texture:
         return self._texture(dmap.height)
@@ -223,6 +330,39 @@ class GpuDisplacement:
                 obj.release()
         self._target = (colour, depth, fbo)
         return self._target
+
+
+def _mvp(camera: Camera, linear: np.ndarray, offset: np.ndarray) -> np.ndarray:
+    """Object → clip (any near / far: clip z is replaced in the vertex shaders)."""
+    view = np.eye(4)
+    view[:3, :3], view[:3, 3] = camera.R, camera.t
+    model = np.eye(4)
+    model[:3, :3], model[:3, 3] = linear, offset
+    return clip_matrix(camera, 1.0, 2.0) @ view @ model
+
+
+def _prism_bottoms(dmap: DisplacementMap, tight: bool) -> np.ndarray:
+    """(F, 3, 3) float64: each base triangle pushed along its vertex normals by its prism's d_lo, wound so its
+    geometric normal points the way the vertex normals do (outward, towards the displaced surface)."""
+    mesh = dmap.base
+    f = np.asarray(mesh.faces, np.int64)
+    p, n = np.asarray(mesh.positions, np.float64)[f], np.asarray(mesh.normals, np.float64)[f]
+    tri = p + _volume_bounds(dmap, tight)[:, 0, None, None] * n
+    geo = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    flip = (geo * n.sum(1)).sum(1) < 0
+    tri[flip] = tri[flip][:, ::-1]
+    return tri
+
+
+def _composite(tetra: DisplacedFrame, bump: DisplacedFrame, silhouette: np.ndarray) -> DisplacedFrame:
+    """``silhouette_only``: per pixel the nearer of the marched silhouette prisms' hit and the bump-mapped base,
+    the latter only where its triangle is not a silhouette one (those are the march's)."""
+    bump_ok = bump.mask & ~silhouette[np.maximum(bump.face, 0)]
+    use_bump = bump_ok & ~(tetra.depth < bump.depth)
+    pick = use_bump[..., None]
+    depth = np.where(use_bump, bump.depth, tetra.depth)
+    return DisplacedFrame(depth, np.where(pick, bump.uv, tetra.uv), np.where(pick, bump.normal, tetra.normal),
+                          np.where(use_bump, bump.face, tetra.face), {"hits": int(np.isfinite(depth).sum())})
 
 
 def _box_faces(scale: float) -> np.ndarray:
