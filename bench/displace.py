@@ -10,7 +10,11 @@ with :class:`~strata.render.gpu.GpuRenderer` and a plain material (ambient only)
 * ``POM 16`` — parallax occlusion mapping on the base, 16 steps (the base's silhouette and depth);
 * ``tetra full 32``, ``tetra tight 32``, ``tetra tight+var`` — the tetrahedral ray caster
   (:class:`~strata.render.gpu.displace.GpuDisplacement`): [−s, s] volumes with N = 32, tight volumes with
-  N = 32, tight volumes with the variable rate (one sample per texel).
+  N = 32, tight volumes with the variable rate (one sample per texel);
+* ``+ early z``, ``+ sort``, ``+ early z + sort``, ``+ silhouette``, ``+ sil. + early z`` — tight+var with the
+  §5.4 options of :class:`~strata.render.displacement_cpu.RaycastOptions`: the prism-bottom depth pre-pass
+  (``early_z``), front-to-back tetrahedra (``sort``), and the march only near the silhouette with bump mapping
+  elsewhere (``silhouette_only``, threshold 0.3).
 
 Each row's frames are whole render calls (draw, ``ctx.finish()``, read-back of depth and uv, and for the ray
 caster its per-frame CPU set-up), cycling through the 4 views: at least ``--min-frames`` frames (and one per
@@ -107,6 +111,16 @@ def main() -> None:
         ("tetra full 32", lambda cam: tetra.render(dmap, cam, RaycastOptions(samples=32)).depth),
         ("tetra tight 32", lambda cam: tetra.render(dmap, cam, RaycastOptions(samples=32, tight=True)).depth),
         ("tetra tight+var", lambda cam: tetra.render(dmap, cam, RaycastOptions(tight=True, variable=True)).depth),
+        ("+ early z", lambda cam: tetra.render(dmap, cam, RaycastOptions(tight=True, variable=True,
+                                                                          early_z=True)).depth),
+        ("+ sort", lambda cam: tetra.render(dmap, cam, RaycastOptions(tight=True, variable=True, sort=True)).depth),
+        ("+ early z + sort", lambda cam: tetra.render(dmap, cam, RaycastOptions(tight=True, variable=True,
+                                                                                 early_z=True, sort=True)).depth),
+        ("+ silhouette", lambda cam: tetra.render(dmap, cam, RaycastOptions(tight=True, variable=True,
+                                                                             silhouette_only=True)).depth),
+        ("+ sil. + early z", lambda cam: tetra.render(dmap, cam, RaycastOptions(tight=True, variable=True,
+                                                                                 silhouette_only=True,
+                                                                                 early_z=True)).depth),
     ]
     renderer = f"{ctx.info['GL_RENDERER']} ({ctx.info['GL_VERSION']})"
     print(f"GL: {renderer}; CPU {platform.processor() or platform.machine()}; {w}×{h}, {len(cams)} views")

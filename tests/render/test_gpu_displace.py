@@ -12,7 +12,7 @@ from strata.model.displacement import DisplacementMap, _face_range
 from strata.model.mesh import TriangleMesh
 from strata.render.displacement_cpu import RaycastOptions, raycast_displaced, raycast_planar
 from strata.render.gpu.context import UnsupportedTechnique
-from strata.render.gpu.displace import GpuDisplacement
+from strata.render.gpu.displace import GpuDisplacement, _one_ring
 
 
 @pytest.fixture(scope="module")
@@ -159,3 +159,69 @@ def test_exact_mode_is_refused(caster, sphere):
     dmap, camera = sphere
     with pytest.raises(ValueError, match="exact"):
         caster.render(dmap, camera, RaycastOptions(exact=True))
+
+
+# -- the performance options of §5.4 -----------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("tight", [False, True], ids=["full", "tight"])
+def test_early_z_never_changes_the_image(caster, sphere, tight):
+    """The prism-bottom pre-pass culls only segments that start behind a camera-facing prism bottom, which on
+    a closed, watertight, non-self-intersecting volume lie behind a hit already: the same frame to the bit."""
+    dmap, camera = sphere
+    plain = caster.render(dmap, camera, RaycastOptions(samples=32, tight=tight))
+    early = caster.render(dmap, camera, RaycastOptions(samples=32, tight=tight, early_z=True))
+    assert plain.mask.sum() > 10000
+    np.testing.assert_array_equal(early.depth, plain.depth)
+    np.testing.assert_array_equal(early.face, plain.face)
+    np.testing.assert_array_equal(early.uv, plain.uv)
+
+
+@pytest.mark.parametrize("tight", [False, True], ids=["full", "tight"])
+def test_early_z_on_an_open_grid_at_grazing_view(caster, tight):
+    """Full volumes share their walls, so the open grid is exact too; tight ones have per-prism maps that differ
+    on a shared wall, and a grazing ray can slip through such a crack below the surface to a prism bottom: it
+    then only loses a hit (measured 2 of 5881 pixels), never gains or moves one."""
+    dmap, camera = _planar_map(), _grazing_camera(_rect())
+    plain = caster.render(dmap, camera, RaycastOptions(samples=32, tight=tight))
+    early = caster.render(dmap, camera, RaycastOptions(samples=32, tight=tight, early_z=True))
+    kept = early.mask
+    assert plain.mask.sum() > 5000 and not (kept & ~plain.mask).any()
+    np.testing.assert_array_equal(early.depth[kept], plain.depth[kept])
+    lost = (plain.mask & ~kept).sum()
+    assert lost == 0 if not tight else lost <= 5e-3 * plain.mask.sum()
+
+
+def test_sorted_tetrahedra_give_the_same_image(caster, sphere):
+    dmap, camera = sphere
+    plain = caster.render(dmap, camera, RaycastOptions(tight=True, variable=True))
+    for options in (RaycastOptions(tight=True, variable=True, sort=True),
+                    RaycastOptions(tight=True, variable=True, sort=True, early_z=True)):
+        ordered = caster.render(dmap, camera, options)
+        np.testing.assert_array_equal(ordered.mask, plain.mask)
+        both = plain.mask
+        assert np.abs(ordered.depth[both] - plain.depth[both]).max() < 1e-6
+        assert (ordered.face[both] == plain.face[both]).mean() > 0.999
+
+
+def test_silhouette_only_keeps_the_silhouette_and_bumps_the_interior(caster, sphere):
+    dmap, camera = sphere
+    full = caster.render(dmap, camera, RaycastOptions(tight=True, variable=True))
+    options = RaycastOptions(tight=True, variable=True, silhouette_only=True)
+    frame = caster.render(dmap, camera, options)
+    iou = (frame.mask & full.mask).sum() / (frame.mask | full.mask).sum()
+    assert iou >= 0.99  # measured 0.994 (threshold 0.3) on this coarse 320-face sphere
+    bump = caster._bump().render(dmap, camera, steps=0)
+    silhouette = caster._silhouette_faces(dmap.base, camera.centre, options.silhouette_threshold)
+    marched = _one_ring(dmap.base.faces, silhouette)
+    assert 0.1 < silhouette.mean() <= marched.mean() < 0.9
+    interior = bump.mask & ~marched[np.maximum(bump.face, 0)]
+    assert interior.sum() > 3000
+    same = frame.depth[interior] == bump.depth[interior]  # the base surface, not the displaced one
+    assert same.mean() > 0.99  # measured 1.0
+    assert (frame.face[interior][same] == bump.face[interior][same]).all()
+    assert (np.abs(full.depth[interior] - bump.depth[interior]) > 1e-4).mean() > 0.5  # the two do differ
+    with pytest.raises(ValueError, match="transform"):
+        caster.render(dmap, camera, options, transform=np.diag([2.0, 1.0, 1.0, 1.0]))
+    with pytest.raises(ValueError, match="silhouette_threshold"):
+        RaycastOptions(silhouette_threshold=1.5)

@@ -21,8 +21,35 @@ beyond every prism vertex) with the ordinary LESS test keeps the nearest hit ove
 RGBA32F attachment receives (camera z, u, v, base triangle). The shading normal is looked up on the CPU
 from the hit's uv, as the reference does.
 
-Unlike the CPU reference there is no early z rejection between tetrahedra (a fragment cannot see the hits
-of the others), and stats hold only ``hits``.
+A fragment cannot see the hits of other tetrahedra (gl_FragDepth is written, so the GL's own early depth test
+is off), and stats hold only ``hits``. The performance options of §5.4 (:class:`RaycastOptions`, off by
+default):
+
+* ``early_z`` — a depth pre-pass (``displace_inner.vert/.frag``) draws the *prism bottoms*, the base pushed
+  inward by each prism's d_lo (−s − pad, or face_range[:, 0] − pad when tight), only the camera-facing ones,
+  with colour writes of their camera z to an R32F target under the LESS test. The march then reads that z at
+  its pixel and discards the fragment when its segment *starts* behind it (t_in > z_occ (1 + 1e-5)). What is
+  culled is exactly the tetrahedron segments lying wholly behind the nearest camera-facing prism bottom. A ray
+  reaching the front of a prism bottom is inside that prism below the displaced surface (d_lo ≤ d there), so
+  when the camera is outside and the volume is closed, watertight and not self-intersecting it has crossed the
+  surface already: the nearest hit is in front of the occluder and the image is unchanged (the tests: same
+  frame to the bit on the sphere, full and tight, and on the open grid with full volumes). Where that fails
+  it can only *lose* hits: tight prisms' maps differ on shared walls, so a grazing ray may slip through the
+  crack (2 of 5881 pixels on the grazing grid, 1–10 of ~15k on the bunny), and a −s bottom can poke through
+  the other side of a part thinner than 2s (the bunny's ears with full volumes, 11–77 pixels). The test is
+  done in the shader because the GL's early depth test does not run with gl_FragDepth written.
+* ``sort`` — the tetrahedra are drawn front to back by their centroid's camera z, through an index buffer
+  rewritten each frame (gl_VertexID is then the index, so the SSBO lookup is unchanged). The image is the same
+  (up to ties); with the late depth test it saves only depth/colour writes, not marches.
+* ``silhouette_only`` (§5.4.4) — a base triangle is a *silhouette* one when some vertex has |n̂·v̂| <
+  ``silhouette_threshold`` (default 0.3; n̂ the unit vertex normal, v̂ the unit direction to the camera centre)
+  or its vertices' n·v change sign. Only the prisms of the silhouette triangles and of their one ring (the
+  triangles sharing a vertex, so a neighbour's displaced surface overhanging a silhouette triangle is still
+  found) are marched; everything else is bump mapping, :class:`~strata.render.gpu.pom.GpuParallax` with
+  0 steps (the base surface's depth and its own uv). Per pixel the nearer of the two wins, the bump only where
+  its base triangle is not a silhouette one. The object frame must be the world (no ``transform``), as for
+  :class:`~strata.render.gpu.pom.GpuParallax`. On the 320-face test sphere the mask's IoU with the full march
+  is 0.994 at 0.3 (0.979 at 0.2).
 """
 
 from __future__ import annotations
@@ -108,13 +135,11 @@ class GpuDisplacement:
 
         # the tetrahedra drawn, in order: all in build order, or the silhouette prisms' and / or sorted
         ids = None
-        bump = None
         if options.silhouette_only:
             if transform is not None and not np.allclose(transform, np.eye(4)):
                 raise ValueError("silhouette_only draws the bump-mapped base in the object frame: no transform")
             silhouette = self._silhouette_faces(mesh, origin, options.silhouette_threshold)
-            ids = np.flatnonzero(silhouette[faces])
-            bump = self._bump().render(dmap, camera, steps=0)
+            ids = np.flatnonzero(_one_ring(mesh.faces, silhouette)[faces])  # silhouette prisms and their ring
         if options.sort:
             z_row = camera.R[2] @ linear
             centroid_z = verts.mean(axis=1) @ z_row
@@ -146,9 +171,9 @@ class GpuDisplacement:
             depth, uv, face = self._draw(self.program, vao, height, camera, linear, offset, depth_far, uniforms,
                                          vertices)
         frame = _finish(dmap.normals, depth, uv, face, linear, {})
-        if bump is None:
+        if not options.silhouette_only:
             return frame
-        return _composite(frame, bump, silhouette)
+        return _composite(frame, self._bump().render(dmap, camera, steps=0), silhouette)
 
     def render_planar(self, height: np.ndarray, scale: float, rect_transform: np.ndarray, camera: Camera,
                       n_samples: int = 32, near: float = 1e-6) -> DisplacedFrame:
@@ -352,6 +377,14 @@ def _prism_bottoms(dmap: DisplacementMap, tight: bool) -> np.ndarray:
     flip = (geo * n.sum(1)).sum(1) < 0
     tri[flip] = tri[flip][:, ::-1]
     return tri
+
+
+def _one_ring(faces: np.ndarray, selected: np.ndarray) -> np.ndarray:
+    """(F,) bool: the ``selected`` triangles and every triangle sharing a vertex with one."""
+    f = np.asarray(faces, np.int64)
+    near = np.zeros(int(f.max()) + 1 if len(f) else 0, bool)
+    near[f[selected].ravel()] = True
+    return near[f].any(axis=1)
 
 
 def _composite(tetra: DisplacedFrame, bump: DisplacedFrame, silhouette: np.ndarray) -> DisplacedFrame:
