@@ -593,19 +593,28 @@ def planar_normals(height: np.ndarray, scale: float) -> np.ndarray:
     return (n / np.linalg.norm(n, axis=-1, keepdims=True)).astype(np.float32)
 
 
+def planar_setup(scale: float, rect_transform: np.ndarray, camera: Camera, n_samples: int
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """What both planar casters (this and the GPU's) start from, after checking the arguments: the rectangle's
+    linear part and offset, the camera centre and pixel → direction map in its frame, and the 8 corners of
+    its box [0, 1]² × [0, scale] in local coordinates."""
+    if n_samples < 2:
+        raise ValueError("n_samples must be ≥ 2")
+    if not scale > 0:
+        raise ValueError("scale must be positive")
+    linear, offset = _object_frame(rect_transform)
+    origin, pixel_to_dir = _ray_setup(camera, linear, offset)
+    corners = np.array([[u, v, w] for u in (0, 1) for v in (0, 1) for w in (0.0, scale)], dtype=np.float64)
+    return linear, offset, origin, pixel_to_dir, corners
+
+
 def raycast_planar(height: np.ndarray, scale: float, rect_transform: np.ndarray, camera: Camera,
                    n_samples: int = 32, near: float = 1e-6) -> DisplacedFrame:
     """The §5.2.1 algorithm for one rectangle: ``height`` H×W in [0, 1] (displacement s·height along the
     normal), local (u, v, w) → world by the affine 4×4 ``rect_transform``, ``n_samples`` samples per ray
     (ends included). Normals: the covector normal of :func:`planar_normals` mapped by L⁻ᵀ; ``face`` is 0."""
-    if n_samples < 2:
-        raise ValueError("n_samples must be ≥ 2")
-    if not scale > 0:
-        raise ValueError("scale must be positive")
+    linear, offset, origin, pixel_to_dir, corners = planar_setup(scale, rect_transform, camera, n_samples)
     hmap = np.ascontiguousarray(height, dtype=np.float64)
-    linear, offset = _object_frame(rect_transform)
-    origin, pixel_to_dir = _ray_setup(camera, linear, offset)
-    corners = np.array([[u, v, w] for u in (0, 1) for v in (0, 1) for w in (0.0, scale)], dtype=np.float64)
     box = _pixel_boxes(corners[None], camera, linear, offset, near)[0]
     H, W = camera.height, camera.width
     depth = np.full((H, W), np.inf)

@@ -191,3 +191,39 @@ def set_uniforms(program: moderngl.Program, **values: Any) -> None:
         a = np.asarray(value, np.int32 if u.fmt.endswith("i") else np.float32)
         data = np.ascontiguousarray(a).tobytes()
         u.write(data[:u.array_length * u.dimension * 4])
+
+
+def float_texture(ctx: moderngl.Context, image: np.ndarray) -> moderngl.Texture:
+    """An H×W float32 image as an R32F texture sampled as the CPU samples: LINEAR, clamped to the edge."""
+    h, w = image.shape
+    tex = ctx.texture((w, h), 1, np.ascontiguousarray(image, np.float32).tobytes(), dtype="f4", alignment=1)
+    tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
+    tex.repeat_x = tex.repeat_y = False
+    return tex
+
+
+class FloatTarget:
+    """An offscreen framebuffer of one float colour texture (``components`` channels, NEAREST) and a depth
+    buffer, remade only when the size changes."""
+
+    def __init__(self, ctx: moderngl.Context, components: int = 4) -> None:
+        self.ctx, self.components = ctx, components
+        self._objects: tuple[moderngl.Texture, moderngl.Renderbuffer, moderngl.Framebuffer] | None = None
+
+    def of(self, width: int, height: int) -> tuple[moderngl.Texture, moderngl.Framebuffer]:
+        """The colour texture and the framebuffer for a width × height image (bound)."""
+        if self._objects is None or self._objects[0].size != (width, height):
+            colour = self.ctx.texture((width, height), self.components, dtype="f4")
+            colour.filter = (moderngl.NEAREST, moderngl.NEAREST)
+            depth = self.ctx.depth_renderbuffer((width, height))
+            fbo = self.ctx.framebuffer([colour], depth)
+            fbo.use()  # bind the new one before deleting the old (moderngl re-binds the last used)
+            self.release()
+            self._objects = (colour, depth, fbo)
+        return self._objects[0], self._objects[2]
+
+    def release(self) -> None:
+        if self._objects is not None:
+            for obj in reversed(self._objects):
+                obj.release()
+            self._objects = None

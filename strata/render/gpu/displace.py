@@ -69,8 +69,17 @@ from strata.render.displacement_cpu import (
     _tetrahedron_maps,
     _volume_bounds,
     planar_normals,
+    planar_setup,
 )
-from strata.render.gpu.context import ResourceCache, column_major, create_context, set_uniforms, shader_source
+from strata.render.gpu.context import (
+    FloatTarget,
+    ResourceCache,
+    column_major,
+    create_context,
+    float_texture,
+    set_uniforms,
+    shader_source,
+)
 from strata.render.gpu.pom import GpuParallax
 from strata.render.gpu.renderer import clip_matrix
 
@@ -93,9 +102,9 @@ class GpuDisplacement:
                                          fragment_shader=shader_source("displace.frag"))
         self._planar: moderngl.Program | None = None
         self._inner: moderngl.Program | None = None
-        self._inner_target: tuple[moderngl.Texture, moderngl.Renderbuffer, moderngl.Framebuffer] | None = None
+        self._inner_target = FloatTarget(self.ctx, components=1)
         self._parallax: GpuParallax | None = None
-        self._target: tuple[moderngl.Texture, moderngl.Renderbuffer, moderngl.Framebuffer] | None = None
+        self._target = FloatTarget(self.ctx)
 
     def render(self, dmap: DisplacementMap, camera: Camera, options: RaycastOptions | None = None,
                transform: np.ndarray | None = None) -> DisplacedFrame:
@@ -185,21 +194,15 @@ class GpuDisplacement:
 
     def _render_planar(self, height: np.ndarray, scale: float, rect_transform: np.ndarray, camera: Camera,
                        n_samples: int, near: float) -> DisplacedFrame:
-        if n_samples < 2:
-            raise ValueError("n_samples must be ≥ 2")
-        if not scale > 0:
-            raise ValueError("scale must be positive")
+        linear, offset, origin, pixel_to_dir, box = planar_setup(scale, rect_transform, camera, n_samples)
         hmap = np.ascontiguousarray(height, dtype=np.float32)
-        linear, offset = _object_frame(rect_transform)
-        origin, pixel_to_dir = _ray_setup(camera, linear, offset)
         self.cache.collect()
         if self._planar is None:
             self._planar = self.ctx.program(vertex_shader=shader_source("displace_planar.vert"),
                                             fragment_shader=shader_source("displace_planar.frag"))
-        box = np.array([[u, v, w] for u in (0, 1) for v in (0, 1) for w in (0.0, scale)], np.float64)
         vbo = self.ctx.buffer(_box_faces(scale).tobytes())
         vao = self.ctx.vertex_array(self._planar, [(vbo, "3f 3f", "in_position", "in_outward")])
-        tex = self._texture(hmap)
+        tex = float_texture(self.ctx, hmap)
         z = camera.to_camera(box @ linear.T + offset)[:, 2]
         try:
             depth, uv, face = self._draw(self._planar, vao, tex, camera, linear, offset,
@@ -224,14 +227,8 @@ class GpuDisplacement:
             if self._parallax is not None:
                 self._parallax.release()
                 self._parallax = None
-            if self._inner_target is not None:
-                for obj in reversed(self._inner_target):
-                    obj.release()
-                self._inner_target = None
-            if self._target is not None:
-                for obj in reversed(self._target):
-                    obj.release()
-                self._target = None
+            self._inner_target.release()
+            self._target.release()
         if self._own:
             self.ctx.release()
 
@@ -252,7 +249,7 @@ class GpuDisplacement:
               vertices: int = -1) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Draw ``vao`` (object frame) into the RGBA32F target and read back depth (+∞ empty), uv and face."""
         mvp = _mvp(camera, linear, offset)
-        fbo = self._target_of(camera.width, camera.height)[2]
+        _, fbo = self._target.of(camera.width, camera.height)
         fbo.use()
         fbo.clear(0.0, 0.0, 0.0, -1.0, depth=1.0)
         self.ctx.enable(moderngl.DEPTH_TEST)
@@ -304,15 +301,7 @@ class GpuDisplacement:
             self._inner = self.ctx.program(vertex_shader=shader_source("displace_inner.vert"),
                                            fragment_shader=shader_source("displace_inner.frag"))
         W, H = camera.width, camera.height
-        if self._inner_target is None or self._inner_target[0].size != (W, H):
-            if self._inner_target is not None:
-                for obj in reversed(self._inner_target):
-                    obj.release()
-            tex = self.ctx.texture((W, H), 1, dtype="f4")
-            tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
-            rb = self.ctx.depth_renderbuffer((W, H))
-            self._inner_target = (tex, rb, self.ctx.framebuffer([tex], rb))
-        tex, _rb, fbo = self._inner_target
+        tex, fbo = self._inner_target.of(W, H)
         fbo.use()
         fbo.clear(1e30, 0.0, 0.0, 0.0, depth=1.0)
         if len(tris):
@@ -332,29 +321,7 @@ class GpuDisplacement:
         return tex
 
     def _height(self, dmap: DisplacementMap) -> moderngl.Texture:
-        return self._texture(dmap.height)
-
-    def _texture(self, image: np.ndarray) -> moderngl.Texture:
-        h, w = image.shape
-        tex = self.ctx.texture((w, h), 1, np.ascontiguousarray(image, np.float32).tobytes(), dtype="f4",
-                               alignment=1)
-        tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
-        tex.repeat_x = tex.repeat_y = False
-        return tex
-
-    def _target_of(self, width: int, height: int):
-        if self._target is not None and self._target[0].size == (width, height):
-            return self._target
-        colour = self.ctx.texture((width, height), 4, dtype="f4")
-        colour.filter = (moderngl.NEAREST, moderngl.NEAREST)
-        depth = self.ctx.depth_renderbuffer((width, height))
-        fbo = self.ctx.framebuffer([colour], depth)
-        fbo.use()
-        if self._target is not None:
-            for obj in reversed(self._target):
-                obj.release()
-        self._target = (colour, depth, fbo)
-        return self._target
+        return float_texture(self.ctx, dmap.height)
 
 
 def _mvp(camera: Camera, linear: np.ndarray, offset: np.ndarray) -> np.ndarray:

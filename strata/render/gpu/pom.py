@@ -21,7 +21,15 @@ import numpy as np
 
 from strata.capture.camera import Camera
 from strata.render.displacement_cpu import DisplacedFrame, _finish
-from strata.render.gpu.context import ResourceCache, column_major, create_context, set_uniforms, shader_source
+from strata.render.gpu.context import (
+    FloatTarget,
+    ResourceCache,
+    column_major,
+    create_context,
+    float_texture,
+    set_uniforms,
+    shader_source,
+)
 from strata.render.gpu.renderer import clip_matrix
 
 if TYPE_CHECKING:
@@ -64,7 +72,7 @@ class GpuParallax:
         self.cache = ResourceCache(self.ctx)
         self.program = self.ctx.program(vertex_shader=shader_source("pom.vert"),
                                          fragment_shader=shader_source("pom.frag"))
-        self._target: tuple[moderngl.Texture, moderngl.Renderbuffer, moderngl.Framebuffer] | None = None
+        self._target = FloatTarget(self.ctx)
 
     def render(self, dmap: DisplacementMap, camera: Camera, steps: int = 16) -> DisplacedFrame:
         """``dmap`` (object frame = world) seen by ``camera`` with ``steps`` march steps (0: bump mapping):
@@ -80,7 +88,7 @@ class GpuParallax:
     def _render(self, dmap: DisplacementMap, camera: Camera, steps: int) -> DisplacedFrame:
         self.cache.collect()
         vao, _vbo, _ibo = self.cache.get(dmap, "pom_vao", lambda: self._geometry(dmap.base))
-        height = self.cache.get(dmap, "pom_height", lambda: self._texture(dmap.height))
+        height = self.cache.get(dmap, "pom_height", lambda: float_texture(self.ctx, dmap.height))
         pos = np.asarray(dmap.base.positions, np.float64)
         z = camera.to_camera(pos)[:, 2]
         span = max(float(z.max() - z.min()), 1e-6)
@@ -88,7 +96,7 @@ class GpuParallax:
         near = max(float(z.min()) - 0.05 * span, 1e-4 * far)
         view = np.eye(4)
         view[:3, :3], view[:3, 3] = camera.R, camera.t
-        fbo = self._target_of(camera.width, camera.height)[2]
+        _, fbo = self._target.of(camera.width, camera.height)
         fbo.use()
         fbo.clear(0.0, 0.0, 0.0, -1.0, depth=1.0)
         self.ctx.enable(moderngl.DEPTH_TEST)
@@ -111,10 +119,7 @@ class GpuParallax:
         with self.ctx:
             self.cache.release()
             self.program.release()
-            if self._target is not None:
-                for obj in reversed(self._target):
-                    obj.release()
-                self._target = None
+            self._target.release()
         if self._own:
             self.ctx.release()
 
@@ -128,25 +133,3 @@ class GpuParallax:
         vao = self.ctx.vertex_array(self.program, [(vbo, "3f 2f 3f 3f 3f", "in_position", "in_uv", "in_normal",
                                                     "in_tangent", "in_bitangent")], ibo)
         return vao, vbo, ibo
-
-    def _texture(self, image: np.ndarray) -> moderngl.Texture:
-        h, w = image.shape
-        tex = self.ctx.texture((w, h), 1, np.ascontiguousarray(image, np.float32).tobytes(), dtype="f4",
-                               alignment=1)
-        tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
-        tex.repeat_x = tex.repeat_y = False
-        return tex
-
-    def _target_of(self, width: int, height: int):
-        if self._target is not None and self._target[0].size == (width, height):
-            return self._target
-        colour = self.ctx.texture((width, height), 4, dtype="f4")
-        colour.filter = (moderngl.NEAREST, moderngl.NEAREST)
-        depth = self.ctx.depth_renderbuffer((width, height))
-        fbo = self.ctx.framebuffer([colour], depth)
-        fbo.use()
-        if self._target is not None:
-            for obj in reversed(self._target):
-                obj.release()
-        self._target = (colour, depth, fbo)
-        return self._target
