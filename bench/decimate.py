@@ -19,9 +19,9 @@ import trimesh
 from strata.capture.formats import load_capture
 from strata.capture.hull import HullConfig, visual_hull
 from strata.capture.segment import threshold_recipe
-from strata.capture.synthetic import write_synthetic_capture
 from strata.eval.volume import volume_iou
 from strata.model.simplify import decimate
+from strata.synthetic.turntable import write_synthetic_capture
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 
@@ -58,16 +58,16 @@ def main() -> None:
     decimate(box.vertices, box.faces, 100)  # compile outside the timing
     with tempfile.TemporaryDirectory() as tmp:
         for name, hull in hulls(args.data, Path(tmp)):
-            print(f"{name}: {len(hull.faces)} faces")
+            print(f"{name}: {len(hull.mesh.faces)} faces")
             for target in (int(t) for t in args.targets.split(",")):
                 t0 = time.perf_counter()
-                v, f = decimate(hull.vertices, hull.faces, target)
+                v, f = decimate(hull.mesh.positions, hull.mesh.faces, target)
                 ours = time.perf_counter() - t0
                 print(f"  -> {target:6d}  strata {row('', v, f, ours, hull)}")
                 if fast_simplification is not None:
                     t0 = time.perf_counter()
-                    v2, f2 = fast_simplification.simplify(hull.vertices, hull.faces,
-                                                          target_reduction=1 - target / len(hull.faces))
+                    v2, f2 = fast_simplification.simplify(hull.mesh.positions, hull.mesh.faces,
+                                                          target_reduction=1 - target / len(hull.mesh.faces))
                     fast = time.perf_counter() - t0
                     print(f"          fast   {row('', v2, f2, fast, hull)}   (time ratio {ours / fast:.1f}×)")
 

@@ -6,13 +6,13 @@ around it on one moderngl context; the **baseline**, timed in the same run, rast
 with :class:`~strata.render.gpu.GpuRenderer` and a plain material (ambient only). Rows:
 
 * ``raster`` — the scan (the baseline: ratio 1.0, and the reference image of every view);
-* ``bump`` — the base mesh with its normal map (:class:`~strata.render.gpu.pom.GpuParallax`, 0 steps);
+* ``bump`` — the base mesh with its normal map (:class:`~strata.render.gpu.displacement_parallax.GpuParallax`, 0 steps);
 * ``POM 16`` — parallax occlusion mapping on the base, 16 steps (the base's silhouette and depth);
 * ``tetra full 32``, ``tetra tight 32``, ``tetra tight+var`` — the tetrahedral ray caster
-  (:class:`~strata.render.gpu.displace.GpuDisplacement`): [−s, s] volumes with N = 32, tight volumes with
+  (:class:`~strata.render.gpu.displacement_raycast.GpuDisplacement`): [−s, s] volumes with N = 32, tight volumes with
   N = 32, tight volumes with the variable rate (one sample per texel);
 * ``+ early z``, ``+ sort``, ``+ early z + sort``, ``+ silhouette``, ``+ sil. + early z`` — tight+var with the
-  §5.4 options of :class:`~strata.render.displacement_cpu.RaycastOptions`: the prism-bottom depth pre-pass
+  §5.4 options of :class:`~strata.render.displacement_raycast.RaycastOptions`: the prism-bottom depth pre-pass
   (``early_z``), front-to-back tetrahedra (``sort``), and the march only near the silhouette with bump mapping
   elsewhere (``silhouette_only``, threshold 0.3).
 
@@ -36,15 +36,15 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from strata.capture.camera import Camera, intrinsics, look_at
-from strata.model.displacement import bake_displacement
-from strata.model.mesh import TriangleMesh
+from strata.core.camera import Camera, intrinsics, look_at
+from strata.core.mesh import TriangleMesh
+from strata.model.displacement_bake import bake_displacement
 from strata.model.simplify import decimate
-from strata.render.displacement_cpu import RaycastOptions
+from strata.render.displacement_raycast import RaycastOptions
 from strata.render.gpu import GpuRenderer
 from strata.render.gpu.context import create_context
-from strata.render.gpu.displace import GpuDisplacement
-from strata.render.gpu.pom import GpuParallax
+from strata.render.gpu.displacement_parallax import GpuParallax
+from strata.render.gpu.displacement_raycast import GpuDisplacement
 from strata.render.scene import Material, Scene, SceneObject
 
 DEFAULT_DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "stanford_bunny"

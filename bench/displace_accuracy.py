@@ -1,7 +1,7 @@
 """Displacement-mapped bunny against the rasterized scan: silhouette IoU and depth error from 8 views.
 
 The 35k-vertex Stanford bunny is baked onto bases decimated to about 948 and 450 faces (512² maps). The
-displaced surface is then ray cast by the CPU reference (:mod:`strata.render.displacement_cpu`: the thesis's
+displaced surface is then ray cast by the CPU reference (:mod:`strata.render.displacement_raycast`: the thesis's
 tetrahedra with tight volumes and variable sampling) from 8 cameras around it. Each image is compared with the
 z-buffer of the scan itself: silhouette IoU, and mean |depth error| over the pixels both cover, as a
 percentage of the bounding-box diagonal. "base" is the base mesh rasterized as it is. Bump mapping and
@@ -17,12 +17,12 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from strata.capture.camera import intrinsics, look_at
-from strata.capture.rasterize import rasterize
-from strata.model.displacement import bake_displacement
-from strata.model.mesh import TriangleMesh
+from strata.core.camera import intrinsics, look_at
+from strata.core.mesh import TriangleMesh
+from strata.core.rasterize import rasterize
+from strata.model.displacement_bake import bake_displacement
 from strata.model.simplify import decimate
-from strata.render.displacement_cpu import RaycastOptions, raycast_displaced
+from strata.render.displacement_raycast import RaycastOptions, raycast_displaced
 
 
 def main() -> None:

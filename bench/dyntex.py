@@ -32,7 +32,7 @@ from typing import Any
 
 from workers import REPO, peak_rss_mb, rss_mb, spawn
 
-from strata.profile import reset_peak_rss
+from strata.core.profile import reset_peak_rss
 
 RESULT_MARK = "DYNTEX_BENCH_RESULT "
 RANK, NOISE = 8, 0.01
@@ -67,7 +67,7 @@ def _run_worker(spec: dict[str, Any]) -> dict[str, Any]:
 
     import numpy as np
 
-    from strata.colour import rgb_to_yuv
+    from strata.core.colour import rgb_to_yuv
     from strata.model.dynamic_texture import DynamicTextureConfig, downsample_box, fit_dynamic_texture
 
     m, size = spec["images"], spec["size"]

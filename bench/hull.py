@@ -47,7 +47,7 @@ from typing import Any
 
 from workers import REPO, peak_rss_mb, rss_mb, run_child, spawn
 
-from strata.profile import reset_peak_rss
+from strata.core.profile import reset_peak_rss
 
 DEFAULT_DATA = (REPO / ".." / "shared" / "data" / "nerf_synthetic_lego_train").resolve()
 OUT_DIR = REPO / "bench" / "out"
@@ -106,7 +106,7 @@ def _run_worker(spec: dict[str, Any]) -> dict[str, Any]:
         "rss_before_mb": rss_before, "peak_before_mb": peak_before, "peak_rss_mb": peak_after,
         "carve_peak_delta_mb": (max(view_peaks) if view_peaks else peak_before) - rss_before,
         "peak_delta_mb": peak_after - rss_before, "peak_reset": reset,
-        "structure_mb": result.structure_mb, "faces": len(result.faces), "vertices": len(result.vertices),
+        "structure_mb": result.structure_mb, "faces": len(result.mesh.faces), "vertices": len(result.mesh.positions),
         "interpolated_vertices": result.interpolated_vertices,
     }
 

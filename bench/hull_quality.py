@@ -50,7 +50,7 @@ def measure(name: str, n: int, data: Path, accuracy: bool) -> dict:
     t0 = time.perf_counter()
     mi = visual_hull(cameras, masks, HullConfig(resolution=n))
     box = (mi.grid.lo, mi.grid.hi)
-    ious = reprojection_iou(mi.vertices, mi.faces, cameras, masks)
+    ious = reprojection_iou(mi.mesh.positions, mi.mesh.faces, cameras, masks)
     voxel = visual_hull(cameras, masks, HullConfig(resolution=n, method="voxel", bbox=box))
     row = {"capture": name, "views": len(cameras), "n": n,
            "reprojection_iou_mean": round(float(ious.mean()), 4), "reprojection_iou_worst": round(float(ious.min()), 4),
@@ -71,7 +71,7 @@ def tolerance_sweep(name: str, n: int, data: Path, tolerances: list[float]) -> l
     for tol in tolerances:
         config = HullConfig(resolution=n, line_tolerance=tol, bbox=box)
         hull = exact if tol == 0 else visual_hull(cameras, masks, config)
-        ious = reprojection_iou(hull.vertices, hull.faces, cameras, masks)
+        ious = reprojection_iou(hull.mesh.positions, hull.mesh.faces, cameras, masks)
         rows.append({"capture": name, "n": n, "line_tolerance": tol, "carve_s": round(hull.seconds["carve"], 2),
                      "volume_iou_vs_exact": vol_iou(hull, exact), "reprojection_iou_mean": round(float(ious.mean()), 5),
                      "interpolated_vertices": hull.interpolated_vertices})

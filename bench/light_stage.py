@@ -1,6 +1,6 @@
 """Benchmark: relighting held-out lights of a synthetic light stage, and light estimation from its spheres.
 
-The set (:mod:`strata.capture.light_stage`: a relief with three materials and soft cast shadows, a matte and a
+The set (:mod:`strata.synthetic.light_stage`: a relief with three materials and soft cast shadows, a matte and a
 chrome sphere, ``--train`` training and ``--test`` held-out lights, disjoint) is rendered into a temporary
 folder and read back with :func:`strata.capture.formats.load_capture`.
 
@@ -37,8 +37,7 @@ sys.path.insert(0, str(REPO))
 
 from strata.capture.formats import load_capture  # noqa: E402
 from strata.capture.light_estimation import Circle, angle_deg, chrome_light, luminance, matte_light  # noqa: E402
-from strata.capture.light_stage import INFO_FILE, MATERIALS, material_labels, write_light_stage_capture  # noqa: E402
-from strata.colour import linear_to_srgb8, srgb_to_linear  # noqa: E402
+from strata.core.colour import linear_to_srgb8, srgb_to_linear  # noqa: E402
 from strata.eval.relight import (  # noqa: E402
     baseline_methods,
     dynamic_texture_method,
@@ -46,6 +45,7 @@ from strata.eval.relight import (  # noqa: E402
     psnr,
     to_surface_frame,
 )
+from strata.synthetic.light_stage import INFO_FILE, MATERIALS, material_labels, write_light_stage_capture  # noqa: E402
 
 PLATEAU_DB = 0.5
 

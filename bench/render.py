@@ -25,11 +25,11 @@ from pathlib import Path
 
 import numpy as np
 
-from strata.capture.camera import intrinsics, look_at
-from strata.model.mesh import uv_sphere
-from strata.model.procedural import random_dynamic_model
+from strata.core.camera import intrinsics, look_at
+from strata.core.mesh import uv_sphere
 from strata.render.gpu import TECHNIQUES, GpuRenderer
 from strata.render.scene import DirectionalLight, Material, Scene, SceneObject
+from strata.synthetic.glossy import random_dynamic_model
 
 RESOLUTIONS = ((640, 480), (1920, 1080))
 BASES = (4, 16, 64)

@@ -13,16 +13,16 @@ from pathlib import Path
 
 import numpy as np
 
-from strata.capture.camera import intrinsics, look_at
 from strata.capture.formats import load_capture
-from strata.colour import linear_to_srgb8, srgb_to_linear
+from strata.core.camera import intrinsics, look_at
+from strata.core.colour import linear_to_srgb8, srgb_to_linear
+from strata.core.mesh import quad, uv_sphere
 from strata.eval.relight import psnr, to_surface_frame
 from strata.model.dynamic_texture import DynamicTextureConfig
-from strata.model.mesh import quad, uv_sphere
-from strata.model.procedural import GlossyModel
 from strata.model.relightable import fit_relightable
 from strata.render.scene import DirectionalLight, Material, Scene, SceneObject, front_camera, single_model_scene
 from strata.render.techniques import FrameRenderer
+from strata.synthetic.glossy import GlossyModel
 
 SUPPORTED = {"blend": ("object",), "packed": ("object", "vertex"), "single": ("object", "vertex", "pixel")}
 

@@ -16,9 +16,9 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from strata.capture.factorization import factorize
-from strata.capture.images import read_image, write_png
 from strata.capture.tracks import hotel_tracks
-from strata.colour import linear_to_srgb8
+from strata.core.colour import linear_to_srgb8
+from strata.core.images import read_image, write_png
 from strata.eval.relight import masked_ssim, psnr
 from strata.model.dynamic_texture import DynamicTextureConfig
 from strata.model.sfm_model import facing_frame, inlier_part, orthographic_camera, sfm_mesh, warp_frames

@@ -2,7 +2,7 @@
 
 For each noise level σ (px), the table gives the structure error: the RMS after the best similarity, over the
 80 px RMS radius of the points (:mod:`strata.eval.structure`). It is the mean over ``--seeds`` seeds of 30
-cameras × 100 points (:mod:`strata.capture.synthetic_tracks`). Columns: clean tracks; 5 % gross outlier
+cameras × 100 points (:mod:`strata.synthetic.tracks`). Columns: clean tracks; 5 % gross outlier
 points with the robust fit (error over the inliers) and with the plain fit; 20 % missing entries; both.
 σ/80 is printed for scale: an unbiased estimator's error grows in proportion to it.
 """
@@ -14,8 +14,8 @@ import argparse
 import numpy as np
 
 from strata.capture.factorization import factorize
-from strata.capture.synthetic_tracks import synthetic_tracks
 from strata.eval.structure import structure_error
+from strata.synthetic.tracks import synthetic_tracks
 
 CASES = (("clean", {}, True), ("5% outl. robust", {"outliers": 0.05}, True),
          ("5% outl. plain", {"outliers": 0.05}, False), ("20% missing", {"missing": 0.2}, True),

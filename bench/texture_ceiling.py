@@ -14,12 +14,12 @@ from pathlib import Path
 import numpy as np
 
 from strata.capture.formats import load_capture
-from strata.colour import linear_to_srgb8
+from strata.core.colour import linear_to_srgb8
+from strata.core.profile import StageLog
 from strata.eval.relight import psnr
 from strata.model.atlas import build_atlas
 from strata.model.capture_model import CaptureConfig, capture_mesh
 from strata.model.texture_warp import texels_per_unit_of, warp_views
-from strata.profile import StageLog
 from strata.render.scene import Material, Scene, SceneObject
 from strata.render.software import render
 

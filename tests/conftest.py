@@ -50,7 +50,7 @@ def sphere_mask(camera, centre: np.ndarray, radius: float) -> np.ndarray:
 @pytest.fixture(scope="session")
 def sphere_views():
     """Twelve 320×240 views on a zig-zag ring around a unit sphere at the origin, with exact masks."""
-    from strata.capture.camera import intrinsics, look_at
+    from strata.core.camera import intrinsics, look_at
 
     cams = []
     for k in range(12):

@@ -13,8 +13,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import linprog
 
-from strata.capture.camera import Camera
-from strata.errors import InputError
+from strata.core.camera import Camera
+from strata.core.errors import InputError
 
 
 def _half_spaces(camera: Camera, mask: np.ndarray) -> list[np.ndarray]:

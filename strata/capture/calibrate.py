@@ -60,11 +60,12 @@ from typing import Any
 import cv2
 import numpy as np
 
-from strata.capture.camera import Camera
 from strata.capture.capture import Capture
-from strata.capture.formats.native import is_native, read_json, write_native
-from strata.capture.images import list_images, read_image, write_png
-from strata.errors import InputError, atomic_path
+from strata.capture.formats.native import is_native, write_native
+from strata.core.camera import Camera
+from strata.core.errors import InputError, atomic_path
+from strata.core.images import list_images, read_image, write_png
+from strata.core.jsonio import read_json
 
 MIN_VIEWS = 3
 CALIBRATION_FILE = "calibration.json"

@@ -11,9 +11,9 @@ from pathlib import Path
 
 import numpy as np
 
-from strata.capture.camera import Camera
-from strata.capture.images import alpha_mask, read_image, read_mask
-from strata.errors import InputError
+from strata.core.camera import Camera
+from strata.core.errors import InputError
+from strata.core.images import alpha_mask, read_image, read_mask
 
 
 @dataclass(frozen=True)

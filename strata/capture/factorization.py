@@ -65,9 +65,9 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import least_squares
 
-from strata.capture.formats.native import read_json
 from strata.capture.tracks import Tracks
-from strata.errors import InputError, atomic_path
+from strata.core.errors import InputError, atomic_path
+from strata.core.jsonio import read_json
 
 MODELS = ("orthographic", "weak-perspective")
 CAUCHY_C = 2.385  # 95 % asymptotic efficiency of the Cauchy estimator under Gaussian noise

@@ -16,11 +16,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from strata.capture.bbox import check_bbox_seen, silhouette_bbox
-from strata.capture.camera import Camera
 from strata.capture.marching_intersections import Grid, carve
 from strata.capture.mi_surface import extract_surface
 from strata.capture.voxel_carving import carve_voxels, voxel_surface
-from strata.errors import InputError
+from strata.core.camera import Camera
+from strata.core.errors import InputError
+from strata.core.mesh import TriangleMesh
 
 METHODS = ("mi", "voxel")
 
@@ -38,8 +39,7 @@ class HullConfig:
 
 @dataclass
 class HullResult:
-    vertices: np.ndarray
-    faces: np.ndarray
+    mesh: TriangleMesh  # the full-resolution closed surface, float64 positions (decimation is the model layer's job)
     grid: Grid
     seconds: dict[str, float] = field(default_factory=dict)
     peak_rss_mb: float = 0.0
@@ -100,4 +100,4 @@ def visual_hull(cameras: list[Camera], masks: list[np.ndarray], config: HullConf
         interpolated = 0
         del occupancy
     seconds["surface"] = time.perf_counter() - t0
-    return HullResult(vertices, faces, grid, seconds, _peak_rss_mb(), structure_mb, interpolated)
+    return HullResult(TriangleMesh(vertices, faces), grid, seconds, _peak_rss_mb(), structure_mb, interpolated)

@@ -43,7 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
-from strata.errors import InputError
+from strata.core.errors import InputError
 
 HIGHLIGHT_LEVEL = 0.1  # the highlight blob: pixels within 10 % of the peak, measured from the median
 MIN_HIGHLIGHT_CONTRAST = 0.2  # peak minus median inside the circle, in units of full scale

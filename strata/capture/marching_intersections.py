@@ -34,7 +34,7 @@ import cv2
 import numpy as np
 from numba import njit, prange
 
-from strata.capture.camera import Camera
+from strata.core.camera import Camera
 
 # Rays whose 2D line passes this close to the camera axis (in units of the grid spacing) are walked
 # individually: their angle φ is ill-conditioned, and there are few of them.

@@ -79,8 +79,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from strata.capture.images import alpha_mask
-from strata.errors import InputError
+from strata.core.errors import InputError
+from strata.core.images import alpha_mask
 
 DEFAULT_TAU = 5.0
 DEFAULT_NOISE_FLOOR = 2.0

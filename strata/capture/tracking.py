@@ -32,9 +32,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from strata.capture.images import IMAGE_SUFFIXES, read_image
 from strata.capture.tracks import Tracks
-from strata.errors import InputError
+from strata.core.errors import InputError
+from strata.core.images import IMAGE_SUFFIXES, read_image
 
 VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv", ".m4v", ".webm", ".mpg", ".mpeg", ".wmv")
 

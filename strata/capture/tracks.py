@@ -18,8 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from strata.capture.formats.native import read_json
-from strata.errors import InputError, atomic_path
+from strata.core.errors import InputError, atomic_path
+from strata.core.jsonio import read_json
 
 MIN_FRAMES, MIN_POINTS = 3, 4
 

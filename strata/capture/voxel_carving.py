@@ -15,8 +15,8 @@ import numpy as np
 from numba import njit, prange
 from skimage.measure import marching_cubes
 
-from strata.capture.camera import Camera
 from strata.capture.marching_intersections import Grid
+from strata.core.camera import Camera
 
 
 @njit(cache=True, parallel=True)

@@ -1,7 +1,7 @@
 """The ``strata`` command line: one subcommand per stage, each in its own module here.
 
 Each command module defines ``register(subparsers)``, which adds its parser and sets ``func`` to the
-function that runs it. Bad input surfaces as :class:`strata.errors.InputError` and becomes one line on
+function that runs it. Bad input surfaces as :class:`strata.core.errors.InputError` and becomes one line on
 stderr and exit status 2.
 """
 
@@ -12,7 +12,7 @@ import importlib
 import sys
 
 from strata import __version__
-from strata.errors import InputError
+from strata.core.errors import InputError
 
 # Each entry is a module strata/cli/<name>.py; a new command is one new module and one entry here.
 COMMAND_MODULES: tuple[str, ...] = ("demo", "import_capture", "calibrate", "segment", "hull", "relight", "render",

@@ -27,7 +27,7 @@ from strata.capture.calibrate import (
     write_calibration,
     write_turntable_capture,
 )
-from strata.errors import InputError
+from strata.core.errors import InputError
 
 PATTERN_SYNTAX = "expected chessboard:COLSxROWS[:SQUARE] (inner corners, square size), e.g. chessboard:9x6:0.025"
 

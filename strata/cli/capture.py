@@ -20,8 +20,8 @@ from strata.capture.capture import Capture, with_mask_folder
 from strata.capture.formats import load_capture
 from strata.capture.segment import threshold_recipe
 from strata.cli.relight import parse_basis
-from strata.errors import InputError, atomic_path
-from strata.export.gltf import write_model_glb
+from strata.core.errors import InputError, atomic_path
+from strata.exchange.glb import write_model_glb
 from strata.model.capture_model import CaptureConfig, build_capture_model
 
 

@@ -32,25 +32,25 @@ from tqdm import tqdm
 from strata.capture.factorization import factorize
 from strata.capture.formats.native import read_native
 from strata.capture.hull import HullConfig, visual_hull
-from strata.capture.images import write_png
-from strata.capture.synthetic import write_synthetic_capture
-from strata.capture.synthetic_tracks import synthetic_tracks
-from strata.colour import linear_to_srgb8
-from strata.errors import InputError, atomic_path
+from strata.core.colour import linear_to_srgb8
+from strata.core.errors import InputError, atomic_path
+from strata.core.images import write_png
 from strata.eval.relight import psnr
 from strata.eval.silhouette import reprojection_iou
 from strata.eval.structure import structure_error
 from strata.eval.views import methods_for, score_views, summarize
 from strata.eval.volume import volume_iou
-from strata.export.gltf import write_model_glb
-from strata.export.mesh import write_mesh
-from strata.export.scene_file import load_scene
+from strata.exchange.glb import write_model_glb
+from strata.exchange.mesh_file import write_mesh
+from strata.exchange.scene_file import load_scene
 from strata.model.capture_model import CaptureConfig, build_capture_model
-from strata.model.procedural import GlossyModel
 from strata.model.simplify import decimate
 from strata.render.preview import contact_sheet, shade
 from strata.render.scene import framing_camera
 from strata.render.techniques import FrameRenderer
+from strata.synthetic.glossy import GlossyModel
+from strata.synthetic.tracks import synthetic_tracks
+from strata.synthetic.turntable import write_synthetic_capture
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -92,7 +92,7 @@ def _run(out: Path, args: argparse.Namespace) -> list[str]:
     t0 = time.perf_counter()
     for method in ("mi", "voxel"):
         tiny = visual_hull(capture.cameras[:4], masks[:4], HullConfig(resolution=16, method=method))
-    decimate(tiny.vertices, tiny.faces, len(tiny.faces) // 2)
+    decimate(tiny.mesh.positions, tiny.mesh.faces, len(tiny.mesh.faces) // 2)
     seconds_compile = time.perf_counter() - t0
     results = {}
     for method in ("mi", "voxel"):
@@ -100,11 +100,11 @@ def _run(out: Path, args: argparse.Namespace) -> list[str]:
             results[method] = visual_hull(capture.cameras, masks, HullConfig(resolution=args.resolution,
                                                                              method=method), bar.update)
     mi = results["mi"]
-    vertices, faces = decimate(mi.vertices, mi.faces, args.faces)
+    vertices, faces = decimate(mi.mesh.positions, mi.mesh.faces, args.faces)
     write_mesh(out / "hull.ply", vertices, faces)
     mesh = trimesh.Trimesh(vertices, faces, process=False)
     ious = reprojection_iou(vertices, faces, capture.cameras, masks)
-    agreement = volume_iou(mi.vertices, mi.faces, results["voxel"].vertices, results["voxel"].faces)
+    agreement = volume_iou(mi.mesh.positions, mi.mesh.faces, results["voxel"].mesh.positions, results["voxel"].mesh.faces)
     shown = list(range(0, len(capture), max(1, len(capture) // 4)))[:4]
     tiles = [capture.image(i)[:, :, :3] for i in shown] + [masks[i] for i in shown] + \
         [shade(vertices, faces, capture.cameras[i]) for i in shown]
@@ -114,8 +114,8 @@ def _run(out: Path, args: argparse.Namespace) -> list[str]:
         "resolution": args.resolution,
         "capture_seconds": seconds_capture,
         "compile_seconds": seconds_compile,
-        "mi": {"seconds": mi.seconds, "faces_full": len(mi.faces), "interpolated_vertices": mi.interpolated_vertices},
-        "voxel": {"seconds": results["voxel"].seconds, "faces_full": len(results["voxel"].faces)},
+        "mi": {"seconds": mi.seconds, "faces_full": len(mi.mesh.faces), "interpolated_vertices": mi.interpolated_vertices},
+        "voxel": {"seconds": results["voxel"].seconds, "faces_full": len(results["voxel"].mesh.faces)},
         "hull_faces": len(faces),
         "watertight": bool(mesh.is_watertight),
         "volume": float(mesh.volume),
@@ -131,7 +131,7 @@ def _run(out: Path, args: argparse.Namespace) -> list[str]:
     return [
         f"synthetic capture: {len(capture)} views {capture.cameras[0].width}×{capture.cameras[0].height} "
         f"with exact masks ({seconds_capture:.1f} s); numba kernels ready in {seconds_compile:.1f} s",
-        f"marching intersections N={args.resolution}: {mi_time:.2f} s, {len(mi.faces)} faces; "
+        f"marching intersections N={args.resolution}: {mi_time:.2f} s, {len(mi.mesh.faces)} faces; "
         f"voxel carving: {vox_time:.2f} s; volume IoU of the two: {agreement:.4f}",
         f"hull.ply: {len(faces)} faces, watertight {'yes' if mesh.is_watertight else 'no'}, "
         f"volume {mesh.volume:.4f}",

@@ -17,10 +17,10 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from strata.errors import InputError
-from strata.export.gltf import write_displaced_glb
-from strata.model.displacement import bake_displacement
-from strata.model.mesh import TriangleMesh
+from strata.core.errors import InputError
+from strata.core.mesh import TriangleMesh
+from strata.exchange.glb import write_displaced_glb
+from strata.model.displacement_bake import bake_displacement
 from strata.model.simplify import decimate
 
 

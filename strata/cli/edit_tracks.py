@@ -8,7 +8,7 @@ triangulation starts as the Delaunay triangulation of the points' mean positions
 S in the window saves the edited tracks to ``-o`` (default ``TRACKS.edited.json`` beside TRACKS) and the
 faces to the same name with ``.faces.json``. The window needs a display (run under Xvfb on a headless
 machine); ``--frames-to-draw N --screenshot PNG`` draws N frames, saves the window and closes. Keys and mouse
-are listed in :mod:`strata.render.track_editor`.
+are listed in :mod:`strata.apps.track_editor`.
 """
 
 from __future__ import annotations
@@ -16,12 +16,12 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from strata.capture.images import list_images
+from strata.apps.track_editor import TrackEditorState, frame_number, run_track_editor
 from strata.capture.tracks import Tracks, hotel_tracks, read_tracks
 from strata.cli.render import parse_size
-from strata.errors import InputError
+from strata.core.errors import InputError
+from strata.core.images import list_images
 from strata.model.triangulation import delaunay, read_faces
-from strata.render.track_editor import TrackEditorState, frame_number, run_track_editor
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

@@ -20,18 +20,18 @@ from PIL import Image
 from tqdm import tqdm
 
 from strata.capture.formats import load_capture
-from strata.capture.images import write_png
 from strata.cli.capture import StageBars, add_capture_options, config_of, silhouettes
 from strata.cli.relight import parse_basis
 from strata.cli.render import read_cameras
-from strata.errors import InputError, atomic_path
+from strata.core.errors import InputError, atomic_path
+from strata.core.images import write_png
+from strata.core.profile import StageLog
 from strata.eval.plots import plot_psnr_vs_size
 from strata.eval.relight import folds
 from strata.eval.views import DEFAULT_BASES, merge, methods_for, score_views, summarize
-from strata.export.gltf import read_model_glb
+from strata.exchange.glb import read_model_glb
 from strata.model.capture_model import capture_mesh, texture_views
 from strata.model.texture_warp import WarpConfig, warp_views
-from strata.profile import StageLog
 from strata.render.preview import contact_sheet
 from strata.render.scene import GRANULARITIES
 

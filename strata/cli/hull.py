@@ -20,8 +20,8 @@ from tqdm import tqdm
 from strata.capture.capture import with_mask_folder
 from strata.capture.formats import load_capture
 from strata.capture.hull import METHODS, HullConfig, visual_hull
-from strata.errors import InputError
-from strata.export.mesh import MESH_SUFFIXES, write_mesh
+from strata.core.errors import InputError
+from strata.exchange.mesh_file import MESH_SUFFIXES, write_mesh
 from strata.model.simplify import decimate
 
 
@@ -70,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
     with tqdm(total=len(capture), desc=f"carving ({args.method}, N={args.resolution})", unit="view",
               leave=False, disable=None) as bar:
         result = visual_hull(capture.cameras, masks, config, bar.update, source=capture.source)
-    vertices, faces = result.vertices, result.faces
+    vertices, faces = result.mesh.positions, result.mesh.faces
     full_faces = len(faces)
     if args.faces is not None:
         vertices, faces = decimate(vertices, faces, args.faces)

@@ -12,7 +12,7 @@ from pathlib import Path
 
 from strata.capture.formats import detect_layout, load_capture
 from strata.capture.formats.native import is_native, write_native
-from strata.errors import InputError
+from strata.core.errors import InputError
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

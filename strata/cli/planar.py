@@ -1,6 +1,6 @@
 """``strata planar make|build|eval``: view-dependent textures of a nearly planar object (thesis §4.7.2, Fig. 4.5).
 
-``make DEST`` renders the synthetic planar-relief capture (:mod:`strata.capture.planar_relief`). ``build
+``make DEST`` renders the synthetic planar-relief capture (:mod:`strata.synthetic.planar_relief`). ``build
 CAPTURE -o MODEL.glb`` rectifies every photo through its four corner markers into an S×S texture and fits the
 view-dependent dynamic texture on one quad (:mod:`strata.model.planar_texture`).
 
@@ -25,19 +25,19 @@ from tqdm import tqdm
 
 from strata.capture.capture import Capture
 from strata.capture.formats import load_capture
-from strata.capture.images import write_png
-from strata.capture.planar_relief import SPLIT_FILE, write_planar_relief_capture
 from strata.cli.relight import parse_basis
-from strata.colour import linear_to_srgb8
-from strata.errors import InputError, atomic_path
+from strata.core.colour import linear_to_srgb8
+from strata.core.errors import InputError, atomic_path
+from strata.core.images import write_png
 from strata.eval.plots import plot_psnr_vs_size
 from strata.eval.relight import masked_ssim, psnr
-from strata.export.gltf import write_model_glb
+from strata.exchange.glb import write_model_glb
 from strata.model.dynamic_model import DynamicModel
 from strata.model.dynamic_texture import DynamicTextureConfig
 from strata.model.planar_texture import DEFAULT_SIZE, fit_flat, fit_planar, rectify_capture
 from strata.render.scene import GRANULARITIES, Scene, SceneObject
 from strata.render.software import render
+from strata.synthetic.planar_relief import SPLIT_FILE, write_planar_relief_capture
 
 EVAL_BASES = ((2, 1, 1), (4, 2, 2), (8, 3, 3))
 EXAMPLE_VIEWS = 3

@@ -25,11 +25,11 @@ from tqdm import tqdm
 
 from strata.capture.formats import load_capture
 from strata.capture.formats.native import read_lights
-from strata.capture.images import write_png
 from strata.capture.light_estimation import Circle, chrome_light, luminance, matte_light
 from strata.cli.render import parse_vector
-from strata.colour import linear_to_srgb8, srgb_to_linear
-from strata.errors import InputError, atomic_path
+from strata.core.colour import linear_to_srgb8, srgb_to_linear
+from strata.core.errors import InputError, atomic_path
+from strata.core.images import write_png
 from strata.eval.plots import plot_psnr_vs_size
 from strata.eval.relight import (
     DEFAULT_BASES,
@@ -39,7 +39,7 @@ from strata.eval.relight import (
     folds,
     to_surface_frame,
 )
-from strata.export.gltf import read_model_glb, write_model_glb
+from strata.exchange.glb import read_model_glb, write_model_glb
 from strata.model.dynamic_texture import DynamicTextureConfig
 from strata.model.relightable import fit_relightable
 from strata.render.scene import front_camera, single_model_scene

@@ -1,6 +1,6 @@
 """``strata render MODEL -o OUTDIR``: render a model or scene from cameras with any technique (thesis §4.4–4.6).
 
-MODEL is a ``.glb`` model file or a ``.json`` scene (:mod:`strata.export.scene_file`). Cameras come from a
+MODEL is a ``.glb`` model file or a ``.json`` scene (:mod:`strata.exchange.scene_file`). Cameras come from a
 ``cameras.json`` in the native layout (``--cameras``; ``--index I`` picks one), or one camera framing the
 scene. One PNG per camera is written, named by the camera's ``file``; ``--aov depth,mask`` adds
 ``NAME.depth.npy`` (camera z, float32, +inf where empty) and ``NAME.mask.png``. ``--technique`` picks the CPU
@@ -18,13 +18,13 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from strata.capture.camera import Camera
-from strata.capture.formats.native import read_json
-from strata.capture.images import write_png
-from strata.colour import linear_to_srgb8
-from strata.errors import InputError, atomic_path
-from strata.export.gltf import read_displaced_glb
-from strata.export.scene_file import DEFAULT_LIGHT, load_scene
+from strata.core.camera import Camera
+from strata.core.colour import linear_to_srgb8
+from strata.core.errors import InputError, atomic_path
+from strata.core.images import write_png
+from strata.core.jsonio import read_json
+from strata.exchange.glb import read_displaced_glb
+from strata.exchange.scene_file import DEFAULT_LIGHT, load_scene
 from strata.render.displaced import DISPLACEMENT_TECHNIQUES, DisplacedRenderer
 from strata.render.scene import GRANULARITIES, Scene, SceneObject, framing_camera
 from strata.render.techniques import TECHNIQUES, FrameRenderer

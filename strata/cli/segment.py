@@ -22,7 +22,6 @@ import numpy as np
 from tqdm import tqdm
 
 from strata.capture.formats import detect_layout, load_capture
-from strata.capture.images import list_images, read_image, write_png
 from strata.capture.segment import (
     DEFAULT_TAU,
     Rect,
@@ -31,7 +30,8 @@ from strata.capture.segment import (
     mask_from_alpha,
     segment,
 )
-from strata.errors import InputError, atomic_path
+from strata.core.errors import InputError, atomic_path
+from strata.core.images import list_images, read_image, write_png
 
 _RECT = re.compile(r"^\s*(-?\d+)\s*,\s*(-?\d+)\s*,\s*(-?\d+)\s*,\s*(-?\d+)\s*(?:@(.+))?$")
 

@@ -18,9 +18,9 @@ import numpy as np
 from tqdm import tqdm
 
 from strata.capture.factorization import factorize, write_sfm
-from strata.capture.images import read_image
 from strata.capture.tracks import Tracks, hotel_tracks, read_tracks
-from strata.errors import InputError
+from strata.core.errors import InputError
+from strata.core.images import read_image
 
 
 class _NonFinite(Exception):
@@ -91,7 +91,7 @@ def run(args: argparse.Namespace) -> int:
         result = factorize(tracks, model=model, robust=args.robust, source=args.tracks,
                            on_sweep=lambda: bar.update())
     if args.model is not None:
-        from strata.export.gltf import write_model_glb
+        from strata.exchange.glb import write_model_glb
         from strata.model.sfm_model import build_sfm_model
 
         write_model_glb(args.model, build_sfm_model(tracks, result, frame_reader(args.frames, tracks)))

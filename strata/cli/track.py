@@ -17,10 +17,10 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from strata.capture.formats.native import read_json
 from strata.capture.tracking import TrackingConfig, open_frames, track_detailed
 from strata.capture.tracks import MIN_FRAMES, MIN_POINTS, write_tracks
-from strata.errors import InputError
+from strata.core.errors import InputError
+from strata.core.jsonio import read_json
 
 
 def parse_range(text: str) -> tuple[int | None, int | None]:

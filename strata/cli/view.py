@@ -8,9 +8,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from strata.apps.viewer import run_viewer
 from strata.cli.render import add_technique_options, parse_size, parse_vector
-from strata.export.scene_file import load_scene
-from strata.render.viewer import run_viewer
+from strata.exchange.scene_file import load_scene
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

@@ -25,7 +25,7 @@ from dataclasses import dataclass, fields, replace
 import numpy as np
 from skimage.metrics import structural_similarity
 
-from strata.colour import linear_to_srgb8, srgb_to_linear
+from strata.core.colour import linear_to_srgb8, srgb_to_linear
 from strata.model import reflectance_fit as rf
 from strata.model.dynamic_texture import DynamicTextureConfig, quantize_basis
 from strata.model.relightable import LUT_RESOLUTION, fit_relightable

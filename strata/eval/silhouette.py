@@ -1,7 +1,7 @@
 """Silhouette agreement: the figure of merit for a visual hull.
 
 For view v with object mask M_v (the input silhouette) and the mesh's rasterized silhouette S_v (pixels whose
-centre some triangle covers, :func:`strata.capture.rasterize.rasterize`), the reprojection IoU is
+centre some triangle covers, :func:`strata.core.rasterize.rasterize`), the reprojection IoU is
 |S_v ∩ M_v| / |S_v ∪ M_v| ∈ [0, 1]. The exact visual hull of consistent masks reproduces each of them
 (IoU 1), so values below 1 measure discretization error, or point at views whose mask or camera disagrees
 with the others.
@@ -14,8 +14,8 @@ from collections.abc import Sequence
 import numpy as np
 from tqdm import tqdm
 
-from strata.capture.camera import Camera
-from strata.capture.rasterize import rasterize
+from strata.core.camera import Camera
+from strata.core.rasterize import rasterize
 
 # Show a progress bar from this many views on.
 PROGRESS_MIN_VIEWS = 8

@@ -20,8 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from strata.capture.camera import Camera
-from strata.colour import linear_to_srgb8
+from strata.core.camera import Camera
+from strata.core.colour import linear_to_srgb8
 from strata.eval.relight import masked_ssim, psnr
 from strata.model.dynamic_model import DynamicModel
 from strata.model.dynamic_texture import DynamicTextureConfig

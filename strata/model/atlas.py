@@ -31,8 +31,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from strata.errors import InputError
-from strata.model.mesh import TriangleMesh
+from strata.core.errors import InputError
+from strata.core.mesh import TriangleMesh
 
 PADDING = 2  # texels between charts, so bilinear sampling and gutter filling never mix two charts
 MIN_SIDE = 16

@@ -5,7 +5,7 @@ Stages: visual hull by marching intersections (:mod:`strata.capture.hull`); deci
 triangles (:mod:`strata.model.simplify`); a texture atlas sized from the photos' footprint
 (:mod:`strata.model.atlas`); occlusion-aware warping of every photo into it
 (:mod:`strata.model.texture_warp`); the view-dependent dynamic texture over the views' directions
-(:mod:`strata.model.view_dependent`). Each stage's time and peak memory go to a :class:`~strata.profile.
+(:mod:`strata.model.view_dependent`). Each stage's time and peak memory go to a :class:`~strata.core.profile.
 StageLog`. The warped views are returned too, since the flat-texture and VDTM baselines are made from them.
 """
 
@@ -16,17 +16,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from strata.capture.camera import Camera
 from strata.capture.hull import HullConfig, visual_hull
+from strata.core.camera import Camera
+from strata.core.mesh import TriangleMesh
+from strata.core.profile import StageLog
 from strata.model.atlas import Atlas, build_atlas
 from strata.model.dynamic_model import DynamicModel
 from strata.model.dynamic_texture import DynamicTextureConfig
-from strata.model.mesh import TriangleMesh
 from strata.model.simplify import decimate
 from strata.model.texture_warp import WarpConfig, texels_per_unit_of, warp_views
 from strata.model.view_dependent import fit_view_dependent
 from strata.model.view_textures import ViewTextures
-from strata.profile import StageLog
 
 
 @dataclass(frozen=True)
@@ -56,9 +56,9 @@ def capture_mesh(cameras: Sequence[Camera], masks: Sequence[np.ndarray], config:
     with log.stage("hull") as entry:
         hull = visual_hull(cameras, masks, HullConfig(resolution=config.resolution),
                            None if progress is None else lambda n=1: progress("hull", n, len(cameras)), source=source)
-        entry["faces"] = len(hull.faces)
+        entry["faces"] = len(hull.mesh.faces)
     with log.stage("simplify") as entry:
-        vertices, faces = decimate(hull.vertices, hull.faces, min(config.faces, len(hull.faces)))
+        vertices, faces = decimate(hull.mesh.positions, hull.mesh.faces, min(config.faces, len(hull.mesh.faces)))
         entry["faces"] = len(faces)
     return TriangleMesh(vertices, faces).validated(source)
 

@@ -41,7 +41,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from strata.errors import InputError
+from strata.core.errors import InputError
 from strata.model.octahedral import DOMAINS, Domain, encode, texel_directions
 
 # Sample and query directions must have unit length to within this.

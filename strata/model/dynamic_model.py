@@ -17,9 +17,9 @@ from typing import Literal
 
 import numpy as np
 
+from strata.core.mesh import TriangleMesh
 from strata.model.direction_lut import DirectionLUT, lookup
 from strata.model.dynamic_texture import DynamicTexture, quantize_basis
-from strata.model.mesh import TriangleMesh
 
 Parameter = Literal["light", "view"]
 PARAMETERS: tuple[Parameter, ...] = ("light", "view")

@@ -1,7 +1,7 @@
 """Dynamic texture: a mean plus a PCA basis per Y/U/V channel, fitted to m images in texture space (thesis §4.2,
 §4.3, §4.5.2; missing texels as in §6.1.2).
 
-Per channel c ∈ {Y, U, V} (linear BT.709 YUV of linear RGB, :mod:`strata.colour`), at its own resolution
+Per channel c ∈ {Y, U, V} (linear BT.709 YUV of linear RGB, :mod:`strata.core.colour`), at its own resolution
 (an integer box factor f_c: each low-resolution texel is the average, in linear light, of the valid full-resolution
 texels of its f_c×f_c block), let t_j ∈ ℝⁿ be image j's texels and T = [t_1 … t_m] (n×m). With the per-texel mean
 t̄ and the centred stack X = T − t̄1ᵀ, the m×m Gram matrix G = XᵀX = Σ_chunks X_cᵀ X_c is accumulated over
@@ -49,8 +49,8 @@ from typing import Literal
 
 import numpy as np
 
-from strata.colour import rgb_to_yuv, yuv_to_rgb
-from strata.errors import InputError
+from strata.core.colour import rgb_to_yuv, yuv_to_rgb
+from strata.core.errors import InputError
 
 CHANNELS = ("Y", "U", "V")
 Quantization = Literal["float32", "float16", "int8"]

@@ -2,7 +2,7 @@
 dynamic texture on one quad fitted to them (thesis §4.7.2, Fig. 4.5), against flat texture mapping.
 
 **Plate frame.** x right, y up, the plate in z = 0 facing +z; the textured square is [−1, 1]², which is the
-model's mesh :func:`strata.model.mesh.quad` (2, 2) (its UV (0, 0) at (−1, +1), v downward), so the plate
+model's mesh :func:`strata.core.mesh.quad` (2, 2) (its UV (0, 0) at (−1, +1), v downward), so the plate
 frame *is* the model frame. Texel (row r, col c) of the S×S texture is centred at
 x = −1 + 2(c + ½)/S, y = 1 − 2(r + ½)/S; in OpenCV pixel coordinates (centres at integers) the plate point
 (x, y) is at texture pixel ``A (x, y, 1)ᵀ`` with the affine ``A = [[S/2, 0, S/2 − ½], [0, −S/2, S/2 − ½],
@@ -52,14 +52,14 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from strata.capture.camera import Camera
 from strata.capture.capture import Capture
-from strata.colour import srgb_to_linear
-from strata.errors import InputError
+from strata.core.camera import Camera
+from strata.core.colour import srgb_to_linear
+from strata.core.errors import InputError
+from strata.core.mesh import quad
 from strata.model.direction_lut import build_lut, fit
 from strata.model.dynamic_model import DynamicModel
 from strata.model.dynamic_texture import DynamicTextureConfig, fit_dynamic_texture
-from strata.model.mesh import quad
 
 PLATE_CORNERS = np.array([[-1.0, 1.0], [1.0, 1.0], [1.0, -1.0], [-1.0, -1.0]])  # texture TL, TR, BR, BL
 MIN_MARKER_AREA = 3

@@ -38,7 +38,7 @@ from math import factorial, pi, sqrt
 import numpy as np
 from scipy.special import lpmv
 
-from strata.errors import InputError
+from strata.core.errors import InputError
 from strata.model.direction_lut import check_directions
 
 LUMA = np.array([0.2126, 0.7152, 0.0722])

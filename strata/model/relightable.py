@@ -10,10 +10,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from strata.core.mesh import TriangleMesh, quad
 from strata.model.direction_lut import build_lut, fit
 from strata.model.dynamic_model import DynamicModel
 from strata.model.dynamic_texture import DynamicTextureConfig, fit_dynamic_texture
-from strata.model.mesh import TriangleMesh, quad
 
 LUT_RESOLUTION = 32
 

@@ -27,13 +27,13 @@ from dataclasses import replace
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from strata.capture.camera import Camera
 from strata.capture.factorization import SfmResult
 from strata.capture.tracks import Tracks
-from strata.colour import srgb_to_linear
+from strata.core.camera import Camera
+from strata.core.colour import srgb_to_linear
+from strata.core.mesh import TriangleMesh
 from strata.model.dynamic_model import DynamicModel
 from strata.model.dynamic_texture import DynamicTextureConfig
-from strata.model.mesh import TriangleMesh
 from strata.model.texture_warp import bilinear_at, surface_map
 from strata.model.triangulation import delaunay
 from strata.model.view_dependent import fit_view_dependent

@@ -4,7 +4,7 @@
 (u W − ½, v H − ½), seen by an identity camera, so texel (i, j) is covered by the triangle containing its
 centre ((i + ½)/W, (j + ½)/H), and its barycentrics give the surface point X and the interpolated normal n.
 
-**Visibility per view.** The mesh's depth map from camera c is rasterized (:mod:`strata.capture.rasterize`).
+**Visibility per view.** The mesh's depth map from camera c is rasterized (:mod:`strata.core.rasterize`).
 A texel's point X is seen by c when all of these hold:
 
 * it projects inside the image;
@@ -38,11 +38,11 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from strata.capture.camera import Camera
-from strata.capture.rasterize import rasterize
-from strata.colour import srgb_to_linear
-from strata.errors import InputError
-from strata.model.mesh import TriangleMesh
+from strata.core.camera import Camera
+from strata.core.colour import srgb_to_linear
+from strata.core.errors import InputError
+from strata.core.mesh import TriangleMesh
+from strata.core.rasterize import rasterize
 from strata.model.view_textures import ViewTextures
 
 

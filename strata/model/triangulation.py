@@ -3,12 +3,12 @@
 Orthographic structure from motion gives a 3-D point per track but no surface. As in the thesis, the surface
 is a Delaunay triangulation of the points' image positions — here each point's *mean* position over the
 frames where it is tracked, so one triangulation serves the whole sequence — which a person then inspects
-and corrects in the track editor (:mod:`strata.render.track_editor`): deleting bad triangles and tracks,
+and corrects in the track editor (:mod:`strata.apps.track_editor`): deleting bad triangles and tracks,
 adding triangles and flipping edges where the image-space triangulation cuts across a depth discontinuity.
 
 Faces are an (F, 3) int64 array of point indices, each triangle oriented so its signed area in pixel
 coordinates (x right, y down) is positive. Every edit is a pure function returning a new array; a bad edit
-raises :class:`~strata.errors.InputError` naming what is wrong, so the editor can show the message and keep
+raises :class:`~strata.core.errors.InputError` naming what is wrong, so the editor can show the message and keep
 the faces it had. The face file is JSON ``{"points": N, "faces": [[a, b, c], …]}``.
 """
 
@@ -20,9 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
-from strata.capture.formats.native import read_json
 from strata.capture.tracks import Tracks
-from strata.errors import InputError, atomic_path
+from strata.core.errors import InputError, atomic_path
+from strata.core.jsonio import read_json
 
 #: Boundary triangles whose smallest angle is under this (degrees) are peeled off by :func:`delaunay`.
 MIN_BOUNDARY_ANGLE = 5.0

@@ -20,11 +20,11 @@ from dataclasses import replace
 
 import numpy as np
 
-from strata.colour import rgb_to_yuv
+from strata.core.colour import rgb_to_yuv
+from strata.core.mesh import TriangleMesh
 from strata.model.direction_lut import build_lut, fit
 from strata.model.dynamic_model import DynamicModel
 from strata.model.dynamic_texture import ChannelBasis, DynamicTexture, DynamicTextureConfig, fit_dynamic_texture
-from strata.model.mesh import TriangleMesh
 from strata.model.texture_warp import fill_gutters
 from strata.model.view_textures import ViewTextures
 

@@ -11,10 +11,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from strata.capture.camera import Camera
-from strata.errors import InputError
-from strata.model.displacement import DisplacementMap
-from strata.render.displacement_cpu import DisplacedFrame, RaycastOptions, raycast_displaced, shade
+from strata.core.camera import Camera
+from strata.core.errors import InputError
+from strata.model.displacement_bake import DisplacementMap
+from strata.render.displacement_raycast import DisplacedFrame, RaycastOptions, raycast_displaced, shade
 from strata.render.software import Frame
 
 DISPLACEMENT_TECHNIQUES: tuple[str, ...] = ("tetra", "planar", "pom", "bump", "software-tetra")
@@ -53,11 +53,11 @@ class DisplacedRenderer:
         self.technique = technique
         self._gpu = None
         if technique in ("tetra", "planar"):
-            from strata.render.gpu.displace import GpuDisplacement
+            from strata.render.gpu.displacement_raycast import GpuDisplacement
 
             self._gpu = GpuDisplacement()
         elif technique in ("pom", "bump"):
-            from strata.render.gpu.pom import GpuParallax
+            from strata.render.gpu.displacement_parallax import GpuParallax
 
             self._gpu = GpuParallax()
 

@@ -12,9 +12,9 @@ import math
 
 import numpy as np
 
-from strata.capture.camera import Camera
-from strata.capture.rasterize import rasterize
-from strata.colour import linear_to_srgb8
+from strata.core.camera import Camera
+from strata.core.colour import linear_to_srgb8
+from strata.core.rasterize import rasterize
 
 BACKGROUND = (128, 128, 128)
 ALBEDO = 0.8

@@ -33,10 +33,10 @@ from typing import Literal
 
 import numpy as np
 
-from strata.capture.camera import Camera, intrinsics, look_at
-from strata.errors import InputError
+from strata.core.camera import Camera, intrinsics, look_at
+from strata.core.errors import InputError
+from strata.core.mesh import TriangleMesh
 from strata.model.dynamic_model import DynamicModel
-from strata.model.mesh import TriangleMesh
 
 Granularity = Literal["object", "vertex", "pixel"]
 GRANULARITIES: tuple[Granularity, ...] = ("object", "vertex", "pixel")

@@ -1,6 +1,6 @@
 """The CPU reference renderer: the ground truth every GPU technique is measured against (thesis §4.4, §4.6).
 
-All objects' triangles are rasterized together in world space (:mod:`strata.capture.rasterize`: pixel
+All objects' triangles are rasterized together in world space (:mod:`strata.core.rasterize`: pixel
 centres, z-buffer, exact top-left fill rule), so each pixel knows its visible face and perspective-correct
 barycentrics b. Attributes a (UV, model-frame position, normal, per-vertex coefficients) are interpolated as
 a = Σ b_i a_i, which is what a GPU's perspective-correct varyings give.
@@ -25,9 +25,9 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
-from strata.capture.camera import Camera
-from strata.capture.rasterize import rasterize
-from strata.colour import yuv_to_rgb
+from strata.core.camera import Camera
+from strata.core.colour import yuv_to_rgb
+from strata.core.rasterize import rasterize
 from strata.model.dynamic_model import DynamicModel, channel_planes
 from strata.render.scene import Granularity, Scene, SceneObject, model_direction, object_direction
 

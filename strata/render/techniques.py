@@ -6,8 +6,8 @@ machines without OpenGL.
 
 from __future__ import annotations
 
-from strata.capture.camera import Camera
-from strata.errors import InputError
+from strata.core.camera import Camera
+from strata.core.errors import InputError
 from strata.render import software
 from strata.render.scene import Granularity, Scene
 

@@ -48,9 +48,9 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from strata.capture.camera import Camera
-from strata.capture.rasterize import rasterize
-from strata.model.mesh import TriangleMesh
+from strata.core.camera import Camera
+from strata.core.mesh import TriangleMesh
+from strata.core.rasterize import rasterize
 from strata.model.view_textures import ViewTextures
 from strata.render.scene import SceneObject
 from strata.render.software import Frame, _texel_position, sample_bilinear

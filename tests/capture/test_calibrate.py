@@ -23,10 +23,10 @@ from strata.capture.calibrate import (
     write_calibration,
     write_turntable_capture,
 )
-from strata.capture.camera import Camera, look_at
 from strata.capture.formats.native import read_native
-from strata.capture.images import read_image, write_png
-from strata.errors import InputError
+from strata.core.camera import Camera, look_at
+from strata.core.errors import InputError
+from strata.core.images import read_image, write_png
 
 CONFIG = CalibrationConfig(9, 6, 0.025)
 K_TRUE = np.array([[600.0, 0.0, 319.5], [0.0, 600.0, 239.5], [0.0, 0.0, 1.0]])

@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from strata.capture.camera import Camera, intrinsics
 from strata.capture.capture import Capture, Light
-from strata.capture.images import write_png
-from strata.errors import InputError
+from strata.core.camera import Camera, intrinsics
+from strata.core.errors import InputError
+from strata.core.images import write_png
 
 W, H = 12, 8
 

@@ -12,10 +12,10 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from strata.capture.factorization import SfmResult, align_similarity, factorize, metric_upgrade, read_sfm, write_sfm
-from strata.capture.synthetic_tracks import synthetic_tracks
 from strata.capture.tracks import Tracks, hotel_tracks
-from strata.errors import InputError
+from strata.core.errors import InputError
 from strata.eval.structure import structure_error
+from strata.synthetic.tracks import synthetic_tracks
 
 HALF = 80.0  # points in a box of ±80 px: RMS radius 80 px
 NOISE = 0.5

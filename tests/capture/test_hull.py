@@ -6,15 +6,15 @@ import numpy as np
 import pytest
 import trimesh
 
-from strata.capture.camera import intrinsics, look_at
 from strata.capture.formats import load_capture
 from strata.capture.hull import HullConfig, visual_hull
-from strata.capture.rasterize import rasterize
 from strata.capture.segment import threshold_recipe
-from strata.capture.synthetic import render_view, turntable_cameras
-from strata.errors import InputError
+from strata.core.camera import intrinsics, look_at
+from strata.core.errors import InputError
+from strata.core.rasterize import rasterize
 from strata.eval.silhouette import reprojection_iou
 from strata.eval.volume import volume_iou
+from strata.synthetic.turntable import render_view, turntable_cameras
 
 
 @pytest.fixture(scope="module")
@@ -27,9 +27,9 @@ def test_mi_and_voxel_agree_and_mi_is_closed(synthetic):
     cams, masks = synthetic
     mi = visual_hull(cams, masks, HullConfig(resolution=160, method="mi"))
     vox = visual_hull(cams, masks, HullConfig(resolution=160, method="voxel"))
-    assert trimesh.Trimesh(mi.vertices, mi.faces, process=False).is_watertight
-    assert volume_iou(mi.vertices, mi.faces, vox.vertices, vox.faces) >= 0.985
-    ious = reprojection_iou(mi.vertices, mi.faces, cams, masks)
+    assert trimesh.Trimesh(mi.mesh.positions, mi.mesh.faces, process=False).is_watertight
+    assert volume_iou(mi.mesh.positions, mi.mesh.faces, vox.mesh.positions, vox.mesh.faces) >= 0.985
+    ious = reprojection_iou(mi.mesh.positions, mi.mesh.faces, cams, masks)
     assert ious.min() > 0.97
 
 
@@ -41,8 +41,8 @@ def test_mi_is_closer_than_voxel_to_a_fine_hull(synthetic, reference_method):
     box = (ref.grid.lo, ref.grid.hi)
     mi = visual_hull(cams, masks, HullConfig(resolution=80, method="mi", bbox=box))
     vox = visual_hull(cams, masks, HullConfig(resolution=80, method="voxel", bbox=box))
-    mi_iou = volume_iou(mi.vertices, mi.faces, ref.vertices, ref.faces)
-    vox_iou = volume_iou(vox.vertices, vox.faces, ref.vertices, ref.faces)
+    mi_iou = volume_iou(mi.mesh.positions, mi.mesh.faces, ref.mesh.positions, ref.mesh.faces)
+    vox_iou = volume_iou(vox.mesh.positions, vox.mesh.faces, ref.mesh.positions, ref.mesh.faces)
     assert mi_iou > vox_iou + 0.003
 
 
@@ -51,7 +51,7 @@ def test_hull_keeps_the_tunnel_that_the_silhouettes_show(synthetic):
     mi = visual_hull(cams, masks, HullConfig(resolution=128))
     # Looking down the tunnel (along y) one sees through it: the hull's silhouette has a hole at the centre.
     down_tunnel = look_at([0, -4, 0], [0, 0, 0], [0, 0, 1], intrinsics(400, 241, 241), 241, 241)
-    silhouette = rasterize(mi.vertices, mi.faces, down_tunnel).mask
+    silhouette = rasterize(mi.mesh.positions, mi.mesh.faces, down_tunnel).mask
     assert not silhouette[120, 120]
     assert silhouette[120, 120 + 40] and silhouette[120 + 30, 120] and silhouette[120 - 30, 120]
 
@@ -74,7 +74,7 @@ def test_lego_hull_reprojects_onto_every_alpha_mask(lego_dir):
     capture = load_capture(lego_dir)
     masks = capture.all_masks()
     hull = visual_hull(capture.cameras, masks, HullConfig(resolution=192))
-    ious = reprojection_iou(hull.vertices, hull.faces, capture.cameras, masks)
+    ious = reprojection_iou(hull.mesh.positions, hull.mesh.faces, capture.cameras, masks)
     assert ious.mean() >= 0.97 and ious.min() >= 0.95
 
 
@@ -83,5 +83,5 @@ def test_dino_hull_reprojects_onto_the_recipe_masks(dino_dir):
     capture = load_capture(dino_dir)
     masks = [threshold_recipe(capture.image(i)) for i in range(len(capture))]
     hull = visual_hull(capture.cameras, masks, HullConfig(resolution=192))
-    ious = reprojection_iou(hull.vertices, hull.faces, capture.cameras, masks)
+    ious = reprojection_iou(hull.mesh.positions, hull.mesh.faces, capture.cameras, masks)
     assert ious.mean() >= 0.97 and ious.min() >= 0.95

@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 from strata.capture.formats.uw_psm import UW_TO_CAMERA
-from strata.capture.images import read_image, read_mask
 from strata.capture.light_estimation import (
     Circle,
     angle_deg,
@@ -20,7 +19,8 @@ from strata.capture.light_estimation import (
     matte_light,
     sphere_geometry,
 )
-from strata.errors import InputError
+from strata.core.errors import InputError
+from strata.core.images import read_image, read_mask
 
 W, H = 200, 150
 

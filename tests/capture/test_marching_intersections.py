@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from strata.capture.camera import intrinsics, look_at
 from strata.capture.marching_intersections import Grid, carve, other_axes
 from strata.capture.voxel_carving import carve_voxels
+from strata.core.camera import intrinsics, look_at
 
 
 def family_occupancy(hull, grid):

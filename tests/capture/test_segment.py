@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from strata.capture.images import list_images, read_image
 from strata.capture.segment import (
     BackgroundModel,
     Rect,
@@ -20,7 +19,8 @@ from strata.capture.segment import (
     segment,
     threshold_recipe,
 )
-from strata.errors import InputError
+from strata.core.errors import InputError
+from strata.core.images import list_images, read_image
 from strata.eval.silhouette import mask_iou
 
 LEGO_VIEWS = (0, 27, 42, 66)

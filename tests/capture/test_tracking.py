@@ -20,7 +20,7 @@ from strata.capture.tracking import (
     track_detailed,
 )
 from strata.capture.tracks import hotel_tracks
-from strata.errors import InputError
+from strata.core.errors import InputError
 
 W, H = 320, 240
 

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from strata.capture.calibrate import CALIBRATION_FILE, CalibrationConfig, render_pattern
-from strata.capture.camera import look_at
 from strata.capture.formats.native import read_native
-from strata.capture.images import write_png
 from strata.cli import main
+from strata.core.camera import look_at
+from strata.core.images import write_png
 
 K_TRUE = np.array([[600.0, 0.0, 319.5], [0.0, 600.0, 239.5], [0.0, 0.0, 1.0]])
 

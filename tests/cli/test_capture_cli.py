@@ -7,10 +7,10 @@ import json
 import numpy as np
 import pytest
 
-from strata.capture.images import write_png
-from strata.capture.synthetic import write_synthetic_capture
 from strata.cli import main
-from strata.export.gltf import read_model_glb, write_model_glb
+from strata.core.images import write_png
+from strata.exchange.glb import read_model_glb, write_model_glb
+from strata.synthetic.turntable import write_synthetic_capture
 
 SMALL = ["--resolution", "64", "--faces", "1500", "--texture", "128"]
 

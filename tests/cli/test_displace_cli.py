@@ -9,7 +9,7 @@ import pytest
 import trimesh
 
 from strata.cli import main
-from strata.export.gltf import read_displaced_glb
+from strata.exchange.glb import read_displaced_glb
 
 
 def test_bunny_bake_writes_a_model_that_reads_back(bunny_dir, tmp_path, capsys):

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 import trimesh
 
-from strata.capture.synthetic import write_synthetic_capture
 from strata.cli import main
+from strata.synthetic.turntable import write_synthetic_capture
 
 
 @pytest.fixture(scope="module")
@@ -63,7 +63,7 @@ def test_non_finite_camera(capture_dir, tmp_path, run_bad):
 
 
 def test_empty_mask(capture_dir, tmp_path, run_bad):
-    from strata.capture.images import write_png
+    from strata.core.images import write_png
 
     bad = tmp_path / "cap"
     shutil.copytree(capture_dir, bad)

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from strata.capture.formats.native import read_native
-from strata.capture.images import write_png
 from strata.cli import main
+from strata.core.images import write_png
 
 PAR_LINE = "{name} 5 0 3 0 5 2 0 0 1 1 0 0 0 1 0 0 0 1 0 0 {z}"
 

@@ -10,10 +10,10 @@ from PIL import Image
 
 import strata.cli
 from strata.capture.formats.native import read_native
-from strata.capture.images import write_png
-from strata.capture.planar_relief import write_planar_relief_capture
 from strata.cli import main
-from strata.export.gltf import read_model_glb
+from strata.core.images import write_png
+from strata.exchange.glb import read_model_glb
+from strata.synthetic.planar_relief import write_planar_relief_capture
 
 
 @pytest.fixture(autouse=True)

@@ -9,10 +9,10 @@ import pytest
 import trimesh
 from PIL import Image
 
-from strata.capture.camera import intrinsics, look_at
 from strata.cli import main
-from strata.export.gltf import write_model_glb
-from strata.model.procedural import GlossyModel
+from strata.core.camera import intrinsics, look_at
+from strata.exchange.glb import write_model_glb
+from strata.synthetic.glossy import GlossyModel
 
 
 @pytest.fixture(scope="module")
@@ -111,7 +111,7 @@ def test_bad_scene_fields(files, tmp_path, run_bad):
 
 
 def test_a_technique_the_context_cannot_run_names_the_gl_limit(tmp_path, run_bad):
-    from strata.model.procedural import random_dynamic_model
+    from strata.synthetic.glossy import random_dynamic_model
 
     model = tmp_path / "wide.glb"
     write_model_glb(model, random_dynamic_model((100, 20, 20), size=(16, 16)).stored())  # 140 coefficients
@@ -126,9 +126,9 @@ def test_a_technique_the_context_cannot_run_names_the_gl_limit(tmp_path, run_bad
 
 def _relief_model(path):
     """A 2 × 1.5 rectangle with two bumps as a displacement map (``planar`` and ``tetra`` can both draw it)."""
-    from strata.export.gltf import write_displaced_glb
-    from strata.model.displacement import DisplacementMap
-    from strata.model.mesh import quad
+    from strata.core.mesh import quad
+    from strata.exchange.glb import write_displaced_glb
+    from strata.model.displacement_bake import DisplacementMap
 
     base = quad(2.0, 1.5)
     v, u = np.mgrid[0:64, 0:64] / 63.0
@@ -160,9 +160,9 @@ def test_displacement_techniques_refuse_what_they_cannot_draw(files, tmp_path, r
     line = run_bad(["render", str(files / "sphere.glb"), "-o", str(out), "--technique", "tetra"], out)
     assert "STRATA_displacement" in line
     sphere = tmp_path / "sphere_d.glb"
-    from strata.export.gltf import write_displaced_glb
-    from strata.model.displacement import DisplacementMap
-    from strata.model.mesh import uv_sphere
+    from strata.core.mesh import uv_sphere
+    from strata.exchange.glb import write_displaced_glb
+    from strata.model.displacement_bake import DisplacementMap
 
     base = uv_sphere(1.0, 4, 8)
     write_displaced_glb(sphere, DisplacementMap(base, np.zeros((8, 8), np.float32), np.dstack([np.zeros((8, 8, 2)),

@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from strata.capture.images import list_images, read_image, read_mask, write_png
 from strata.cli import main
+from strata.core.images import list_images, read_image, read_mask, write_png
 
 H, W = 48, 64
 

@@ -120,7 +120,7 @@ def test_missing_track_file(tmp_path, run_bad):
 
 
 def test_frames_and_model_write_a_glb(tmp_path, capsys):
-    from strata.capture.images import write_png
+    from strata.core.images import write_png
 
     tracks = box_tracks(frames=6, points=30)
     frames = tmp_path / "frames"

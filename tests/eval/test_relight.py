@@ -6,11 +6,11 @@ import json
 
 import numpy as np
 import pytest
-from lit_captures import relief_capture, write_lit_capture
+from fixtures.lit_captures import relief_capture, write_lit_capture
 
 from strata.capture.formats import load_capture
-from strata.capture.images import write_png
 from strata.cli import main
+from strata.core.images import write_png
 from strata.eval.relight import DEFAULT_BASES, baseline_methods, dynamic_texture_method, evaluate_relighting, folds
 
 
@@ -77,7 +77,7 @@ def test_build_then_render_one_light_and_a_lights_file(tmp_path, capsys):
                  str(tmp_path / "all")]) == 0
     rendered = sorted(p.name for p in (tmp_path / "all").iterdir())
     assert rendered == sorted(p.name for p in (capture / "images").iterdir())
-    from strata.capture.images import read_image
+    from strata.core.images import read_image
     from strata.eval.relight import psnr
 
     again = read_image(tmp_path / "all" / "img03.png")[..., :3]
@@ -116,7 +116,7 @@ def test_bad_relighting_input_gives_one_line_and_no_model(tmp_path, capsys, case
 
 @pytest.mark.parametrize("kind", ["chrome", "matte"])
 def test_lights_estimated_from_a_sphere_in_view_relight_as_well_as_the_true_ones(tmp_path, capsys, kind):
-    from strata.capture.light_stage import write_light_stage_capture
+    from strata.synthetic.light_stage import write_light_stage_capture
 
     capture = write_light_stage_capture(tmp_path / "stage", train=14, test=2)
     circle = json.loads((capture / "light_stage.json").read_text())["spheres"][kind]

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from strata.capture.camera import Camera, intrinsics, look_at
+from strata.core.camera import Camera, intrinsics, look_at
 from strata.eval.silhouette import mask_iou, reprojection_iou
 
 

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 import trimesh
 
-from strata.capture.camera import Camera
-from strata.capture.rasterize import rasterize
-from strata.errors import InputError
+from strata.core.camera import Camera
+from strata.core.errors import InputError
+from strata.core.mesh import TriangleMesh
+from strata.core.rasterize import rasterize
 from strata.model.atlas import build_atlas
-from strata.model.mesh import TriangleMesh
 
 
 @pytest.fixture(scope="module")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from strata.errors import InputError
+from strata.core.errors import InputError
 from strata.model import direction_lut as dl
 from strata.model import octahedral as octa
 

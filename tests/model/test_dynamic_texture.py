@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from strata.colour import YUV_TO_RGB, rgb_to_yuv
-from strata.errors import InputError
+from strata.core.colour import YUV_TO_RGB, rgb_to_yuv
+from strata.core.errors import InputError
 from strata.model.dynamic_texture import (
     DynamicTextureConfig,
     fit_dynamic_texture,

@@ -8,13 +8,13 @@ import cv2
 import numpy as np
 import pytest
 
-from strata.capture import planar_relief as pr
 from strata.capture.formats.native import read_native
-from strata.capture.images import write_png
-from strata.colour import srgb_to_linear
-from strata.errors import InputError
+from strata.core.colour import srgb_to_linear
+from strata.core.errors import InputError
+from strata.core.images import write_png
 from strata.model import planar_texture as pt
 from strata.model.dynamic_texture import DynamicTextureConfig
+from strata.synthetic import planar_relief as pr
 
 
 @pytest.fixture(scope="module")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from strata.errors import InputError
+from strata.core.errors import InputError
 from strata.model import reflectance_fit as rf
 
 H = W = 16

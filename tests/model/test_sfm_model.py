@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from strata.capture.factorization import factorize
-from strata.capture.images import read_image
 from strata.capture.tracks import hotel_tracks
-from strata.colour import linear_to_srgb8
+from strata.core.colour import linear_to_srgb8
+from strata.core.images import read_image
 from strata.eval.relight import psnr
 from strata.model.sfm_model import (
     facing_frame,

@@ -6,9 +6,9 @@ import numpy as np
 import trimesh
 
 from strata.capture.hull import HullConfig, visual_hull
-from strata.capture.synthetic import render_view, turntable_cameras
 from strata.eval.volume import volume_iou
 from strata.model.simplify import decimate
+from strata.synthetic.turntable import render_view, turntable_cameras
 
 
 def test_decimate_reaches_the_target_and_keeps_the_shape():
@@ -37,9 +37,9 @@ def test_a_visual_hull_stays_watertight_at_every_target():
     cams = turntable_cameras(16, (200, 150))
     hull = visual_hull(cams, [render_view(c)[:, :, 3] >= 128 for c in cams], HullConfig(resolution=96))
     for target in (500, 3000, 20000):
-        v, f = decimate(hull.vertices, hull.faces, target)
+        v, f = decimate(hull.mesh.positions, hull.mesh.faces, target)
         mesh = trimesh.Trimesh(v, f, process=False)
         assert mesh.is_watertight and mesh.is_winding_consistent, target
         assert len(f) <= 1.1 * target  # the hull has small handles: a few collapses are refused
-        assert volume_iou(v, f, hull.vertices, hull.faces) > (0.985 if target >= 3000 else 0.97)
+        assert volume_iou(v, f, hull.mesh.positions, hull.mesh.faces) > (0.985 if target >= 3000 else 0.97)
     assert np.isfinite(v).all()

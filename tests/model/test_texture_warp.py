@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from strata.capture.camera import intrinsics, look_at
-from strata.colour import linear_to_srgb8, srgb_to_linear
-from strata.errors import InputError
-from strata.model.mesh import uv_sphere
+from strata.core.camera import intrinsics, look_at
+from strata.core.colour import linear_to_srgb8, srgb_to_linear
+from strata.core.errors import InputError
+from strata.core.mesh import uv_sphere
 from strata.model.texture_warp import fill_gutters, surface_map, warp_views
 from strata.render.scene import Material, Scene, SceneObject
 from strata.render.software import render

@@ -7,7 +7,7 @@ import pytest
 from scipy.spatial import Delaunay
 
 from strata.capture.tracks import Tracks
-from strata.errors import InputError
+from strata.core.errors import InputError
 from strata.model import triangulation as tri
 
 

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import trimesh
 
-from strata.capture.camera import intrinsics, look_at
-from strata.capture.rasterize import rasterize
+from strata.core.camera import intrinsics, look_at
+from strata.core.rasterize import rasterize
 from strata.render.preview import BACKGROUND, contact_sheet, shade
 
 

@@ -4,15 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from lit_captures import relief_capture
+from fixtures.lit_captures import relief_capture
 
-from strata.capture.camera import intrinsics, look_at
-from strata.capture.rasterize import rasterize
-from strata.colour import linear_to_srgb8, srgb_to_linear
+from strata.core.camera import intrinsics, look_at
+from strata.core.colour import linear_to_srgb8, srgb_to_linear
+from strata.core.mesh import quad
+from strata.core.rasterize import rasterize
 from strata.eval.relight import psnr, to_surface_frame
 from strata.model.dynamic_texture import DynamicTextureConfig
-from strata.model.mesh import quad
-from strata.model.procedural import GlossyModel
 from strata.model.relightable import fit_relightable
 from strata.render.scene import (
     DirectionalLight,
@@ -24,6 +23,7 @@ from strata.render.scene import (
     single_model_scene,
 )
 from strata.render.software import render, sample_bilinear
+from strata.synthetic.glossy import GlossyModel
 
 
 @pytest.fixture(scope="module")

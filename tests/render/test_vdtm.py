@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from strata.capture.camera import Camera, intrinsics, look_at
-from strata.capture.rasterize import rasterize
-from strata.model.mesh import quad, uv_sphere
+from strata.core.camera import Camera, intrinsics, look_at
+from strata.core.mesh import quad, uv_sphere
+from strata.core.rasterize import rasterize
 from strata.model.view_textures import ViewTextures
 from strata.render.scene import Material, Scene, SceneObject
 from strata.render.software import render, sample_bilinear

@@ -27,7 +27,7 @@ from strata.capture.formats.middlebury import PAR_SUFFIX, par_files, read_middle
 from strata.capture.formats.native import is_native, read_native
 from strata.capture.formats.nerf import read_nerf, transforms_files
 from strata.capture.formats.uw_psm import is_uw_psm, read_uw_psm
-from strata.errors import InputError
+from strata.core.errors import InputError
 
 READERS: dict[str, Callable[[str | os.PathLike], Capture]] = {
     "native": read_native,

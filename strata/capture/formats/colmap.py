@@ -43,10 +43,10 @@ from pathlib import Path
 
 import numpy as np
 
-from strata.capture.camera import Camera
 from strata.capture.capture import Capture
 from strata.capture.formats.native import check_one_to_one
-from strata.errors import InputError
+from strata.core.camera import Camera
+from strata.core.errors import InputError
 
 MODEL_DIRS = (".", "sparse/0", "sparse")
 # model → (parameter names, indices of the distortion coefficients that must be zero)

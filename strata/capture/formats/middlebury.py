@@ -22,10 +22,11 @@ from pathlib import Path
 
 import numpy as np
 
-from strata.capture.camera import Camera
 from strata.capture.capture import Capture
-from strata.capture.formats.native import check_one_to_one, image_size
-from strata.errors import InputError
+from strata.capture.formats.native import check_one_to_one
+from strata.core.camera import Camera
+from strata.core.errors import InputError
+from strata.core.images import image_size
 
 PAR_SUFFIX = "_par.txt"
 _FIELDS = (("K", slice(1, 10), (3, 3)), ("R", slice(10, 19), (3, 3)), ("t", slice(19, 22), (3,)))

@@ -2,7 +2,7 @@
 
 Layout: ``images/`` (PNG/JPEG), optional ``masks/`` (same stems, 255 = object), ``cameras.json`` (a list of
 ``{"file", "K", "R", "t", "width", "height"}`` in Strata's OpenCV convention, see
-:mod:`strata.capture.camera`) and optional ``lights.json`` (a list of ``{"file", "direction", "intensity"}``,
+:mod:`strata.core.camera`) and optional ``lights.json`` (a list of ``{"file", "direction", "intensity"}``,
 directions in camera coordinates). Nothing is converted here: the native folder *is* the convention, and
 numbers are written with Python's shortest round-tripping float repr, so write → read is exact.
 
@@ -19,12 +19,12 @@ from collections import Counter
 from pathlib import Path
 
 import numpy as np
-from PIL import Image, UnidentifiedImageError
 
-from strata.capture.camera import Camera
 from strata.capture.capture import Capture, Light
-from strata.capture.images import IMAGE_SUFFIXES, alpha_mask, write_png
-from strata.errors import InputError, atomic_path
+from strata.core.camera import Camera
+from strata.core.errors import InputError, atomic_path
+from strata.core.images import IMAGE_SUFFIXES, alpha_mask, write_png
+from strata.core.jsonio import read_json
 
 CAMERAS_FILE = "cameras.json"
 UNIT_TOLERANCE = 1e-3  # how far from 1 a light direction's length may be (files round their floats)
@@ -34,26 +34,6 @@ COPIED_SUFFIXES = (".png", ".jpg", ".jpeg")  # written byte for byte; anything e
 
 def is_native(folder: Path) -> bool:
     return (folder / CAMERAS_FILE).is_file() and (folder / "images").is_dir()
-
-
-def read_json(path: Path) -> object:
-    try:
-        return json.loads(path.read_text())
-    except FileNotFoundError:
-        raise InputError(path, "file", "not found") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(path, "JSON", f"not valid JSON ({exc})") from None
-
-
-def image_size(path: Path) -> tuple[int, int]:
-    """(width, height) from an image's header, without decoding its pixels."""
-    if not path.is_file():
-        raise InputError(path, "image", "file not found")
-    try:
-        with Image.open(path) as im:
-            return im.size
-    except (UnidentifiedImageError, OSError, SyntaxError, ValueError) as exc:
-        raise InputError(path, "image", f"unreadable ({exc})") from None
 
 
 def check_one_to_one(folder: Path, images: list[Path], source: str | os.PathLike, recursive: bool = False) -> None:

@@ -38,11 +38,11 @@ from typing import Any
 
 import numpy as np
 
-from strata.capture.camera import ORTHONORMAL_TOLERANCE, Camera
 from strata.capture.capture import Capture
-from strata.capture.formats.native import image_size, read_json
-from strata.capture.images import IMAGE_SUFFIXES
-from strata.errors import InputError
+from strata.core.camera import ORTHONORMAL_TOLERANCE, Camera
+from strata.core.errors import InputError
+from strata.core.images import IMAGE_SUFFIXES, image_size
+from strata.core.jsonio import read_json
 
 PREFERRED = ("transforms.json", "transforms_train.json")
 PINHOLE_MODELS = ("OPENCV", "PINHOLE", "SIMPLE_PINHOLE")

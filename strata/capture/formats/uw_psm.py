@@ -29,11 +29,10 @@ from pathlib import Path
 
 import numpy as np
 
-from strata.capture.camera import Camera
 from strata.capture.capture import Capture, Light
-from strata.capture.formats.native import image_size
-from strata.capture.images import read_image
-from strata.errors import InputError
+from strata.core.camera import Camera
+from strata.core.errors import InputError
+from strata.core.images import image_size, read_image
 
 LIGHTS_FILE = "lights.txt"
 UW_TO_CAMERA = np.diag([1.0, -1.0, -1.0])  # lights.txt (x right, y up, z toward the viewer) → camera coordinates

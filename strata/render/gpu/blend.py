@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING
 import moderngl
 import numpy as np
 
-from strata.colour import YUV_TO_RGB
+from strata.core.colour import YUV_TO_RGB
 from strata.model.dynamic_model import DynamicModel, channel_planes
 from strata.render.gpu.context import Limits, require_texture, set_uniforms
 from strata.render.scene import Granularity, SceneObject, object_direction

@@ -28,7 +28,7 @@ from typing import Any
 import moderngl
 import numpy as np
 
-from strata.errors import InputError
+from strata.core.errors import InputError
 
 GL_REQUIRED = 430
 SHADER_DIR = Path(__file__).resolve().parent

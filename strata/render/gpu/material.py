@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from strata.errors import InputError
+from strata.core.errors import InputError
 from strata.render.gpu.context import Limits, require_texture, set_uniforms
 from strata.render.scene import Scene, SceneObject
 

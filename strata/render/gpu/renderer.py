@@ -1,7 +1,7 @@
 """The GPU renderer: offscreen frames and window drawing of a scene with one of the §4.5 techniques.
 
 **Projection.** Camera coordinates are OpenCV's (x right, y down, z forward) and pixel centres are integers
-(:mod:`strata.capture.camera`). The clip matrix maps pixel u = (f_x x + s y)/z + c_x to window x = u + ½
+(:mod:`strata.core.camera`). The clip matrix maps pixel u = (f_x x + s y)/z + c_x to window x = u + ½
 (the centre of window pixel u), and likewise v to window y = v + ½, so framebuffer row 0 is image row 0 and
 an offscreen read-back needs no flip (for a window, :meth:`GpuRenderer.draw` flips in its output pass):
 
@@ -28,9 +28,9 @@ from dataclasses import dataclass
 import moderngl
 import numpy as np
 
-from strata.capture.camera import Camera
-from strata.errors import InputError
-from strata.model.mesh import TriangleMesh
+from strata.core.camera import Camera
+from strata.core.errors import InputError
+from strata.core.mesh import TriangleMesh
 from strata.render.gpu import blend, material, packed, single
 from strata.render.gpu.context import Limits, ResourceCache, column_major, create_context, set_uniforms, shader_source
 from strata.render.scene import GRANULARITIES, Granularity, Scene, SceneObject

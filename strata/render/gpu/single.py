@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from strata.colour import YUV_TO_RGB
+from strata.core.colour import YUV_TO_RGB
 from strata.model.direction_lut import _padded_sphere_table
 from strata.model.dynamic_model import DynamicModel, channel_planes
 from strata.render.gpu.context import Limits, column_major, require, require_texture, set_uniforms

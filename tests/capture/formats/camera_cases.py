@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from strata.capture.camera import Camera
+from strata.core.camera import Camera
 
 
 def random_cameras(rng: np.random.Generator, names: list[str], width: int, height: int, skew: bool = False,

@@ -9,12 +9,12 @@ import pytest
 from camera_cases import assert_same_cameras, random_cameras
 from scipy.spatial.transform import Rotation
 
-from strata.capture.camera import Camera
 from strata.capture.formats.colmap import quaternion_to_rotation, read_colmap
 from strata.capture.formats.native import read_native
-from strata.capture.images import write_png
 from strata.cli import main
-from strata.errors import InputError
+from strata.core.camera import Camera
+from strata.core.errors import InputError
+from strata.core.images import write_png
 
 W, H = 14, 9
 

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from strata.capture.formats import detect_layout, load_capture
-from strata.capture.images import write_png
-from strata.errors import InputError
+from strata.core.errors import InputError
+from strata.core.images import write_png
 
 ONE_FRAME = {"camera_angle_x": 0.8, "frames": [{"file_path": "a.png", "transform_matrix": np.eye(4).tolist()}]}
 

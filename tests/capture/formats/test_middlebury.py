@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 from camera_cases import assert_same_cameras, random_cameras
 
-from strata.capture.camera import Camera
 from strata.capture.formats.middlebury import read_middlebury
 from strata.capture.formats.native import read_native
-from strata.capture.images import write_png
 from strata.cli import main
-from strata.errors import InputError
+from strata.core.camera import Camera
+from strata.core.errors import InputError
+from strata.core.images import write_png
 
 W, H = 11, 7
 

@@ -12,8 +12,8 @@ from PIL import Image
 
 from strata.capture.capture import Capture, Light
 from strata.capture.formats.native import read_native, write_native
-from strata.capture.images import write_png
-from strata.errors import InputError
+from strata.core.errors import InputError
+from strata.core.images import write_png
 
 
 def make_capture(folder: Path, n: int = 3, suffix: str = ".png", alpha: bool = True) -> Capture:

@@ -10,7 +10,7 @@ import pytest
 from PIL import Image
 
 from strata.capture.formats.uw_psm import UW_TO_CAMERA, is_uw_psm, read_uw_psm
-from strata.errors import InputError
+from strata.core.errors import InputError
 
 
 def test_buddha_reads_as_a_lit_capture_with_one_fixed_camera(uw_dir):

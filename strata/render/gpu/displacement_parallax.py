@@ -1,0 +1,135 @@
+"""Parallax occlusion mapping (POM) and bump (normal) mapping of displacement maps on the GPU: the common game
+techniques the tetrahedral ray caster (:mod:`.displace`) is compared with.
+
+The base mesh's triangles are rasterized as they are; per fragment (``parallax.frag``) the view ray through the
+base point is taken to tangent space (u, v, h) by the inverse of the interpolated frame J = [T B N], with T =
+∂P/∂u and B = ∂P/∂v per vertex (computed on the CPU from the UVs, :func:`tangent_frame`) and N the base's
+unnormalized normal along which d displaces. The ray is sampled at ``steps`` + 1 points from h = +s to h = −s
+(s = max |d|) against the R32F height texture (LINEAR, CLAMP_TO_EDGE), the first crossing below the height
+field is secant-refined, and the fragment's uv moves to the hit's. The geometry does not move, so the depth is
+the base surface's camera z and the silhouette is the base mesh's (POM's known flaw). ``steps = 0`` is bump
+mapping: the normal map at the base point's own uv. The shading normal is looked up on the CPU from the
+output uv, as :class:`~.displace.GpuDisplacement` does.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import moderngl
+import numpy as np
+
+from strata.core.camera import Camera
+from strata.render.displacement_raycast import DisplacedFrame, _finish
+from strata.render.gpu.context import (
+    FloatTarget,
+    ResourceCache,
+    column_major,
+    create_context,
+    float_texture,
+    set_uniforms,
+    shader_source,
+)
+from strata.render.gpu.renderer import clip_matrix
+
+if TYPE_CHECKING:
+    from strata.core.mesh import TriangleMesh
+    from strata.model.displacement_bake import DisplacementMap
+
+
+def tangent_frame(mesh: TriangleMesh) -> tuple[np.ndarray, np.ndarray]:
+    """Per-vertex T = ∂P/∂u and B = ∂P/∂v (n, 3) float64: each face's exact ones ([E₁ E₂] [ΔUV₁ ΔUV₂]⁻¹),
+    averaged at the vertices with the faces' areas as weights (faces with degenerate UVs left out)."""
+    p = np.asarray(mesh.positions, np.float64)
+    uv = np.asarray(mesh.uvs, np.float64)
+    f = np.asarray(mesh.faces, np.int64)
+    e1, e2 = p[f[:, 1]] - p[f[:, 0]], p[f[:, 2]] - p[f[:, 0]]
+    d1, d2 = uv[f[:, 1]] - uv[f[:, 0]], uv[f[:, 2]] - uv[f[:, 0]]
+    det = d1[:, 0] * d2[:, 1] - d2[:, 0] * d1[:, 1]
+    ok = np.abs(det) > 1e-12 * np.maximum(np.abs(d1).sum(1) * np.abs(d2).sum(1), 1e-300)
+    inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)[:, None]
+    t_face = (e1 * d2[:, 1:2] - e2 * d1[:, 1:2]) * inv
+    b_face = (e2 * d1[:, 0:1] - e1 * d2[:, 0:1]) * inv
+    area = 0.5 * np.linalg.norm(np.cross(e1, e2), axis=1)[:, None] * ok[:, None]
+    t = np.zeros_like(p)
+    b = np.zeros_like(p)
+    w = np.zeros(len(p))
+    for k in range(3):
+        np.add.at(t, f[:, k], area * t_face)
+        np.add.at(b, f[:, k], area * b_face)
+        np.add.at(w, f[:, k], area[:, 0])
+    w = np.maximum(w, 1e-300)[:, None]
+    return t / w, b / w
+
+
+class GpuParallax:
+    """Parallax occlusion / bump mapping of :class:`~strata.model.displacement_bake.DisplacementMap` surfaces on a
+    moderngl context (its own headless EGL one by default)."""
+
+    def __init__(self, ctx: moderngl.Context | None = None):
+        self._own = ctx is None
+        self.ctx = create_context() if ctx is None else ctx
+        self.cache = ResourceCache(self.ctx)
+        self.program = self.ctx.program(vertex_shader=shader_source("parallax.vert"),
+                                         fragment_shader=shader_source("parallax.frag"))
+        self._target = FloatTarget(self.ctx)
+
+    def render(self, dmap: DisplacementMap, camera: Camera, steps: int = 16) -> DisplacedFrame:
+        """``dmap`` (object frame = world) seen by ``camera`` with ``steps`` march steps (0: bump mapping):
+        depth (the base surface's camera z, +∞ empty), uv (offset), normal (the normal map there), face."""
+        if steps < 0:
+            raise ValueError("steps must be ≥ 0")
+        mesh = dmap.base
+        if mesh.uvs is None or mesh.normals is None:
+            raise ValueError("the displacement map's base mesh needs uvs and normals")
+        with self.ctx:
+            return self._render(dmap, camera, steps)
+
+    def _render(self, dmap: DisplacementMap, camera: Camera, steps: int) -> DisplacedFrame:
+        self.cache.collect()
+        vao, _vbo, _ibo = self.cache.get(dmap, "pom_vao", lambda: self._geometry(dmap.base))
+        height = self.cache.get(dmap, "pom_height", lambda: float_texture(self.ctx, dmap.height))
+        pos = np.asarray(dmap.base.positions, np.float64)
+        z = camera.to_camera(pos)[:, 2]
+        span = max(float(z.max() - z.min()), 1e-6)
+        far = max(float(z.max()) + 0.05 * span, 1e-3)
+        near = max(float(z.min()) - 0.05 * span, 1e-4 * far)
+        view = np.eye(4)
+        view[:3, :3], view[:3, 3] = camera.R, camera.t
+        _, fbo = self._target.of(camera.width, camera.height)
+        fbo.use()
+        fbo.clear(0.0, 0.0, 0.0, -1.0, depth=1.0)
+        self.ctx.enable(moderngl.DEPTH_TEST)
+        self.ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
+        self.ctx.depth_func = "<"
+        height.use(0)
+        set_uniforms(self.program, mvp=column_major(clip_matrix(camera, near, far) @ view), view=column_major(view),
+                     height=0, origin=camera.centre, scale=dmap.scale, steps=steps)
+        vao.render(moderngl.TRIANGLES)
+        H, W = camera.height, camera.width
+        out = np.frombuffer(fbo.read(components=4, dtype="f4"), np.float32).reshape(H, W, 4).astype(np.float64)
+        hit = out[..., 0] > 0
+        depth = np.where(hit, out[..., 0], np.inf)
+        uv = np.where(hit[..., None], out[..., 1:3], 0.0)
+        face = np.where(hit, np.rint(out[..., 3]), -1).astype(np.int32)
+        return _finish(dmap.normals, depth, uv, face, np.eye(3), {})
+
+    def release(self) -> None:
+        """Release every GL object (and the context, if this made it)."""
+        with self.ctx:
+            self.cache.release()
+            self.program.release()
+            self._target.release()
+        if self._own:
+            self.ctx.release()
+
+    # -- internals --------------------------------------------------------------------------------
+
+    def _geometry(self, mesh: TriangleMesh):
+        t, b = tangent_frame(mesh)
+        data = np.hstack([mesh.positions, mesh.uvs, mesh.normals, t, b]).astype(np.float32)
+        vbo = self.ctx.buffer(data.tobytes())
+        ibo = self.ctx.buffer(np.asarray(mesh.faces, np.int32).tobytes())
+        vao = self.ctx.vertex_array(self.program, [(vbo, "3f 2f 3f 3f 3f", "in_position", "in_uv", "in_normal",
+                                                    "in_tangent", "in_bitangent")], ibo)
+        return vao, vbo, ibo

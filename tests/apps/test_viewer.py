@@ -1,0 +1,61 @@
+"""`strata view`: the orbit and light controls, and a real window under Xvfb showing what the renderer draws."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from strata.apps.viewer import Orbit, trackball_light
+from strata.core.colour import linear_to_srgb8
+from strata.eval.relight import psnr
+from strata.exchange.glb import write_model_glb
+from strata.exchange.scene_file import load_scene
+from strata.synthetic.glossy import GlossyModel
+
+
+def test_orbit_looks_at_its_target_from_its_distance():
+    orbit = Orbit(np.array([1.0, 2.0, 3.0]), 5.0)
+    for dx, dy in ((0, 0), (80, -30), (-200, 400)):
+        orbit.drag(dx, dy)
+        cam = orbit.camera(64, 48)
+        assert np.linalg.norm(cam.centre - orbit.target) == pytest.approx(5.0)
+        u, v = cam.project(orbit.target[None])[0][0]
+        assert (u, v) == pytest.approx((31.5, 23.5))
+    assert -1.5 <= orbit.elevation <= 1.5
+    orbit.zoom(2)
+    assert orbit.distance == pytest.approx(5.0 * 0.81)
+
+
+def test_dragging_the_light_right_turns_it_toward_the_camera_right():
+    orbit = Orbit(np.zeros(3), 4.0, azimuth=0.3)
+    cam = orbit.camera(64, 48)
+    light = -cam.R[2]  # toward the camera
+    turned = trackball_light(light, cam, 50, 0)
+    assert np.linalg.norm(turned) == pytest.approx(1.0)
+    assert turned @ cam.R[0] > 0.3  # moved toward image right
+    assert trackball_light(light, cam, 0, 0) is light
+
+
+@pytest.mark.skipif(shutil.which("xvfb-run") is None, reason="needs Xvfb (apt-get install xvfb; .ci/run installs it)")
+def test_the_window_shows_what_the_renderer_draws(tmp_path):
+    model = tmp_path / "sphere.glb"
+    write_model_glb(model, GlossyModel(size=(32, 64), views=48, basis=(6, 2, 2)).build().stored())
+    shot = tmp_path / "shot.png"
+    result = subprocess.run(["xvfb-run", "-a", "-s", "-screen 0 640x480x24", sys.executable, "-m", "strata", "view",
+                             str(model), "--size", "160x120", "--frames", "3", "--screenshot", str(shot)],
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    window = np.asarray(Image.open(shot))
+    from strata.render.techniques import FrameRenderer
+
+    scene = load_scene(model)
+    renderer = FrameRenderer("single", "pixel")
+    frame = renderer.render(scene, Orbit.framing(scene).camera(160, 120))
+    renderer.release()
+    assert window.shape == (120, 160, 3)
+    assert psnr(window, linear_to_srgb8(frame.colour), np.ones((120, 160), bool)) > 40
