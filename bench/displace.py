@@ -40,7 +40,7 @@ from strata.core.camera import Camera, intrinsics, look_at
 from strata.core.mesh import TriangleMesh
 from strata.model.displacement_bake import bake_displacement
 from strata.model.simplify import decimate
-from strata.render.displacement_raycast import RaycastOptions
+from strata.render.displacement_volume import RaycastOptions
 from strata.render.gpu import GpuRenderer
 from strata.render.gpu.context import create_context
 from strata.render.gpu.displacement_parallax import GpuParallax

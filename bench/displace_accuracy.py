@@ -22,7 +22,8 @@ from strata.core.mesh import TriangleMesh
 from strata.core.rasterize import rasterize
 from strata.model.displacement_bake import bake_displacement
 from strata.model.simplify import decimate
-from strata.render.displacement_raycast import RaycastOptions, raycast_displaced
+from strata.render.displacement_raycast import raycast_displaced
+from strata.render.displacement_volume import RaycastOptions
 
 
 def main() -> None:

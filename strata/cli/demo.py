@@ -104,7 +104,8 @@ def _run(out: Path, args: argparse.Namespace) -> list[str]:
     write_mesh(out / "hull.ply", vertices, faces)
     mesh = trimesh.Trimesh(vertices, faces, process=False)
     ious = reprojection_iou(vertices, faces, capture.cameras, masks)
-    agreement = volume_iou(mi.mesh.positions, mi.mesh.faces, results["voxel"].mesh.positions, results["voxel"].mesh.faces)
+    voxel = results["voxel"].mesh
+    agreement = volume_iou(mi.mesh.positions, mi.mesh.faces, voxel.positions, voxel.faces)
     shown = list(range(0, len(capture), max(1, len(capture) // 4)))[:4]
     tiles = [capture.image(i)[:, :, :3] for i in shown] + [masks[i] for i in shown] + \
         [shade(vertices, faces, capture.cameras[i]) for i in shown]
@@ -114,8 +115,9 @@ def _run(out: Path, args: argparse.Namespace) -> list[str]:
         "resolution": args.resolution,
         "capture_seconds": seconds_capture,
         "compile_seconds": seconds_compile,
-        "mi": {"seconds": mi.seconds, "faces_full": len(mi.mesh.faces), "interpolated_vertices": mi.interpolated_vertices},
-        "voxel": {"seconds": results["voxel"].seconds, "faces_full": len(results["voxel"].mesh.faces)},
+        "mi": {"seconds": mi.seconds, "faces_full": len(mi.mesh.faces),
+               "interpolated_vertices": mi.interpolated_vertices},
+        "voxel": {"seconds": results["voxel"].seconds, "faces_full": len(voxel.faces)},
         "hull_faces": len(faces),
         "watertight": bool(mesh.is_watertight),
         "volume": float(mesh.volume),

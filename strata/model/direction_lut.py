@@ -160,7 +160,7 @@ def _wrap_sphere(i: np.ndarray, j: np.ndarray, r: int) -> tuple[np.ndarray, np.n
     return i, j
 
 
-def _padded_sphere_table(table: np.ndarray) -> np.ndarray:
+def padded_sphere_table(table: np.ndarray) -> np.ndarray:
     """The (R + 2)² table with a one-texel border copied from across the sphere map's fold."""
     r = table.shape[0]
     i, j = np.meshgrid(np.arange(-1, r + 1), np.arange(-1, r + 1), indexing="ij")
@@ -177,7 +177,7 @@ def lookup(lut: DirectionLUT, dirs: np.ndarray) -> np.ndarray:
         table = lut.table
     else:
         i0 = np.floor(x).astype(np.int64)
-        table = _padded_sphere_table(lut.table)
+        table = padded_sphere_table(lut.table)
         x, i0 = x + 1.0, i0 + 1
     f = x - i0
     fu, fv = f[:, 0:1], f[:, 1:2]

@@ -404,7 +404,7 @@ def bake_displacement(high: TriangleMesh, base: TriangleMesh, texture: int = 512
     normals[surface.texel] = normal
     height = fill_gutters(height.reshape(h, w), surface.valid)
     normals = fill_gutters(normals.reshape(h, w, 3), surface.valid)
-    face_range = _face_range(base, height)
+    face_range = face_ranges(base, height)
     return DisplacementMap(base, height.astype(np.float32), normals.astype(np.float32), face_range,
                            float(hit.mean()), time.perf_counter() - started, distance)
 
@@ -461,7 +461,7 @@ def _face_range_kernel(corners, height, reach):
     return out
 
 
-def _face_range(base: TriangleMesh, height: np.ndarray) -> np.ndarray:
+def face_ranges(base: TriangleMesh, height: np.ndarray) -> np.ndarray:
     """Per base triangle (min, max) of d over every texel the bilinear surface above it blends: the texels
     within √2 texels of the triangle in texture space (its texels and a one-texel rim). Bilinear values are
     convex blends of four texels, so the range bounds the sampled surface, as §5.4.2's tight volumes need."""

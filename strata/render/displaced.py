@@ -14,8 +14,9 @@ import numpy as np
 from strata.core.camera import Camera
 from strata.core.errors import InputError
 from strata.model.displacement_bake import DisplacementMap
-from strata.render.displacement_raycast import DisplacedFrame, RaycastOptions, raycast_displaced, shade
-from strata.render.software import Frame
+from strata.render.displacement_raycast import raycast_displaced
+from strata.render.displacement_volume import DisplacedFrame, RaycastOptions, shade
+from strata.render.frame import Frame
 
 DISPLACEMENT_TECHNIQUES: tuple[str, ...] = ("tetra", "planar", "pom", "bump", "software-tetra")
 ALBEDO, AMBIENT = 0.8, 0.15

@@ -5,12 +5,8 @@ centres, z-buffer, exact top-left fill rule), so each pixel knows its visible fa
 barycentrics b. Attributes a (UV, model-frame position, normal, per-vertex coefficients) are interpolated as
 a = Σ b_i a_i, which is what a GPU's perspective-correct varyings give.
 
-Textures are sampled as a GPU samples with LINEAR filtering, CLAMP_TO_EDGE and no mipmaps: for a w×h image
-at texture coordinate (u, v) (origin at the top-left texel's corner), the continuous texel position is
-x = u w − ½, y = v h − ½, clamped to [0, w − 1] × [0, h − 1], and the value is the bilinear blend of the four
-texels around it. A dynamic-texture channel stored at 1/f of the texture's W×H (w_c = ⌈W/f⌉) is sampled at
-(u W/(f w_c), v H/(f h_c)), which puts its texel centres where the box filter put them, so at texel centres
-this equals :meth:`~strata.model.dynamic_texture.DynamicTexture.reconstruct`.
+Textures are sampled as a GPU samples them (:mod:`strata.render.sampling`), so at texel centres a dynamic
+texture equals :meth:`~strata.model.dynamic_texture.DynamicTexture.reconstruct`.
 
 A dynamic-textured pixel is t_c = Σ_p y_p · plane_{c,p}(uv) over the channel's planes (the mean with y_0 = 1,
 then the basis), with y the coefficients at the pixel's granularity (:mod:`strata.render.scene`); then
@@ -19,79 +15,17 @@ YUV → RGB. Ordinary materials follow the Phong equation of :mod:`strata.render
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
-
 import numpy as np
-from numba import njit, prange
 
 from strata.core.camera import Camera
 from strata.core.colour import yuv_to_rgb
 from strata.core.rasterize import rasterize
-from strata.model.dynamic_model import DynamicModel, channel_planes
+from strata.model.dynamic_model import channel_planes
+from strata.render.frame import Frame
+from strata.render.sampling import blend_planes, channel_uv_scale, sample_bilinear
 from strata.render.scene import Granularity, Scene, SceneObject, model_direction, object_direction
 
 PIXEL_CHUNK = 1 << 16  # pixels whose per-pixel coefficients are held at once
-
-
-@dataclass(frozen=True, eq=False)
-class Frame:
-    """A rendered image: ``colour`` H×W×3 linear RGB float32 (the background where empty), ``depth`` H×W
-    float32 camera z (+inf where empty), ``mask`` H×W bool."""
-
-    colour: np.ndarray
-    depth: np.ndarray
-
-    @property
-    def mask(self) -> np.ndarray:
-        return np.isfinite(self.depth)
-
-
-@njit(cache=True, inline="always")
-def _texel_position(t: float, size: int) -> tuple[int, int, float]:
-    x = min(max(t * size - 0.5, 0.0), size - 1.0)
-    i0 = min(math.floor(x), max(size - 2, 0))
-    return i0, min(i0 + 1, size - 1), x - i0
-
-
-@njit(cache=True, parallel=True)
-def sample_bilinear(image: np.ndarray, uv: np.ndarray) -> np.ndarray:
-    """Bilinear samples (n, C) of an h×w×C image at texture coordinates (n, 2), clamped to the edge."""
-    h, w, c = image.shape
-    out = np.empty((len(uv), c), dtype=np.float32)
-    for n in prange(len(uv)):
-        x0, x1, fx = _texel_position(uv[n, 0], w)
-        y0, y1, fy = _texel_position(uv[n, 1], h)
-        for k in range(c):
-            top = image[y0, x0, k] * (1 - fx) + image[y0, x1, k] * fx
-            bottom = image[y1, x0, k] * (1 - fx) + image[y1, x1, k] * fx
-            out[n, k] = top * (1 - fy) + bottom * fy
-    return out
-
-
-@njit(cache=True, parallel=True)
-def blend_planes(planes: np.ndarray, uv: np.ndarray, scale: np.ndarray, weights: np.ndarray) -> np.ndarray:
-    """Σ_p weights[n, p] · planes[p](uv[n] · scale), each plane (P, h, w) sampled bilinearly: values (n,)."""
-    count, h, w = planes.shape
-    out = np.empty(len(uv), dtype=np.float32)
-    for n in prange(len(uv)):
-        x0, x1, fx = _texel_position(uv[n, 0] * scale[0], w)
-        y0, y1, fy = _texel_position(uv[n, 1] * scale[1], h)
-        acc = 0.0
-        for p in range(count):
-            top = planes[p, y0, x0] * (1 - fx) + planes[p, y0, x1] * fx
-            bottom = planes[p, y1, x0] * (1 - fx) + planes[p, y1, x1] * fx
-            acc += weights[n, p] * (top * (1 - fy) + bottom * fy)
-        out[n] = acc
-    return out
-
-
-def channel_uv_scale(model: DynamicModel, channel: int) -> np.ndarray:
-    """(W/(f w_c), H/(f h_c)): texture coordinates → the channel's own, so its texel centres fall where the box
-    filter put them."""
-    h, w = model.texture.size
-    ch = model.texture.channels[channel]
-    return np.array([w / (ch.factor * ch.mean.shape[1]), h / (ch.factor * ch.mean.shape[0])], dtype=np.float32)
 
 
 def _interpolate(values: np.ndarray, corners: np.ndarray, bary: np.ndarray) -> np.ndarray:

@@ -9,6 +9,7 @@ from __future__ import annotations
 from strata.core.camera import Camera
 from strata.core.errors import InputError
 from strata.render import software
+from strata.render.frame import Frame
 from strata.render.scene import Granularity, Scene
 
 TECHNIQUES: tuple[str, ...] = ("software", "blend", "packed", "single")
@@ -32,7 +33,7 @@ class FrameRenderer:
         if self._gpu is not None:
             self._gpu.supports(scene, self.technique, self.granularity)
 
-    def render(self, scene: Scene, camera: Camera) -> software.Frame:
+    def render(self, scene: Scene, camera: Camera) -> Frame:
         if self._gpu is None:
             return software.render(scene, camera, self.granularity)
         return self._gpu.render(scene, camera, self.technique, self.granularity)

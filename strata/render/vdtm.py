@@ -52,8 +52,9 @@ from strata.core.camera import Camera
 from strata.core.mesh import TriangleMesh
 from strata.core.rasterize import rasterize
 from strata.model.view_textures import ViewTextures
+from strata.render.frame import Frame
+from strata.render.sampling import sample_bilinear, texel_position
 from strata.render.scene import SceneObject
-from strata.render.software import Frame, _texel_position, sample_bilinear
 
 EXACT_ANGLE = 1e-7  # ε (radians): within this of a training view, that view alone (with any as close) is used
 _CHUNK = 2048  # pixels per parallel work item (each item owns its scratch arrays)
@@ -112,8 +113,8 @@ def _vdtm_kernel(face: np.ndarray, bary: np.ndarray, faces: np.ndarray, position
             dx /= length
             dy /= length
             dz /= length
-            x0, x1, fx = _texel_position(u, tw)
-            y0, y1, fy = _texel_position(v, th)
+            x0, x1, fx = texel_position(u, tw)
+            y0, y1, fy = texel_position(v, th)
             c00 = (1.0 - fx) * (1.0 - fy)
             c01 = fx * (1.0 - fy)
             c10 = (1.0 - fx) * fy

@@ -10,14 +10,9 @@ from scipy import ndimage
 
 from strata.core.camera import Camera, intrinsics, look_at
 from strata.core.rasterize import rasterize
-from strata.render.displacement_raycast import (
-    RaycastOptions,
-    prism_tetrahedra,
-    raycast_displaced,
-    raycast_planar,
-    shade,
-)
-from strata.render.software import sample_bilinear
+from strata.render.displacement_raycast import raycast_displaced, raycast_planar
+from strata.render.displacement_volume import RaycastOptions, prism_tetrahedra, shade
+from strata.render.sampling import sample_bilinear
 
 
 def _rays(camera: Camera) -> tuple[np.ndarray, np.ndarray]:

@@ -13,6 +13,7 @@ from strata.core.rasterize import rasterize
 from strata.eval.relight import psnr, to_surface_frame
 from strata.model.dynamic_texture import DynamicTextureConfig
 from strata.model.relightable import fit_relightable
+from strata.render.sampling import sample_bilinear
 from strata.render.scene import (
     DirectionalLight,
     Material,
@@ -22,7 +23,7 @@ from strata.render.scene import (
     model_direction,
     single_model_scene,
 )
-from strata.render.software import render, sample_bilinear
+from strata.render.software import render
 from strata.synthetic.glossy import GlossyModel
 
 

@@ -9,8 +9,9 @@ from strata.core.camera import Camera, intrinsics, look_at
 from strata.core.mesh import quad, uv_sphere
 from strata.core.rasterize import rasterize
 from strata.model.view_textures import ViewTextures
+from strata.render.sampling import sample_bilinear
 from strata.render.scene import Material, Scene, SceneObject
-from strata.render.software import render, sample_bilinear
+from strata.render.software import render
 from strata.render.vdtm import render_vdtm, vdtm_nbytes
 
 TEX = 32

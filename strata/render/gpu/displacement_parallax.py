@@ -20,7 +20,7 @@ import moderngl
 import numpy as np
 
 from strata.core.camera import Camera
-from strata.render.displacement_raycast import DisplacedFrame, _finish
+from strata.render.displacement_volume import DisplacedFrame, finish_frame
 from strata.render.gpu.context import (
     FloatTarget,
     ResourceCache,
@@ -112,7 +112,7 @@ class GpuParallax:
         depth = np.where(hit, out[..., 0], np.inf)
         uv = np.where(hit[..., None], out[..., 1:3], 0.0)
         face = np.where(hit, np.rint(out[..., 3]), -1).astype(np.int32)
-        return _finish(dmap.normals, depth, uv, face, np.eye(3), {})
+        return finish_frame(dmap.normals, depth, uv, face, np.eye(3), {})
 
     def release(self) -> None:
         """Release every GL object (and the context, if this made it)."""

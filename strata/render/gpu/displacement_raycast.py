@@ -42,14 +42,14 @@ default):
   rewritten each frame (gl_VertexID is then the index, so the SSBO lookup is unchanged). The image is the same
   (up to ties); with the late depth test it saves only depth/colour writes, not marches.
 * ``silhouette_only`` (§5.4.4) — a base triangle is a *silhouette* one when some vertex has |n̂·v̂| <
-  ``silhouette_threshold`` (default 0.3; n̂ the unit vertex normal, v̂ the unit direction to the camera centre)
-  or its vertices' n·v change sign. Only the prisms of the silhouette triangles and of their one ring (the
-  triangles sharing a vertex, so a neighbour's displaced surface overhanging a silhouette triangle is still
-  found) are marched; everything else is bump mapping, :class:`~strata.render.gpu.displacement_parallax.GpuParallax` with
-  0 steps (the base surface's depth and its own uv). Per pixel the nearer of the two wins, the bump only where
-  its base triangle is not a silhouette one. The object frame must be the world (no ``transform``), as for
-  :class:`~strata.render.gpu.displacement_parallax.GpuParallax`. On the 320-face test sphere the mask's IoU with
-  the full march is 0.994 at 0.3 (0.979 at 0.2).
+  ``silhouette_threshold`` (default 0.3; n̂ the unit vertex normal, v̂ the unit direction to the camera centre) or
+  its vertices' n·v change sign. Only the prisms of the silhouette triangles and of their one ring (the triangles
+  sharing a vertex, so a neighbour's displaced surface overhanging a silhouette triangle is still found) are
+  marched; everything else is bump mapping, :class:`~strata.render.gpu.displacement_parallax.GpuParallax` with 0
+  steps (the base surface's depth and its own uv). Per pixel the nearer of the two wins, the bump only where its
+  base triangle is not a silhouette one. The object frame must be the world (no ``transform``), as for
+  :class:`~strata.render.gpu.displacement_parallax.GpuParallax`. On the 320-face test sphere the mask's IoU with the
+  full march is 0.994 at 0.3 (0.979 at 0.2).
 """
 
 from __future__ import annotations
@@ -60,16 +60,16 @@ import moderngl
 import numpy as np
 
 from strata.core.camera import Camera
-from strata.render.displacement_raycast import (
+from strata.render.displacement_volume import (
     DisplacedFrame,
     RaycastOptions,
-    _finish,
-    _object_frame,
-    _ray_setup,
-    _tetrahedron_maps,
-    _volume_bounds,
+    finish_frame,
+    object_frame,
     planar_normals,
     planar_setup,
+    ray_setup,
+    tetrahedron_maps,
+    volume_bounds,
 )
 from strata.render.gpu.context import (
     FloatTarget,
@@ -120,8 +120,8 @@ class GpuDisplacement:
         mesh = dmap.base
         if mesh.uvs is None or mesh.normals is None:
             raise ValueError("the displacement map's base mesh needs uvs and normals")
-        linear, offset = _object_frame(transform)
-        origin, pixel_to_dir = _ray_setup(camera, linear, offset)
+        linear, offset = object_frame(transform)
+        origin, pixel_to_dir = ray_setup(camera, linear, offset)
         self.cache.collect()
         vao, _vbo, maps = self.cache.get(dmap, ("tets", options.tight), lambda: self._geometry(dmap, options.tight))
         verts, m_inv, g_map, tex0, faces = maps
@@ -148,7 +148,7 @@ class GpuDisplacement:
             if transform is not None and not np.allclose(transform, np.eye(4)):
                 raise ValueError("silhouette_only draws the bump-mapped base in the object frame: no transform")
             silhouette = self._silhouette_faces(mesh, origin, options.silhouette_threshold)
-            ids = np.flatnonzero(_one_ring(mesh.faces, silhouette)[faces])  # silhouette prisms and their ring
+            ids = np.flatnonzero(one_ring(mesh.faces, silhouette)[faces])  # silhouette prisms and their ring
         if options.sort:
             z_row = camera.R[2] @ linear
             centroid_z = verts.mean(axis=1) @ z_row
@@ -179,7 +179,7 @@ class GpuDisplacement:
         else:
             depth, uv, face = self._draw(self.program, vao, height, camera, linear, offset, depth_far, uniforms,
                                          vertices)
-        frame = _finish(dmap.normals, depth, uv, face, linear, {})
+        frame = finish_frame(dmap.normals, depth, uv, face, linear, {})
         if not options.silhouette_only:
             return frame
         return _composite(frame, self._bump().render(dmap, camera, steps=0), silhouette)
@@ -213,7 +213,7 @@ class GpuDisplacement:
             for obj in (vao, vbo, tex):
                 obj.release()
         face[np.isfinite(depth)] = 0
-        return _finish(planar_normals(hmap.astype(np.float64), float(scale)), depth, uv, face, linear, {})
+        return finish_frame(planar_normals(hmap.astype(np.float64), float(scale)), depth, uv, face, linear, {})
 
     def release(self) -> None:
         """Release every GL object (and the context, if this made it)."""
@@ -236,7 +236,7 @@ class GpuDisplacement:
 
     def _geometry(self, dmap: DisplacementMap, tight: bool):
         """The vertex array of every non-degenerate tetrahedron's faces and its per-tetrahedron maps."""
-        X, m_inv, g_map, tex0, ok = _tetrahedron_maps(dmap, _volume_bounds(dmap, tight))
+        X, m_inv, g_map, tex0, ok = tetrahedron_maps(dmap, volume_bounds(dmap, tight))
         faces = np.broadcast_to(np.arange(len(ok))[:, None], ok.shape)[ok]
         verts, m_inv, g_map, tex0 = X[ok], m_inv[ok], g_map[ok], tex0[ok]
         tris = verts[:, _FACES].reshape(-1, 3)  # (T · 12, 3)
@@ -339,14 +339,14 @@ def _prism_bottoms(dmap: DisplacementMap, tight: bool) -> np.ndarray:
     mesh = dmap.base
     f = np.asarray(mesh.faces, np.int64)
     p, n = np.asarray(mesh.positions, np.float64)[f], np.asarray(mesh.normals, np.float64)[f]
-    tri = p + _volume_bounds(dmap, tight)[:, 0, None, None] * n
+    tri = p + volume_bounds(dmap, tight)[:, 0, None, None] * n
     geo = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     flip = (geo * n.sum(1)).sum(1) < 0
     tri[flip] = tri[flip][:, ::-1]
     return tri
 
 
-def _one_ring(faces: np.ndarray, selected: np.ndarray) -> np.ndarray:
+def one_ring(faces: np.ndarray, selected: np.ndarray) -> np.ndarray:
     """(F,) bool: the ``selected`` triangles and every triangle sharing a vertex with one."""
     f = np.asarray(faces, np.int64)
     near = np.zeros(int(f.max()) + 1 if len(f) else 0, bool)

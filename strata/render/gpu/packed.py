@@ -30,8 +30,8 @@ from strata.core.colour import YUV_TO_RGB
 from strata.model.dynamic_model import DynamicModel, channel_planes
 from strata.model.dynamic_texture import quantize_basis
 from strata.render.gpu.context import Limits, require, require_texture, set_uniforms
+from strata.render.sampling import channel_uv_scale
 from strata.render.scene import Granularity, SceneObject, model_direction, object_direction
-from strata.render.software import channel_uv_scale
 
 if TYPE_CHECKING:
     from strata.render.gpu.renderer import GpuRenderer, View

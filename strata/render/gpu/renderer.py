@@ -31,10 +31,10 @@ import numpy as np
 from strata.core.camera import Camera
 from strata.core.errors import InputError
 from strata.core.mesh import TriangleMesh
+from strata.render.frame import Frame
 from strata.render.gpu import blend, material, packed, single
 from strata.render.gpu.context import Limits, ResourceCache, column_major, create_context, set_uniforms, shader_source
 from strata.render.scene import GRANULARITIES, Granularity, Scene, SceneObject
-from strata.render.software import Frame
 
 TECHNIQUES: tuple[str, ...] = ("blend", "packed", "single")
 _MODULES = {"blend": blend, "packed": packed, "single": single}

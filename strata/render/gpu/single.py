@@ -24,11 +24,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from strata.core.colour import YUV_TO_RGB
-from strata.model.direction_lut import _padded_sphere_table
+from strata.model.direction_lut import padded_sphere_table
 from strata.model.dynamic_model import DynamicModel, channel_planes
 from strata.render.gpu.context import Limits, column_major, require, require_texture, set_uniforms
+from strata.render.sampling import channel_uv_scale
 from strata.render.scene import Granularity, SceneObject, object_direction
-from strata.render.software import channel_uv_scale
 
 if TYPE_CHECKING:
     import moderngl
@@ -75,7 +75,7 @@ def _upload(r: GpuRenderer, model: DynamicModel) -> tuple[list[moderngl.TextureA
     if model.lut is None:
         table = np.zeros((1, 1, 4 * nv), np.float32)
     else:
-        t = model.lut.table if model.lut.domain == "hemisphere" else _padded_sphere_table(model.lut.table)
+        t = model.lut.table if model.lut.domain == "hemisphere" else padded_sphere_table(model.lut.table)
         table = np.zeros((*t.shape[:2], 4 * nv), np.float32)
         table[..., :t.shape[2]] = t
     # (i, j, 4·nv) → (layer, row j, column i, 4)

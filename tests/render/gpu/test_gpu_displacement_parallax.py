@@ -8,7 +8,7 @@ import pytest
 
 from strata.core.camera import intrinsics, look_at
 from strata.core.mesh import TriangleMesh
-from strata.model.displacement_bake import DisplacementMap, _face_range
+from strata.model.displacement_bake import DisplacementMap, face_ranges
 from strata.render.gpu import GpuRenderer
 from strata.render.gpu.context import UnsupportedTechnique
 from strata.render.gpu.displacement_parallax import GpuParallax, tangent_frame
@@ -41,7 +41,7 @@ def _quad_map() -> DisplacementMap:
     height = height.astype(np.float32)
     normals = np.zeros((SIZE, SIZE, 3), np.float32)
     normals[..., 2] = 1.0
-    return DisplacementMap(base, height, normals, _face_range(base, height))
+    return DisplacementMap(base, height, normals, face_ranges(base, height))
 
 
 def _camera():

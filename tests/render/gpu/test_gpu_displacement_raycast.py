@@ -9,10 +9,11 @@ from fixtures.displacement_maps import PLANAR_SCALE, RADIUS, bumps, sphere_map
 
 from strata.core.camera import intrinsics, look_at
 from strata.core.mesh import TriangleMesh
-from strata.model.displacement_bake import DisplacementMap, _face_range
-from strata.render.displacement_raycast import RaycastOptions, raycast_displaced, raycast_planar
+from strata.model.displacement_bake import DisplacementMap, face_ranges
+from strata.render.displacement_raycast import raycast_displaced, raycast_planar
+from strata.render.displacement_volume import RaycastOptions
 from strata.render.gpu.context import UnsupportedTechnique
-from strata.render.gpu.displacement_raycast import GpuDisplacement, _one_ring
+from strata.render.gpu.displacement_raycast import GpuDisplacement, one_ring
 
 
 @pytest.fixture(scope="module")
@@ -56,7 +57,7 @@ def _planar_map(quads: int = 8) -> DisplacementMap:
                         normals.astype(np.float32))
     height = (PLANAR_SCALE * bumps(128)).astype(np.float32)
     up = np.broadcast_to(np.array([0, 0, 1], np.float32), (*height.shape, 3)).copy()
-    return DisplacementMap(base, height, up, _face_range(base, height))
+    return DisplacementMap(base, height, up, face_ranges(base, height))
 
 
 @pytest.fixture(scope="module")
@@ -213,7 +214,7 @@ def test_silhouette_only_keeps_the_silhouette_and_bumps_the_interior(caster, sph
     assert iou >= 0.99  # measured 0.994 (threshold 0.3) on this coarse 320-face sphere
     bump = caster._bump().render(dmap, camera, steps=0)
     silhouette = caster._silhouette_faces(dmap.base, camera.centre, options.silhouette_threshold)
-    marched = _one_ring(dmap.base.faces, silhouette)
+    marched = one_ring(dmap.base.faces, silhouette)
     assert 0.1 < silhouette.mean() <= marched.mean() < 0.9
     interior = bump.mask & ~marched[np.maximum(bump.face, 0)]
     assert interior.sum() > 3000

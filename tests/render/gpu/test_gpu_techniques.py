@@ -19,6 +19,7 @@ from fixtures.gpu_scenes import (
 from strata.core.colour import linear_to_srgb8
 from strata.core.errors import InputError
 from strata.render import software
+from strata.render.frame import Frame
 from strata.render.gpu import TECHNIQUES, GpuRenderer, UnsupportedTechnique, packed
 from strata.render.scene import Material, Scene, SceneObject, single_model_scene
 
@@ -45,9 +46,9 @@ def synthetic() -> dict[str, Case]:
 @pytest.fixture(scope="module")
 def references():
     """CPU frames per (case, granularity), rendered once."""
-    store: dict[tuple[str, str], software.Frame] = {}
+    store: dict[tuple[str, str], Frame] = {}
 
-    def get(case: Case, granularity: str) -> software.Frame:
+    def get(case: Case, granularity: str) -> Frame:
         key = (case.name, granularity)
         if key not in store:
             store[key] = software.render(case.scene, case.camera, granularity)
