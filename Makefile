@@ -6,7 +6,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 PYTEST := $(BIN)/python -m pytest -n 2 -p no:cacheprovider
 
-.PHONY: setup demo test test-quick lint lock bench
+.PHONY: setup demo test test-quick fuzz lint lock bench
 
 $(STAMP): requirements.lock pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -17,7 +17,7 @@ $(STAMP): requirements.lock pyproject.toml
 setup: $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/strata demo -o demo_out
+	$(BIN)/strata demo -o demo_out --overwrite
 
 test: $(STAMP)
 	$(BIN)/ruff check strata tests bench
@@ -25,6 +25,9 @@ test: $(STAMP)
 
 test-quick: $(STAMP)
 	$(PYTEST) -m "not slow" tests
+
+fuzz: $(STAMP)
+	STRATA_FUZZ_EXAMPLES=10000 $(PYTEST) -m fuzz tests/fuzz
 
 lint: $(STAMP)
 	$(BIN)/ruff check strata tests bench

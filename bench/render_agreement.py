@@ -20,8 +20,8 @@ from strata.core.mesh import quad, uv_sphere
 from strata.eval.relight import psnr, to_surface_frame
 from strata.model.dynamic_texture import DynamicTextureConfig
 from strata.model.relightable import fit_relightable
+from strata.render.frame_renderer import FrameRenderer
 from strata.render.scene import DirectionalLight, Material, Scene, SceneObject, front_camera, single_model_scene
-from strata.render.techniques import FrameRenderer
 from strata.synthetic.glossy import GlossyModel
 
 SUPPORTED = {"blend": ("object",), "packed": ("object", "vertex"), "single": ("object", "vertex", "pixel")}

@@ -2,40 +2,46 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
 import pytest
+from fixtures.data import data_dir
 
-DATA = Path(os.environ.get("STRATA_DATA", Path(__file__).resolve().parents[2] / "shared" / "data"))
+DATA_FIXTURES = ("lego_dir", "dino_dir", "dino47_dir", "chessboard_dir", "uw_dir", "hotel_dir", "bunny_dir")
 
 
-def _data_dir(name: str) -> Path:
-    path = DATA / name
-    if not path.is_dir():
-        pytest.skip(f"shared data set {name} not found at {path}")
-    return path
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Tests that read a shared data set are marked ``data`` (``-m "not data"`` runs without ../shared)."""
+    for item in items:
+        if set(getattr(item, "fixturenames", ())) & set(DATA_FIXTURES):
+            item.add_marker(pytest.mark.data)
 
 
 @pytest.fixture(scope="session")
 def lego_dir() -> Path:
-    return _data_dir("nerf_synthetic_lego_train")
+    return data_dir("nerf_synthetic_lego_train")
 
 
 @pytest.fixture(scope="session")
 def dino_dir() -> Path:
-    return _data_dir("middlebury_dinoSparseRing")
+    return data_dir("middlebury_dinoSparseRing")
+
+
+@pytest.fixture(scope="session")
+def dino47_dir() -> Path:
+    """Middlebury's full dino: a camera file listing all 363 views, the images of the first 48."""
+    return data_dir("middlebury_dino47", "dino_par.txt")
 
 
 @pytest.fixture(scope="session")
 def chessboard_dir() -> Path:
-    return _data_dir("opencv_chessboard_left")
+    return data_dir("opencv_chessboard_left")
 
 
 @pytest.fixture(scope="session")
 def uw_dir() -> Path:
-    return _data_dir("uw_cse455_psmImages")
+    return data_dir("uw_cse455_psmImages")
 
 
 def sphere_mask(camera, centre: np.ndarray, radius: float) -> np.ndarray:
@@ -62,9 +68,9 @@ def sphere_views():
 
 @pytest.fixture(scope="session")
 def hotel_dir() -> Path:
-    return _data_dir("cmu_hotel_factorization")
+    return data_dir("cmu_hotel_factorization", "point_trajectory.mat", "hotel")
 
 
 @pytest.fixture(scope="session")
 def bunny_dir() -> Path:
-    return _data_dir("stanford_bunny")
+    return data_dir("stanford_bunny")

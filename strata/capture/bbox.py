@@ -58,7 +58,8 @@ def silhouette_bbox(cameras: list[Camera], masks: list[np.ndarray], padding: flo
                                  "no point lies inside every view's silhouette: the cameras or masks disagree")
             if res.status == 3:
                 raise InputError(source, "bounding box", "the views do not enclose the object (the silhouette "
-                                 "cones leave it unbounded along " + "xyz"[axis] + "): give --bbox")
+                                 "cones leave it unbounded along " + "xyz"[axis] + "): add views from other "
+                                 "directions, or give the box to carve (strata hull --bbox)")
             if res.status != 0:
                 raise InputError(source, "bounding box", f"could not be computed ({res.message})")
             store[axis] = res.x[axis]

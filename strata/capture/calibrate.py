@@ -61,11 +61,13 @@ import cv2
 import numpy as np
 
 from strata.capture.capture import Capture
-from strata.capture.formats.native import is_native, write_native
+from strata.capture.formats.native import write_native
+from strata.core import fields
 from strata.core.camera import Camera
-from strata.core.errors import InputError, atomic_path
+from strata.core.errors import InputError
 from strata.core.images import list_images, read_image, write_png
 from strata.core.jsonio import read_json
+from strata.core.outputs import FOLDER, atomic_path, replace_refusal
 
 MIN_VIEWS = 3
 CALIBRATION_FILE = "calibration.json"
@@ -307,28 +309,15 @@ def calibrate(folder: str | os.PathLike, config: CalibrationConfig, intrinsics: 
 def read_intrinsics(path: str | os.PathLike) -> Intrinsics:
     """K, distortion, width and height from a calibration JSON written by :func:`write_calibration`."""
     path = Path(path)
-    d = read_json(path)
-    if not isinstance(d, dict):
-        raise InputError(path, "calibration", "expected a JSON object written by `strata calibrate`")
-    arrays = {}
-    for key in ("K", "distortion"):
-        try:
-            arrays[key] = np.asarray(d[key], dtype=np.float64)
-        except KeyError:
-            raise InputError(path, key, "missing") from None
-        except (TypeError, ValueError) as exc:
-            raise InputError(path, key, f"not numeric ({exc})") from None
-        if not np.all(np.isfinite(arrays[key])):
-            raise InputError(path, key, "contains a non-finite number")
-    K, dist = arrays["K"], arrays["distortion"]
-    if K.shape != (3, 3) or K[0, 0] <= 0 or K[1, 1] <= 0 or not np.allclose(K[2], [0, 0, 1]):
+    d = fields.json_object(read_json(path), path, "calibration")
+    K = fields.matrix(d.get("K", fields.MISSING), path, "K", (3, 3))
+    dist = fields.numbers(d.get("distortion", fields.MISSING), path, "distortion", (None,))
+    if K[0, 0] <= 0 or K[1, 1] <= 0 or not np.allclose(K[2], [0, 0, 1]):
         raise InputError(path, "K", "expected a 3×3 pinhole matrix with positive focal lengths")
-    if dist.ndim != 1 or len(dist) not in _DISTORTION_LENGTHS:
+    if len(dist) not in _DISTORTION_LENGTHS:
         raise InputError(path, "distortion", f"expected a list of {_DISTORTION_LENGTHS} OpenCV coefficients")
-    for key in ("width", "height"):
-        if not isinstance(d.get(key), int) or isinstance(d.get(key), bool) or d[key] <= 0:
-            raise InputError(path, key, f"expected a positive whole number, got {d.get(key)!r}")
-    return Intrinsics(K, dist, d["width"], d["height"])
+    width, height = (fields.integer(d.get(key, fields.MISSING), path, key, minimum=1) for key in ("width", "height"))
+    return Intrinsics(K, dist, width, height)
 
 
 def write_calibration(calibration: Calibration, dest: str | os.PathLike,
@@ -374,21 +363,22 @@ def undistort(pixels: np.ndarray, K: np.ndarray, distortion: np.ndarray) -> np.n
     return out.reshape(pixels.shape)
 
 
-def check_turntable(config: CalibrationConfig, dest: str | os.PathLike) -> None:
-    """Fail early unless the board has a frame all views share and ``dest`` may be (re)placed."""
+def check_turntable(config: CalibrationConfig, dest: str | os.PathLike | None = None) -> None:
+    """Fail early unless the board has a frame all views share and ``dest`` (if given) may be replaced by a
+    capture folder (:func:`strata.core.outputs.replace_refusal`: absent, empty, or written by strata)."""
     if not config.oriented:
         raise InputError("pattern", "size", f"{config.describe()}: with cols + rows even the board looks the "
                          "same turned 180°, so the views cannot share its frame; use e.g. 9×6")
-    dest = Path(dest)
-    if dest.exists() and not (dest.is_dir() and (is_native(dest) or not any(dest.iterdir()))):
-        raise InputError(dest, "output", "exists and is not a native capture folder; refusing to replace it")
+    reason = replace_refusal(dest, FOLDER) if dest is not None else None
+    if reason is not None:
+        raise InputError(dest, "output", reason)
 
 
 def write_turntable_capture(calibration: Calibration, dest: str | os.PathLike) -> TurntableFit:
     """Write a native capture folder of the undistorted views with their cameras in the board frame.
 
     The folder also holds ``calibration.json`` (the full result with the turntable fit). It appears only
-    when complete; an existing ``dest`` is replaced only if it is a native capture folder or empty.
+    when complete; an existing ``dest`` is replaced only if it is empty or a folder strata wrote.
     """
     check_turntable(calibration.config, dest)
     dest = Path(dest)

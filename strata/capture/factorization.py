@@ -57,6 +57,7 @@ origin is the inlier points' centroid, and (weak perspective) s_1 = 1. Under (we
 from __future__ import annotations
 
 import json
+import math
 import os
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -66,8 +67,10 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from strata.capture.tracks import Tracks
-from strata.core.errors import InputError, atomic_path
+from strata.core import fields
+from strata.core.errors import InputError
 from strata.core.jsonio import read_json
+from strata.core.outputs import atomic_path
 
 MODELS = ("orthographic", "weak-perspective")
 CAUCHY_C = 2.385  # 95 % asymptotic efficiency of the Cauchy estimator under Gaussian noise
@@ -112,32 +115,29 @@ class SfmResult:
 
     @classmethod
     def from_dict(cls, doc: dict, source: str | os.PathLike = "SFM.json") -> SfmResult:
-        try:
-            model = doc["model"]
-            frames = doc["frames"]
-            rotations = np.array([f["R"] for f in frames], dtype=np.float64)
-            translations = np.array([f["t"] for f in frames], dtype=np.float64)
-            scales = np.array([f.get("scale", 1.0) for f in frames], dtype=np.float64)
-            points = np.array(doc["points"], dtype=np.float64)
-            inliers = np.array(doc.get("inliers", [True] * len(points)), dtype=bool)
-            rms = float(doc.get("residual_rms_px", float("nan")))
-            ortho = float(doc.get("orthonormality_error", float("nan")))
-        except KeyError as exc:
-            raise InputError(source, str(exc.args[0]), "missing") from None
-        except (TypeError, ValueError):
-            raise InputError(source, "frames/points", "expected frames of R (3×3), t (2), scale and N×3 points") \
-                from None
+        doc = fields.json_object(doc, source, "SFM")
+        model = doc.get("model", fields.MISSING)
         if model not in MODELS:
-            raise InputError(source, "model", f"expected one of {', '.join(MODELS)}, got {model!r}")
-        m = len(frames)
-        if rotations.shape != (m, 3, 3) or translations.shape != (m, 2) or scales.shape != (m,):
-            raise InputError(source, "frames", "each frame needs R (3×3), t (2 numbers) and a scale")
-        if points.ndim != 2 or points.shape[1] != 3 or inliers.shape != (len(points),):
-            raise InputError(source, "points", "expected N×3 points and N inlier flags")
-        for name, a in (("frames", rotations), ("frames", translations), ("frames", scales), ("points", points)):
-            if not np.all(np.isfinite(a)):
-                raise InputError(source, name, "holds a non-finite number")
-        return cls(points, rotations, translations, scales, rms, inliers, model, ortho)
+            raise InputError(source, "model", f"expected one of {', '.join(MODELS)}, got {fields.shown(model)}")
+        rotations, translations, scales = [], [], []
+        for i, frame in enumerate(fields.json_list(doc.get("frames", fields.MISSING), source, "frames")):
+            frame = fields.json_object(frame, source, f"frames[{i}]")
+            rotations.append(fields.matrix(frame.get("R", fields.MISSING), source, f"frames[{i}].R", (3, 3)))
+            translations.append(fields.vector(frame.get("t", fields.MISSING), source, f"frames[{i}].t", 2))
+            scales.append(fields.number(frame.get("scale", 1.0), source, f"frames[{i}].scale", positive=True))
+        points = fields.numbers(doc.get("points", fields.MISSING), source, "points", (None, 3))
+        inliers = fields.json_list(doc.get("inliers", [True] * len(points)), source, "inliers", length=len(points))
+        if not all(isinstance(v, bool) for v in inliers):
+            raise InputError(source, "inliers", "expected true or false for each point")
+        rms, ortho = (_diagnostic(doc, key, source) for key in ("residual_rms_px", "orthonormality_error"))
+        return cls(points, np.array(rotations).reshape(-1, 3, 3), np.array(translations).reshape(-1, 2),
+                   np.array(scales), rms, np.array(inliers, dtype=bool), model, ortho)
+
+
+def _diagnostic(doc: dict, key: str, source: str | os.PathLike) -> float:
+    """A fit diagnostic of SFM.json: a finite number, or NaN (written as such, or absent) where not computed."""
+    value = doc.get(key, math.nan)
+    return math.nan if isinstance(value, float) and math.isnan(value) else fields.number(value, source, key)
 
 
 def write_sfm(path: str | os.PathLike, result: SfmResult) -> Path:

@@ -19,6 +19,7 @@ from strata.capture.bbox import check_bbox_seen, silhouette_bbox
 from strata.capture.marching_intersections import Grid, carve
 from strata.capture.mi_surface import extract_surface
 from strata.capture.voxel_carving import carve_voxels, voxel_surface
+from strata.core import fields
 from strata.core.camera import Camera
 from strata.core.errors import InputError
 from strata.core.mesh import TriangleMesh
@@ -60,6 +61,7 @@ def visual_hull(cameras: list[Camera], masks: list[np.ndarray], config: HullConf
         raise InputError("--method", "method", f"unknown {config.method!r}; choose one of {', '.join(METHODS)}")
     if not 8 <= config.resolution <= 4096:
         raise InputError("--resolution", "resolution", f"{config.resolution} is outside 8..4096")
+    fields.number(config.line_tolerance, "--line-tolerance", "line_tolerance", minimum=0)
     if len(cameras) != len(masks):
         raise InputError(source, "masks", f"{len(masks)} masks for {len(cameras)} cameras")
     for cam, m in zip(cameras, masks, strict=True):

@@ -87,6 +87,9 @@ DEFAULT_NOISE_FLOOR = 2.0
 MIN_RECT_PIXELS = 10
 
 
+MAX_RADIUS = 200  # pixels: the largest opening, closing and |grow| radius (a disk of 401² pixels)
+
+
 @dataclass(frozen=True)
 class SegmentConfig:
     """How to turn a background model into a silhouette.
@@ -117,6 +120,10 @@ class SegmentConfig:
         for name in ("open_radius", "close_radius", "keep_components", "min_component_area", "fill_holes_area"):
             if getattr(self, name) < 0:
                 raise InputError("segment", name, f"must be ≥ 0, got {getattr(self, name)}")
+        for name in ("open_radius", "close_radius", "grow"):
+            if abs(getattr(self, name)) > MAX_RADIUS:
+                raise InputError("segment", name, f"{getattr(self, name)} pixels is beyond the ±{MAX_RADIUS} a "
+                                 "morphology radius may have")
 
 
 @dataclass(frozen=True)

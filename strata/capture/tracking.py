@@ -100,7 +100,7 @@ def to_grey(frame: np.ndarray, bgr: bool = False) -> np.ndarray:
 
 
 def _natural_key(name: str) -> list:
-    return [(0, int(part), part) if part.isdigit() else (1, 0, part.lower()) for part in re.split(r"(\d+)", name)]
+    return [(0, int(part), part) if part.isdecimal() else (1, 0, part.lower()) for part in re.split(r"(\d+)", name)]
 
 
 def frame_files(folder: str | os.PathLike) -> list[Path]:

@@ -18,8 +18,10 @@ from pathlib import Path
 
 import numpy as np
 
-from strata.core.errors import InputError, atomic_path
+from strata.core import fields
+from strata.core.errors import InputError
 from strata.core.jsonio import read_json
+from strata.core.outputs import atomic_path
 
 MIN_FRAMES, MIN_POINTS = 3, 4
 
@@ -87,22 +89,18 @@ class Tracks:
 def read_tracks(path: str | os.PathLike) -> Tracks:
     """Read and validate a track file."""
     path = Path(path)
-    doc = read_json(path)
-    if not isinstance(doc, dict):
-        raise InputError(path, "tracks", "expected a JSON object with frames, points, x, y")
-    arrays = {}
-    for key in ("x", "y"):
-        try:
-            arrays[key] = np.array([[np.nan if v is None else float(v) for v in row] for row in doc[key]],
-                                   dtype=np.float64)
-        except KeyError:
-            raise InputError(path, key, "missing") from None
-        except (TypeError, ValueError):
-            raise InputError(path, key, "expected a list of M rows of N numbers or null") from None
-    tracks = Tracks(arrays["x"], arrays["y"], doc.get("width"), doc.get("height"), tuple(doc.get("files", ())))
+    doc = fields.json_object(read_json(path), path, "tracks")
+    x, y = (fields.numbers(doc.get(key, fields.MISSING), path, key, (None, None), nullable=True) for key in ("x", "y"))
     for key, size in (("frames", 0), ("points", 1)):
-        if key in doc and doc[key] != (arrays["x"].shape[size] if arrays["x"].ndim == 2 else None):
-            raise InputError(path, key, f"says {doc[key]} but x has shape {arrays['x'].shape}")
+        if key in doc and fields.integer(doc[key], path, key, minimum=0) != x.shape[size]:
+            raise InputError(path, key, f"says {doc[key]} but x has shape {x.shape}")
+    width, height = (fields.integer(doc[key], path, key, minimum=1) if key in doc else None
+                     for key in ("width", "height"))
+    files = tuple(fields.string(f, path, f"files[{i}]") for i, f in enumerate(fields.json_list(doc.get("files", []),
+                                                                                                path, "files")))
+    if files and len(files) != len(x):
+        raise InputError(path, "files", f"names {len(files)} frame images for {len(x)} frames")
+    tracks = Tracks(x, y, width, height, files)
     return tracks.validated(path)
 
 

@@ -27,6 +27,7 @@ from strata.capture.calibrate import (
     write_calibration,
     write_turntable_capture,
 )
+from strata.cli.outputs import FILE, FOLDER, Output, add_overwrite_option, plan
 from strata.core.errors import InputError
 
 PATTERN_SYNTAX = "expected chessboard:COLSxROWS[:SQUARE] (inner corners, square size), e.g. chessboard:9x6:0.025"
@@ -46,7 +47,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="the pattern turns with the object: write its views as a native capture folder")
     parser.add_argument("--intrinsics", metavar="CALIB.json", type=Path,
                         help="keep K and distortion from an earlier `strata calibrate -o` result, fit poses only")
-    parser.add_argument("--force", action="store_true", help="replace OUT if it exists")
+    add_overwrite_option(parser)
     parser.set_defaults(func=run)
 
 
@@ -74,13 +75,10 @@ def _check_args(args: argparse.Namespace, config: CalibrationConfig) -> None:
     dest: Path | None = args.output
     if args.turntable and dest is None:
         raise InputError("--turntable", "-o", "needs -o CAPTURE_DIR, the native capture folder to write")
-    if dest is not None and dest.exists():
-        if not args.force:
-            raise InputError(dest, "-o", "already exists (pass --force to replace it)")
-        if not args.turntable and dest.is_dir():
-            raise InputError(dest, "-o", "is a folder; the result is a JSON file (a folder needs --turntable)")
     if args.turntable:
-        check_turntable(config, dest)
+        check_turntable(config)
+    if dest is not None:
+        plan(args, [Output(dest, FOLDER if args.turntable else FILE)], [args.images, args.intrinsics])
 
 
 def _report(calibration: Calibration) -> None:

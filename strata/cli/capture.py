@@ -4,7 +4,8 @@ Silhouettes come from the capture (mask files or the images' alpha), ``--masks D
 writes them) or ``--threshold T`` (grey > T, the Middlebury recipe for dark backgrounds). Then: the visual
 hull by marching intersections, decimation to ``--faces``, a texture atlas at the photos' footprint (at most
 ``--texture`` texels a side), occlusion-aware warping of every photo, and the view-dependent dynamic texture
-with ``--basis`` Y,U,V images. Prints the time, peak memory and bytes of every stage.
+with ``--basis`` Y,U,V images. Prints the time, peak memory and bytes of every stage, and the capture's up axis
+(from the cameras), which the model file's root node turns to glTF's +Y up.
 """
 
 from __future__ import annotations
@@ -19,10 +20,14 @@ from tqdm import tqdm
 from strata.capture.capture import Capture, with_mask_folder
 from strata.capture.formats import load_capture
 from strata.capture.segment import threshold_recipe
+from strata.cli.outputs import FILE, Output, add_overwrite_option, capture_inputs, plan
 from strata.cli.relight import parse_basis
-from strata.core.errors import InputError, atomic_path
-from strata.exchange.glb import write_model_glb
-from strata.model.capture_model import CaptureConfig, build_capture_model
+from strata.core.errors import InputError
+from strata.core.profile import StageLog
+from strata.core.outputs import atomic_path
+from strata.eval.silhouette import reprojection_iou
+from strata.exchange.model_file import write_model_glb
+from strata.model.capture_model import LARGEST_BASIS, CaptureConfig, build_capture_model
 
 
 def add_capture_options(parser: argparse.ArgumentParser) -> None:
@@ -43,9 +48,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("capture", help="photos → hull → atlas → view-dependent dynamic texture (.glb)",
                                    description=__doc__.splitlines()[0].replace("``", ""))
     parser.add_argument("capture", metavar="CAPTURE", type=Path, help="capture folder (any supported layout)")
-    parser.add_argument("-o", "--output", type=Path, required=True, metavar="MODEL.glb")
-    parser.add_argument("--basis", type=parse_basis, default=CaptureConfig.basis, metavar="Y,U,V",
-                        help="basis images per channel (default 16,4,4)")
+    parser.add_argument("-o", "--output", type=Path, required=True, metavar="MODEL.glb",
+                        help="the model file; its stage table goes beside it as MODEL.json")
+    add_overwrite_option(parser)
+    parser.add_argument("--basis", type=parse_basis, default=None, metavar="Y,U,V",
+                        help="basis images per channel (default {0}, fewer with fewer views: Y = min({1}, views − 1), "
+                             "U = V = ⌈Y/4⌉)".format(",".join(map(str, LARGEST_BASIS)), LARGEST_BASIS[0]))
     add_capture_options(parser)
     parser.set_defaults(func=run)
 
@@ -64,11 +72,39 @@ def silhouettes(capture: Capture, args: argparse.Namespace) -> list[np.ndarray]:
     return capture.all_masks()
 
 
-def config_of(args: argparse.Namespace, basis: tuple[int, int, int] = CaptureConfig.basis) -> CaptureConfig:
+def config_of(args: argparse.Namespace, basis: tuple[int, int, int] | None = None) -> CaptureConfig:
     if args.faces < 4 or args.texture < 16:
         raise InputError("--faces" if args.faces < 4 else "--texture", "value", "need --faces ≥ 4, --texture ≥ 16")
     return CaptureConfig(resolution=args.resolution, faces=args.faces, texture=args.texture, basis=basis,
                          missing=args.missing)
+
+
+# A view whose mask the model's silhouette matches worse than this is named (its mask or camera disagrees with
+# the others, or the object left its frame on a side the others do not constrain).
+MIN_IOU = 0.9
+NAMED_VIEWS = 5
+
+
+def silhouette_check(mesh, cameras, masks, log: StageLog | None = None) -> tuple[np.ndarray, str]:
+    """Per view, the reprojection IoU of ``mesh`` (the decimated hull) against the silhouettes, and one line
+    saying how they agree: the mean and the worst view, or which views are below :data:`MIN_IOU`."""
+    if log is None:
+        log = StageLog()
+    with log.stage("check") as entry:
+        ious = reprojection_iou(mesh.positions, mesh.faces, cameras, masks)
+        entry["min_iou"] = round(float(ious.min()), 4)
+    names = [c.name or f"view {i}" for i, c in enumerate(cameras)]
+    worst = int(np.argmin(ious))
+    line = (f"silhouettes: hull reprojection IoU mean {ious.mean():.3f}, lowest {ious[worst]:.3f} "
+            f"({names[worst]})")
+    low = np.flatnonzero(ious < MIN_IOU)
+    if len(low):
+        low = low[np.argsort(ious[low])]
+        shown = ", ".join(f"{names[i]} {ious[i]:.2f}" for i in low[:NAMED_VIEWS])
+        more = f", and {len(low) - NAMED_VIEWS} more" if len(low) > NAMED_VIEWS else ""
+        line = (f"silhouettes disagree: the hull's reprojection IoU is below {MIN_IOU} in {len(low)} of "
+                f"{len(ious)} views ({shown}{more}; mean {ious.mean():.3f}): check those masks and cameras")
+    return ious, line
 
 
 class StageBars:
@@ -90,9 +126,11 @@ class StageBars:
 def run(args: argparse.Namespace) -> int:
     if args.output.suffix.lower() != ".glb":
         raise InputError(args.output, "-o", "the model file must end in .glb")
+    summary = args.output.with_suffix(".json")
+    plan(args, [Output(args.output, FILE), Output(summary, FILE)], [*capture_inputs(args.capture), args.masks])
     capture = load_capture(args.capture)
     config = config_of(args, args.basis)
-    if max(config.basis) >= len(capture):
+    if config.basis is not None and max(config.basis) >= len(capture):
         raise InputError("--basis", "basis", f"at most {len(capture) - 1} basis images from {len(capture)} views")
     masks = silhouettes(capture, args)
     bars = StageBars()
@@ -101,14 +139,21 @@ def run(args: argparse.Namespace) -> int:
                                      capture.source)
     finally:
         bars.close()
+    ious, check = silhouette_check(result.model.mesh, capture.cameras, masks, result.log)
     with result.log.stage("write") as entry:
-        write_model_glb(args.output, result.model)
+        write_model_glb(args.output, result.model, result.orientation)
         entry["bytes"] = args.output.stat().st_size
     print(f"model {args.output}: {len(capture)} views, {len(result.model.mesh.faces)} faces, "
           f"{result.atlas.summary()}, basis {'/'.join(map(str, result.model.basis_counts))}")
+    print(f"  {result.orientation.summary()}")
+    print(f"  {check}")
     for line in result.log.table():
         print(line)
-    summary = args.output.with_suffix(".json")
     with atomic_path(summary) as tmp:
-        tmp.write_text(json.dumps({"stages": result.log.stages, "atlas": result.atlas.summary()}, indent=1))
+        up = result.orientation.up
+        tmp.write_text(json.dumps({"stages": result.log.stages, "atlas": result.atlas.summary(),
+                                   "up": None if up is None else [float(v) for v in up],
+                                   "reprojection_iou": {c.name: round(float(v), 4)
+                                                        for c, v in zip(capture.cameras, ious, strict=True)}},
+                                  indent=1))
     return 0

@@ -32,22 +32,24 @@ from tqdm import tqdm
 from strata.capture.factorization import factorize
 from strata.capture.formats.native import read_native
 from strata.capture.hull import HullConfig, visual_hull
+from strata.cli.outputs import FOLDER, Output, add_overwrite_option, plan
 from strata.core.colour import linear_to_srgb8
-from strata.core.errors import InputError, atomic_path
+from strata.core.errors import InputError
 from strata.core.images import write_png
+from strata.core.outputs import atomic_path
 from strata.eval.relight import psnr
 from strata.eval.silhouette import reprojection_iou
 from strata.eval.structure import structure_error
 from strata.eval.views import methods_for, score_views, summarize
 from strata.eval.volume import volume_iou
-from strata.exchange.glb import write_model_glb
 from strata.exchange.mesh_file import write_mesh
+from strata.exchange.model_file import write_model_glb
 from strata.exchange.scene_file import load_scene
 from strata.model.capture_model import CaptureConfig, build_capture_model
 from strata.model.simplify import decimate
+from strata.render.frame_renderer import FrameRenderer
 from strata.render.preview import contact_sheet, shade
 from strata.render.scene import framing_camera
-from strata.render.techniques import FrameRenderer
 from strata.synthetic.glossy import GlossyModel
 from strata.synthetic.tracks import synthetic_tracks
 from strata.synthetic.turntable import write_synthetic_capture
@@ -57,7 +59,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("demo", help="run the pipeline on a synthetic capture it makes itself",
                                    description=__doc__.splitlines()[0].replace("``", ""))
     parser.add_argument("-o", "--output", metavar="DIR", type=Path, default=Path("demo_out"),
-                        help="folder for the capture, the hull and the pictures (replaced if it exists)")
+                        help="new (or empty) folder for the capture, the hull and the pictures; --overwrite "
+                             "replaces an earlier demo's")
+    add_overwrite_option(parser)
     parser.add_argument("--views", type=int, default=48, help="number of synthetic views")
     parser.add_argument("--resolution", "-n", type=int, default=192, help="hull resolution (rays per axis)")
     parser.add_argument("--faces", type=int, default=8000, help="faces of the decimated hull")
@@ -68,8 +72,7 @@ def run(args: argparse.Namespace) -> int:
     if args.views < 4:
         raise InputError("--views", "views", "need at least 4 views")
     out: Path = args.output
-    if out.exists() and not (out / "demo.json").is_file():
-        raise InputError(out, "-o", "exists and is not a demo output folder; refusing to replace it")
+    plan(args, [Output(out, FOLDER)])
     with atomic_path(out) as tmp:
         tmp.mkdir()
         report = _run(tmp, args)
@@ -168,7 +171,7 @@ def _capture_model(out: Path, capture, masks: list[np.ndarray], args: argparse.N
     with tqdm(total=2 * len(train), desc="capture system", unit="step", leave=False, disable=None) as bar:
         result = build_capture_model(lambda j: capture.image(int(train[j]))[..., :3], [masks[i] for i in train],
                                      [capture.cameras[i] for i in train], config, lambda stage, n, total: bar.update(n))
-    write_model_glb(out / "captured.glb", result.model)
+    write_model_glb(out / "captured.glb", result.model, result.orientation)  # stands up in glTF viewers
     methods = methods_for(result.views, result.model.mesh, model=result.model)
     scores, tiles = score_views(methods, [capture.cameras[i] for i in held], [capture.image(i) for i in held],
                                 [masks[i] for i in held], keep=3)

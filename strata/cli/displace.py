@@ -15,12 +15,15 @@ import time
 from pathlib import Path
 
 import numpy as np
-import trimesh
 
+from strata.cli.outputs import FILE, Output, add_overwrite_option, plan
+from strata.core import fields
 from strata.core.errors import InputError
+from strata.core.memory import check_fits
 from strata.core.mesh import TriangleMesh
-from strata.exchange.glb import write_displaced_glb
-from strata.model.displacement_bake import bake_displacement
+from strata.exchange.mesh_file import load_trimesh
+from strata.exchange.model_file import write_displaced_glb
+from strata.model.displacement_bake import BAKE_BYTES_PER_TEXEL, bake_displacement, nonmanifold_edges
 from strata.model.simplify import decimate
 
 
@@ -31,6 +34,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--base", type=Path, metavar="LOW.ply", help="the coarse base mesh")
     parser.add_argument("--faces", type=int, metavar="F", help="decimate the high mesh to F triangles for the base")
     parser.add_argument("-o", "--output", type=Path, required=True, metavar="MODEL.glb")
+    add_overwrite_option(parser)
     parser.add_argument("--texture", type=int, default=512, metavar="S", help="texture side in texels (default 512)")
     parser.add_argument("--max-distance", type=float, metavar="D",
                         help="longest displacement each way, model units (default: 5 %% of the high mesh's "
@@ -43,12 +47,7 @@ def read_mesh(path: Path, option: str) -> TriangleMesh:
     top-left origin."""
     if not path.is_file():
         raise InputError(path, option, "not found")
-    try:
-        loaded = trimesh.load(path, force="mesh", process=False)
-    except Exception as exc:  # trimesh raises many kinds for unreadable files
-        raise InputError(path, option, f"unreadable mesh ({exc})") from None
-    if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
-        raise InputError(path, option, "holds no triangles")
+    loaded = load_trimesh(path, option, "file")
     faces = np.asarray(loaded.faces)
     used = np.zeros(len(loaded.vertices), bool)
     used[faces.ravel()] = True
@@ -67,6 +66,11 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--base", "base", "give --base LOW.ply or --faces F (one of them)")
     if args.texture < 16 or args.texture > 8192:
         raise InputError("--texture", "texture", f"expected 16…8192 texels, got {args.texture}")
+    check_fits(args.texture**2 * BAKE_BYTES_PER_TEXEL, "--texture", "texture",
+               f"baking a {args.texture}×{args.texture} texture (about {BAKE_BYTES_PER_TEXEL} bytes a texel)")
+    if args.max_distance is not None:
+        fields.number(args.max_distance, "--max-distance", "max_distance", positive=True)
+    plan(args, [Output(args.output, FILE)], [args.high, args.base])
     high = read_mesh(args.high, "HIGH")
     if args.base is not None:
         base, base_source = read_mesh(args.base, "--base"), args.base
@@ -74,6 +78,10 @@ def run(args: argparse.Namespace) -> int:
         if not 4 <= args.faces < len(high.faces):
             raise InputError("--faces", "faces", f"expected 4 … {len(high.faces) - 1} (the high mesh has "
                              f"{len(high.faces)}), got {args.faces}")
+        bad = nonmanifold_edges(high.faces)
+        if bad:
+            raise InputError(args.high, "faces", f"the scan is not manifold ({bad} edges are shared by more than two "
+                             "triangles), so no decimation of it is: give a manifold base mesh with --base LOW.ply")
         started = time.perf_counter()
         v, f = decimate(high.positions, high.faces, args.faces)
         base, base_source = TriangleMesh(v, f), f"{args.high} decimated to --faces {args.faces}"

@@ -16,8 +16,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from strata.apps.track_editor import TrackEditorState, frame_number, run_track_editor
+from strata.apps.track_editor.state import TrackEditorState, frame_number
+from strata.apps.track_editor.window import run_track_editor
 from strata.capture.tracks import Tracks, hotel_tracks, read_tracks
+from strata.cli.outputs import FILE, Output, add_overwrite_option, plan
 from strata.cli.render import parse_size
 from strata.core.errors import InputError
 from strata.core.images import list_images
@@ -32,6 +34,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="folder of the frame images (ordered by the numbers in their names)")
     parser.add_argument("-o", "--output", type=Path, metavar="EDITED.json",
                         help="where S saves the edited tracks (default TRACKS.edited.json)")
+    add_overwrite_option(parser)
     parser.add_argument("--faces", type=Path, metavar="FACES.json", help="start from this triangulation "
                         "(default: Delaunay of the mean positions)")
     parser.add_argument("--mean", action="store_true", help="draw the triangulation at the points' mean "
@@ -66,6 +69,10 @@ def frame_files(folder: Path, count: int) -> list[Path]:
 
 
 def run(args: argparse.Namespace) -> int:
+    output = args.output or args.tracks.with_name(args.tracks.stem + ".edited.json")
+    faces_out = output.with_name(output.stem + ".faces.json")
+    plan(args, [Output(output, FILE), Output(faces_out, FILE), Output(args.screenshot, FILE, "--screenshot", True)],
+         [args.tracks, args.frames, args.faces])
     tracks = load_tracks(args.tracks)
     frames = frame_files(args.frames, tracks.frames)
     if not 0 <= args.start < tracks.frames:
@@ -73,8 +80,6 @@ def run(args: argparse.Namespace) -> int:
     if args.frames_to_draw is not None and args.frames_to_draw < 1:
         raise InputError("--frames-to-draw", "N", f"expected at least 1, got {args.frames_to_draw}")
     faces = read_faces(args.faces, tracks.points) if args.faces is not None else delaunay(tracks)
-    output = args.output or args.tracks.with_name(args.tracks.stem + ".edited.json")
-    faces_out = output.with_name(output.stem + ".faces.json")
     state = TrackEditorState(tracks, faces, frame=args.start, on_current_frame=not args.mean)
     state.frame_names = tuple(f.name for f in frames)
     state.message = f"faces from {args.faces}" if args.faces else "Delaunay of the mean positions"

@@ -21,15 +21,18 @@ from tqdm import tqdm
 
 from strata.capture.formats import load_capture
 from strata.cli.capture import StageBars, add_capture_options, config_of, silhouettes
+from strata.cli.outputs import FOLDER, Output, add_overwrite_option, capture_inputs, plan
 from strata.cli.relight import parse_basis
 from strata.cli.render import read_cameras
-from strata.core.errors import InputError, atomic_path
+from strata.core import fields
+from strata.core.errors import InputError
 from strata.core.images import write_png
+from strata.core.outputs import atomic_path
 from strata.core.profile import StageLog
 from strata.eval.plots import plot_psnr_vs_size
 from strata.eval.relight import folds
 from strata.eval.views import DEFAULT_BASES, merge, methods_for, score_views, summarize
-from strata.exchange.glb import read_model_glb
+from strata.exchange.model_file import read_model_glb
 from strata.model.capture_model import capture_mesh, texture_views
 from strata.model.texture_warp import WarpConfig, warp_views
 from strata.render.preview import contact_sheet
@@ -61,6 +64,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                        help="where the dynamic texture takes its view direction (default object: as it was fitted, "
                             "one direction per photo)")
     views.add_argument("-o", "--output", type=Path, metavar="DIR", help="folder for the table, plot and pictures")
+    add_overwrite_option(views)
     add_capture_options(views)
     views.set_defaults(func=run_views)
 
@@ -72,9 +76,13 @@ def _held_out_folds(args: argparse.Namespace, capture) -> list[np.ndarray]:
         if not 1 <= args.holdout < len(capture):
             raise InputError("--holdout", "holdout", f"must be between 1 and {len(capture) - 1}")
         chosen = folds(len(capture), args.holdout)
-        return chosen[:args.folds] if args.folds else chosen
+        if args.folds is None:
+            return chosen
+        return chosen[:fields.integer(args.folds, "--folds", "folds", minimum=1, maximum=len(chosen))]
     if args.model is None:
         raise InputError("--test", "model", "--test scores a built MODEL.glb: give it before --test")
+    if args.folds is not None:
+        raise InputError("--folds", "folds", "--folds picks among the --holdout folds; --test holds out one set")
     names = [c.name for c in capture.cameras]
     held = []
     for camera in read_cameras(args.test):
@@ -85,6 +93,8 @@ def _held_out_folds(args: argparse.Namespace, capture) -> list[np.ndarray]:
 
 
 def run_views(args: argparse.Namespace) -> int:
+    if args.output is not None:
+        plan(args, [Output(args.output, FOLDER)], [*capture_inputs(args.capture), args.model, args.test, args.masks])
     capture = load_capture(args.capture)
     config = config_of(args)
     held_folds = _held_out_folds(args, capture)
@@ -137,17 +147,15 @@ def _texel_density(mesh, size: tuple[int, int]) -> float:
 
 def _write_outputs(out: Path, rows: list[dict], pictures: list[list[np.ndarray]], names: list[str],
                    title: str) -> None:
-    out.mkdir(parents=True, exist_ok=True)
-    with atomic_path(out / "views_eval.json") as tmp:
-        tmp.write_text(json.dumps(rows, indent=1))
-    with atomic_path(out / "views_eval.png") as tmp:
-        plot_psnr_vs_size(rows, tmp, f"held-out views: {Path(title).name}", "bytes", "bytes kept (beyond the mesh)",
-                          log_x=True)
-    if pictures:
-        scale = min(1.0, 320 / max(pictures[0][0].shape[:2]))
-        tiles = [np.asarray(Image.fromarray(t).resize((round(t.shape[1] * scale), round(t.shape[0] * scale)),
-                                                      Image.BILINEAR)) for row in pictures for t in row]
-        with atomic_path(out / "views_pictures.png") as tmp:
-            write_png(tmp, contact_sheet(tiles, cols=len(pictures[0])))
-        (out / "views_pictures.txt").write_text("columns: photo | " + " | ".join(names) + "\n")
+    with atomic_path(out) as tmp:
+        tmp.mkdir()
+        (tmp / "views_eval.json").write_text(json.dumps(rows, indent=1))
+        plot_psnr_vs_size(rows, tmp / "views_eval.png", f"held-out views: {Path(title).name}", "bytes",
+                          "bytes kept (beyond the mesh)", log_x=True)
+        if pictures:
+            scale = min(1.0, 320 / max(pictures[0][0].shape[:2]))
+            tiles = [np.asarray(Image.fromarray(t).resize((round(t.shape[1] * scale), round(t.shape[0] * scale)),
+                                                          Image.BILINEAR)) for row in pictures for t in row]
+            write_png(tmp / "views_pictures.png", contact_sheet(tiles, cols=len(pictures[0])))
+            (tmp / "views_pictures.txt").write_text("columns: photo | " + " | ".join(names) + "\n")
     print(f"  wrote {out / 'views_eval.json'}, views_eval.png and views_pictures.png")

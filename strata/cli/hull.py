@@ -20,6 +20,7 @@ from tqdm import tqdm
 from strata.capture.capture import with_mask_folder
 from strata.capture.formats import load_capture
 from strata.capture.hull import METHODS, HullConfig, visual_hull
+from strata.cli.outputs import FILE, Output, add_overwrite_option, capture_inputs, plan
 from strata.core.errors import InputError
 from strata.exchange.mesh_file import MESH_SUFFIXES, write_mesh
 from strata.model.simplify import decimate
@@ -41,6 +42,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("capture", metavar="CAPTURE", type=Path, help="capture folder (any supported layout)")
     parser.add_argument("-o", "--output", metavar="OUT", type=Path, required=True,
                         help=f"mesh file to write ({', '.join(MESH_SUFFIXES)})")
+    add_overwrite_option(parser)
     parser.add_argument("--resolution", "-n", type=int, default=256, help="rays (MI) or samples (voxel) per axis")
     parser.add_argument("--method", choices=METHODS, default="mi",
                         help="mi: marching intersections; voxel: dense voxel carving baseline")
@@ -58,6 +60,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(args.output, "-o", f"unknown mesh format; use one of {', '.join(MESH_SUFFIXES)}")
     if args.faces is not None and args.faces < 4:
         raise InputError("--faces", "faces", "must be at least 4")
+    plan(args, [Output(args.output, FILE)], [*capture_inputs(args.capture), args.masks])
     capture = load_capture(args.capture)
     if args.masks is not None:
         capture = with_mask_folder(capture, args.masks)

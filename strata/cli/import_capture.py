@@ -11,8 +11,8 @@ import argparse
 from pathlib import Path
 
 from strata.capture.formats import detect_layout, load_capture
-from strata.capture.formats.native import is_native, write_native
-from strata.core.errors import InputError
+from strata.capture.formats.native import write_native
+from strata.cli.outputs import FOLDER, Output, add_overwrite_option, capture_inputs, plan
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -22,20 +22,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("src", metavar="SRC", type=Path,
                         help="capture folder (or a transforms*.json / *_par.txt file); layout auto-detected")
     parser.add_argument("-o", "--output", metavar="DST", type=Path, required=True,
-                        help="native capture folder to write (must not exist, unless --force)")
-    parser.add_argument("--force", action="store_true",
-                        help="replace DST if it is an existing native capture folder or empty")
+                        help="new (or empty) native capture folder to write")
+    add_overwrite_option(parser)
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     dest: Path = args.output
-    if dest.exists():
-        replaceable = dest.is_dir() and (is_native(dest) or not any(dest.iterdir()))
-        if not args.force:
-            raise InputError(dest, "-o", "already exists (pass --force to replace a native capture folder)")
-        if not replaceable:
-            raise InputError(dest, "-o", "exists and is not a native capture folder; refusing to replace it")
+    plan(args, [Output(dest, FOLDER)], capture_inputs(args.src))
     layout = detect_layout(args.src)
     capture = load_capture(args.src)
     write_native(capture, dest)

@@ -25,13 +25,17 @@ from tqdm import tqdm
 
 from strata.capture.capture import Capture
 from strata.capture.formats import load_capture
+from strata.cli.outputs import FILE, FOLDER, Output, add_overwrite_option, capture_inputs, plan
 from strata.cli.relight import parse_basis
+from strata.core import fields
 from strata.core.colour import linear_to_srgb8
-from strata.core.errors import InputError, atomic_path
+from strata.core.errors import InputError
 from strata.core.images import write_png
+from strata.core.jsonio import read_json
+from strata.core.outputs import atomic_path
 from strata.eval.plots import plot_psnr_vs_size
 from strata.eval.relight import masked_ssim, psnr
-from strata.exchange.glb import write_model_glb
+from strata.exchange.model_file import write_model_glb
 from strata.model.dynamic_model import DynamicModel
 from strata.model.dynamic_texture import DynamicTextureConfig
 from strata.model.planar_texture import DEFAULT_SIZE, fit_flat, fit_planar, rectify_capture
@@ -50,7 +54,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     actions = parser.add_subparsers(dest="action", metavar="ACTION", required=True)
     make = actions.add_parser("make", help="render the synthetic planar-relief capture",
                               description="Render a relief plate with corner markers from many directions.")
-    make.add_argument("dest", metavar="DEST", type=Path, help="capture folder to write")
+    make.add_argument("dest", metavar="DEST", type=Path, help="new (or empty) capture folder to write")
+    add_overwrite_option(make)
     make.add_argument("--train", type=int, default=60, help="training views (default 60)")
     make.add_argument("--test", type=int, default=12, help="held-out views (default 12)")
     make.add_argument("--image-size", type=parse_image_size, default=(320, 240), metavar="WxH",
@@ -62,6 +67,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                                description="Rectify the photos and fit a dynamic texture over view directions.")
     build.add_argument("capture", metavar="CAPTURE", type=Path, help="capture with cameras and corner markers")
     build.add_argument("-o", "--output", type=Path, required=True, metavar="MODEL.glb")
+    add_overwrite_option(build)
     build.add_argument("--basis", type=parse_basis, default=(8, 3, 3), metavar="Y,U,V",
                        help="basis images per channel (default 8,3,3)")
     build.add_argument("--size", type=int, default=DEFAULT_SIZE, metavar="S", help=f"texture size (default "
@@ -83,6 +89,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                          "as in fitting)")
     ev.add_argument("-o", "--output", type=Path, default=None, metavar="DIR",
                     help="folder for planar_eval.json, planar_eval.png and planar_views.png")
+    add_overwrite_option(ev)
     ev.set_defaults(func=run_eval)
 
 
@@ -95,6 +102,7 @@ def parse_image_size(text: str) -> tuple[int, int]:
 
 
 def run_make(args: argparse.Namespace) -> int:
+    plan(args, [Output(args.dest, FOLDER, "DEST")])
     with tqdm(total=args.train + args.test, desc="rendering views", unit="view", leave=False, disable=None) as bar:
         write_planar_relief_capture(args.dest, args.train, args.test, args.image_size, args.seed, args.relief,
                                     progress=bar.update)
@@ -106,6 +114,7 @@ def run_make(args: argparse.Namespace) -> int:
 def run_build(args: argparse.Namespace) -> int:
     if args.output.suffix.lower() != ".glb":
         raise InputError(args.output, "-o", "the model file must end in .glb")
+    plan(args, [Output(args.output, FILE)], capture_inputs(args.capture))
     capture = load_capture(args.capture)
     with tqdm(total=len(capture), desc="rectifying", unit="view", leave=False, disable=None) as bar:
         views = rectify_capture(capture, size=args.size, progress=bar.update)
@@ -128,17 +137,15 @@ def split_indices(capture: Capture, path: Path | None, split_file: Path | None, 
     split_file = split_file or path / SPLIT_FILE
     if not split_file.is_file():
         raise InputError(split_file, "file", "not found: give --test split.json or --holdout K")
-    try:
-        split = json.loads(split_file.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(split_file, "JSON", f"not valid JSON ({exc})") from None
+    split = fields.json_object(read_json(split_file), split_file, "split")
     index = {p.name: i for i, p in enumerate(capture.images)}
     lists = {}
     for key in ("train", "test"):
-        names = split.get(key) if isinstance(split, dict) else None
-        if names is None and key == "train":
+        if key not in split and key == "train":
             continue
-        if not isinstance(names, list) or not names:
+        names = [fields.string(name, split_file, f"{key}[{i}]")
+                 for i, name in enumerate(fields.json_list(split.get(key, fields.MISSING), split_file, key))]
+        if not names:
             raise InputError(split_file, key, "expected a non-empty list of image names")
         missing = [name for name in names if name not in index]
         if missing:
@@ -181,6 +188,8 @@ def evaluate_planar(capture: Capture, train: list[int], test: list[int], bases: 
 
 
 def run_eval(args: argparse.Namespace) -> int:
+    if args.output is not None:
+        plan(args, [Output(args.output, FOLDER)], [*capture_inputs(args.capture), args.test])
     capture = load_capture(args.capture)
     train, test = split_indices(capture, args.capture, args.test, args.holdout)
     bases = args.basis or list(EVAL_BASES)
@@ -192,21 +201,19 @@ def run_eval(args: argparse.Namespace) -> int:
     for r in rows:
         print(f"  {r['method']:10s} {r['psnr']:8.2f} {r['ssim']:7.4f} {r['bytes']:9d}")
     if args.output is not None:
-        args.output.mkdir(parents=True, exist_ok=True)
         names = [capture.images[i].name for i in test]
-        with atomic_path(args.output / "planar_eval.json") as tmp:
-            tmp.write_text(json.dumps({"capture": str(args.capture), "train": len(train), "test": names,
-                                       "texture_size": args.size, "granularity": args.granularity, "methods": rows},
-                                      indent=1))
-        with atomic_path(args.output / "planar_eval.png") as tmp:
-            plot_psnr_vs_size(rows, tmp, f"planar view variation: {args.capture.name}", "bytes",
-                              "model size (bytes: 8-bit planes + float16 LUT)")
         picks = sorted(set(np.round(np.linspace(0, len(test) - 1, min(EXAMPLE_VIEWS, len(test)))).astype(int)))
         dt = rows[len(bases) - 1]["method"]
         strip = np.concatenate([np.concatenate([capture.image(test[k])[..., :3], renders[dt][k], renders["flat"][k]],
                                                axis=1) for k in picks])
-        with atomic_path(args.output / "planar_views.png") as tmp:
-            write_png(tmp, strip)
+        with atomic_path(args.output) as tmp:
+            tmp.mkdir()
+            (tmp / "planar_eval.json").write_text(json.dumps(
+                {"capture": str(args.capture), "train": len(train), "test": names, "texture_size": args.size,
+                 "granularity": args.granularity, "methods": rows}, indent=1))
+            plot_psnr_vs_size(rows, tmp / "planar_eval.png", f"planar view variation: {args.capture.name}", "bytes",
+                              "model size (bytes: 8-bit planes + float16 LUT)")
+            write_png(tmp / "planar_views.png", strip)
         print(f"  wrote planar_eval.json, planar_eval.png and planar_views.png (photo | {dt} | flat) to "
               f"{args.output}")
     return 0

@@ -26,10 +26,12 @@ from tqdm import tqdm
 from strata.capture.formats import load_capture
 from strata.capture.formats.native import read_lights
 from strata.capture.light_estimation import Circle, chrome_light, luminance, matte_light
+from strata.cli.outputs import FILE, FOLDER, Output, add_overwrite_option, capture_inputs, plan
 from strata.cli.render import parse_vector
 from strata.core.colour import linear_to_srgb8, srgb_to_linear
-from strata.core.errors import InputError, atomic_path
+from strata.core.errors import InputError
 from strata.core.images import write_png
+from strata.core.outputs import atomic_path
 from strata.eval.plots import plot_psnr_vs_size
 from strata.eval.relight import (
     DEFAULT_BASES,
@@ -39,11 +41,12 @@ from strata.eval.relight import (
     folds,
     to_surface_frame,
 )
-from strata.exchange.glb import read_model_glb, write_model_glb
+from strata.exchange.model_file import read_model_glb, write_model_glb
 from strata.model.dynamic_texture import DynamicTextureConfig
 from strata.model.relightable import fit_relightable
+from strata.render.frame_renderer import FrameRenderer
 from strata.render.scene import front_camera, single_model_scene
-from strata.render.techniques import TECHNIQUES, FrameRenderer
+from strata.render.techniques import names
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -58,11 +61,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     help="estimate the lights from a chrome or matte sphere in view instead of reading them")
     ev.add_argument("-o", "--output", type=Path, default=None, metavar="DIR",
                     help="folder for relight_eval.json and relight_eval.png (default: print only)")
+    add_overwrite_option(ev)
     ev.set_defaults(func=run_eval)
     build = actions.add_parser("build", help="fit the relightable dynamic texture and write MODEL.glb",
                                description="Fit a dynamic texture over light directions and write the .glb.")
     build.add_argument("capture", metavar="CAPTURE", type=Path, help="capture with lights (lights.json or lights.txt)")
     build.add_argument("-o", "--output", type=Path, required=True, metavar="MODEL.glb")
+    add_overwrite_option(build)
     build.add_argument("--basis", type=parse_basis, default=(6, 2, 2), metavar="Y,U,V",
                        help="basis images per channel (default 6,2,2)")
     build.add_argument("--sphere", type=parse_sphere, default=None, metavar="KIND:cx,cy,r",
@@ -74,8 +79,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     group = render.add_mutually_exclusive_group(required=True)
     group.add_argument("--light", type=parse_vector, metavar="x,y,z", help="one light direction (camera frame)")
     group.add_argument("--lights", type=Path, metavar="lights.json", help="one PNG per entry, named by its file")
-    render.add_argument("-o", "--output", type=Path, required=True, metavar="OUT.png|DIR")
-    render.add_argument("--technique", choices=TECHNIQUES, default="software",
+    render.add_argument("-o", "--output", type=Path, required=True, metavar="OUT.png|DIR",
+                        help="a PNG file with --light, a new (or empty) folder with --lights")
+    add_overwrite_option(render)
+    render.add_argument("--technique", choices=names("surface"), default="software",
                         help="the CPU reference (default) or a GPU technique; all draw the model's quad from its "
                              "own camera, pixel for pixel")
     render.set_defaults(func=run_render)
@@ -137,6 +144,7 @@ def _lit_capture(path: Path, sphere: tuple[str, Circle] | None = None):
 def run_build(args: argparse.Namespace) -> int:
     if args.output.suffix.lower() != ".glb":
         raise InputError(args.output, "-o", "the model file must end in .glb")
+    plan(args, [Output(args.output, FILE)], capture_inputs(args.capture))
     _, photos, lights = _lit_capture(args.capture, args.sphere)
     if max(args.basis) >= len(photos):
         raise InputError("--basis", "basis", f"at most {len(photos) - 1} basis images from {len(photos)} images")
@@ -149,6 +157,7 @@ def run_build(args: argparse.Namespace) -> int:
 
 
 def run_render(args: argparse.Namespace) -> int:
+    plan(args, [Output(args.output, FILE if args.light is not None else FOLDER)], [args.model, args.lights])
     model = read_model_glb(args.model)
     if args.light is not None:
         jobs = [(args.light, args.output, "--light")]
@@ -178,6 +187,8 @@ def run_render(args: argparse.Namespace) -> int:
 
 
 def run_eval(args: argparse.Namespace) -> int:
+    if args.output is not None:
+        plan(args, [Output(args.output, FOLDER)], capture_inputs(args.capture))
     capture, photos, lights = _lit_capture(args.capture, args.sphere)
     if not 1 <= args.holdout < len(capture):
         raise InputError("--holdout", "holdout", f"must be between 1 and {len(capture) - 1}")
@@ -192,11 +203,10 @@ def run_eval(args: argparse.Namespace) -> int:
     for r in rows:
         print(f"  {r['method']:14s} {r['psnr']:8.2f} {r['ssim']:7.4f} {r['bytes_per_pixel']:9.2f}")
     if args.output is not None:
-        args.output.mkdir(parents=True, exist_ok=True)
-        with atomic_path(args.output / "relight_eval.json") as tmp:
-            tmp.write_text(json.dumps(rows, indent=1))
-        with atomic_path(args.output / "relight_eval.png") as tmp:
-            plot_psnr_vs_size(rows, tmp, f"relighting: {args.capture.name}", "bytes_per_pixel",
+        with atomic_path(args.output) as tmp:
+            tmp.mkdir()
+            (tmp / "relight_eval.json").write_text(json.dumps(rows, indent=1))
+            plot_psnr_vs_size(rows, tmp / "relight_eval.png", f"relighting: {args.capture.name}", "bytes_per_pixel",
                               "bytes per pixel (8-bit planes)")
         print(f"  wrote {args.output / 'relight_eval.json'} and {args.output / 'relight_eval.png'}")
     return 0

@@ -30,8 +30,10 @@ from strata.capture.segment import (
     mask_from_alpha,
     segment,
 )
-from strata.core.errors import InputError, atomic_path
+from strata.cli.outputs import FOLDER, Output, add_overwrite_option, capture_inputs, plan
+from strata.core.errors import InputError
 from strata.core.images import list_images, read_image, write_png
+from strata.core.outputs import atomic_path
 
 _RECT = re.compile(r"^\s*(-?\d+)\s*,\s*(-?\d+)\s*,\s*(-?\d+)\s*,\s*(-?\d+)\s*(?:@(.+))?$")
 
@@ -47,7 +49,7 @@ def _positive(text: str) -> float:
 
 
 def _non_negative(text: str) -> int:
-    if not text.isdigit():
+    if not text.isdecimal():
         raise argparse.ArgumentTypeError(f"expected an integer ≥ 0, got {text!r}")
     return int(text)
 
@@ -75,8 +77,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--fill-holes", type=_non_negative, default=SegmentConfig.fill_holes_area, metavar="AREA",
                         help="fill enclosed background regions smaller than AREA pixels (default %(default)s)")
     parser.add_argument("-o", "--output", metavar="MASKDIR", type=Path, required=True,
-                        help="folder of masks to write (must not exist, unless --force)")
-    parser.add_argument("--force", action="store_true", help="replace MASKDIR if it holds only PNG files")
+                        help="new (or empty) folder of masks to write")
+    add_overwrite_option(parser)
     parser.set_defaults(func=run)
 
 
@@ -107,24 +109,13 @@ def find_image(images: list[Path], name: str, capture: Path) -> int:
     raise InputError("--background", "IMAGE", f"no image named {name!r} in {capture}")
 
 
-def _check_output(dest: Path, images: list[Path], force: bool) -> None:
-    resolved = dest.resolve()
-    if any(resolved in p.resolve().parents for p in images):
-        raise InputError(dest, "-o", "holds the capture's images; choose another folder for the masks")
-    if dest.exists():
-        if not force:
-            raise InputError(dest, "-o", "already exists (pass --force to replace a folder of masks)")
-        if not dest.is_dir() or any(p.is_dir() or p.suffix.lower() != ".png" for p in dest.iterdir()):
-            raise InputError(dest, "-o", "exists and is not a folder of PNG masks; refusing to replace it")
-
-
 def run(args: argparse.Namespace) -> int:
-    images = capture_images(args.capture)
+    images = capture_images(args.capture)  # only lists them: cheap
+    plan(args, [Output(args.output, FOLDER)], [*capture_inputs(args.capture), *images])
     stems = [p.stem for p in images]
     if len(set(stems)) != len(stems):
         dup = next(s for s in stems if stems.count(s) > 1)
         raise InputError(args.capture, "images", f"two images share the stem {dup!r}; masks are named by stem")
-    _check_output(args.output, images, args.force)
     config = SegmentConfig(tau=args.tau, close_radius=args.close, grow=args.grow, keep_components=args.keep,
                            fill_holes_area=args.fill_holes)
     model = None

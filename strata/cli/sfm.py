@@ -19,6 +19,7 @@ from tqdm import tqdm
 
 from strata.capture.factorization import factorize, write_sfm
 from strata.capture.tracks import Tracks, hotel_tracks, read_tracks
+from strata.cli.outputs import FILE, Output, add_overwrite_option, plan
 from strata.core.errors import InputError
 from strata.core.images import read_image
 
@@ -70,6 +71,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                                    description=__doc__.splitlines()[0].replace("``", ""))
     parser.add_argument("tracks", metavar="TRACKS", type=Path, help="track file (.json) or hotel tracks (.mat)")
     parser.add_argument("-o", "--output", metavar="SFM.json", type=Path, required=True, help="result to write")
+    add_overwrite_option(parser)
     parser.add_argument("--weak-perspective", action="store_true", help="allow a per-frame scale (Poelman–Kanade)")
     parser.add_argument("--no-robust", dest="robust", action="store_false",
                         help="plain least squares: no outlier weighting or flagging")
@@ -85,13 +87,15 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--frames/--model", "options", "give both --frames and --model, or neither")
     if args.frames is not None and not args.frames.is_dir():
         raise InputError(args.frames, "--frames", "not a folder")
+    plan(args, [Output(args.output, FILE), *([Output(args.model, FILE, "--model")] if args.model else [])],
+         [args.tracks, args.frames])
     tracks = load_tracks(args.tracks)
     model = "weak-perspective" if args.weak_perspective else "orthographic"
     with tqdm(desc=f"factorization ({model})", unit="sweep", leave=False, disable=None) as bar:
         result = factorize(tracks, model=model, robust=args.robust, source=args.tracks,
                            on_sweep=lambda: bar.update())
     if args.model is not None:
-        from strata.exchange.glb import write_model_glb
+        from strata.exchange.model_file import write_model_glb
         from strata.model.sfm_model import build_sfm_model
 
         write_model_glb(args.model, build_sfm_model(tracks, result, frame_reader(args.frames, tracks)))

@@ -10,7 +10,6 @@ summary line: frames, points, how many survive to the last frame, the median for
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 
@@ -19,6 +18,8 @@ from tqdm import tqdm
 
 from strata.capture.tracking import TrackingConfig, open_frames, track_detailed
 from strata.capture.tracks import MIN_FRAMES, MIN_POINTS, write_tracks
+from strata.cli.outputs import FILE, Output, add_overwrite_option, plan
+from strata.core import fields
 from strata.core.errors import InputError
 from strata.core.jsonio import read_json
 
@@ -38,19 +39,10 @@ def parse_range(text: str) -> tuple[int | None, int | None]:
 
 def read_points(path: Path) -> np.ndarray:
     """A JSON list of [x, y] pairs as (N,2) float64."""
-    doc = read_json(path)
-    if not isinstance(doc, list) or not doc:
-        raise InputError(path, "points", "expected a non-empty list of [x, y] pairs")
-    for k, p in enumerate(doc):
-        if not (isinstance(p, list) and len(p) == 2 and all(isinstance(v, int | float) and not isinstance(v, bool)
-                                                            for v in p)):
-            raise InputError(path, f"points[{k}]", f"expected an [x, y] pair of numbers, got {json.dumps(p)}")
-    if len(doc) < MIN_POINTS:
-        raise InputError(path, "points", f"need at least {MIN_POINTS} points (a track file's minimum), got {len(doc)}")
-    points = np.array(doc, dtype=np.float64)
-    if not np.isfinite(points).all():
-        k = int(np.argmax(~np.isfinite(points).all(axis=1)))
-        raise InputError(path, f"points[{k}]", "is not finite")
+    points = fields.numbers(read_json(path), path, "points", (None, 2))
+    if len(points) < MIN_POINTS:
+        raise InputError(path, "points", f"need at least {MIN_POINTS} points (a track file's minimum), got "
+                         f"{len(points)}")
     return points
 
 
@@ -60,6 +52,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                                    description=__doc__.splitlines()[0].replace("``", ""))
     parser.add_argument("frames", metavar="FRAMES", type=Path, help="folder of frame images, or a video file")
     parser.add_argument("-o", "--output", metavar="TRACKS", type=Path, required=True, help="track file to write (JSON)")
+    add_overwrite_option(parser)
     parser.add_argument("--points", metavar="POINTS", type=Path, default=None,
                         help="JSON list of [x, y] pairs in the first frame (default: propose good features)")
     parser.add_argument("--frames", dest="range", metavar="START:STOP", type=str, default=None,
@@ -82,6 +75,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--window", "PX", "must be an odd number of at least 3")
     if not 0 <= args.levels <= 8:
         raise InputError("--levels", "levels", "must be between 0 and 8")
+    plan(args, [Output(args.output, FILE)], [args.frames, args.points])
     start, stop = parse_range(args.range) if args.range is not None else (None, None)
     points = read_points(args.points) if args.points is not None else None
     source = open_frames(args.frames, start, stop)

@@ -1,5 +1,6 @@
-"""``strata view MODEL``: an interactive window on a model or scene (orbit, zoom, drag the light, switch
-technique). It needs a display; on a headless machine run it under Xvfb (``xvfb-run -a strata view …``).
+"""``strata view MODEL``: an interactive window on a model or scene to orbit, zoom, light and compare.
+Left-drag orbits, the wheel zooms, right-drag moves the light, T / G switch technique / granularity, S saves
+a screenshot. It needs a display; on a headless machine run it under Xvfb (``xvfb-run -a strata view …``).
 ``--frames N`` draws N frames, saves ``--screenshot`` and closes.
 """
 
@@ -9,8 +10,9 @@ import argparse
 from pathlib import Path
 
 from strata.apps.viewer import run_viewer
-from strata.cli.render import add_technique_options, parse_size, parse_vector
-from strata.exchange.scene_file import load_scene
+from strata.cli.outputs import FILE, Output, plan
+from strata.cli.render import add_technique_options, check_frame_size, parse_size, parse_vector
+from strata.exchange.scene_file import load_scene, scene_files
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -27,6 +29,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    plan(args, [Output(args.screenshot, FILE, "--screenshot", replaceable=True)], scene_files(args.model))
+    check_frame_size(args.size, "--size")
     scene = load_scene(args.model, args.light)
     saved = run_viewer(scene, args.size, args.technique, args.granularity, args.frames, args.screenshot)
     if saved is not None:

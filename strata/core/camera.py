@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from strata.core import fields
 from strata.core.errors import InputError
 
 ORTHONORMAL_TOLERANCE = 1e-5
@@ -50,36 +51,28 @@ class Camera:
         if K[0, 0] <= 0 or K[1, 1] <= 0 or not np.allclose(K[2], [0.0, 0.0, 1.0]) or K[1, 0] != 0:
             raise InputError(source, f"{self.name or 'camera'}.K", "not an upper-triangular pinhole matrix "
                              "with positive focal lengths and last row (0, 0, 1)")
-        err = np.abs(self.R @ self.R.T - np.eye(3)).max()
-        if err > ORTHONORMAL_TOLERANCE or np.linalg.det(self.R) < 0:
-            raise InputError(source, f"{self.name or 'camera'}.R",
-                             f"not a rotation (|RRᵀ - I| = {err:.2g}, det = {np.linalg.det(self.R):.3f})")
+        err, det = rotation_error(self.R)
+        if err > ORTHONORMAL_TOLERANCE or det < 0:
+            raise InputError(source, f"{self.name or 'camera'}.R", f"not a rotation (|RRᵀ - I| = {err:.2g}, "
+                             f"det = {det:.3f})")
         return self
 
     @classmethod
     def from_dict(cls, d: dict[str, Any], source: str) -> Camera:
-        """Read the native ``cameras.json`` entry ``{"file", "K", "R", "t", "width", "height"}``."""
-        name = str(d.get("file", "camera")) if isinstance(d, dict) else "camera"
-        if not isinstance(d, dict):
-            raise InputError(source, "camera entry", "expected a JSON object")
-        shapes = {"K": (3, 3), "R": (3, 3), "t": (3,)}
-        arrays = {}
-        for key, shape in shapes.items():
-            if key not in d:
-                raise InputError(source, f"{name}.{key}", "missing")
-            try:
-                a = np.asarray(d[key], dtype=np.float64)
-            except (TypeError, ValueError) as exc:
-                raise InputError(source, f"{name}.{key}", f"not numeric ({exc})") from None
-            if a.shape != shape:
-                raise InputError(source, f"{name}.{key}", f"expected shape {shape}, got {a.shape}")
-            arrays[key] = a
-        for key in ("width", "height"):
-            value = d.get(key)
-            if not isinstance(value, int | float) or isinstance(value, bool) or value != int(value):
-                raise InputError(source, f"{name}.{key}", f"expected a whole number, got {value!r}")
-        return cls(arrays["K"], arrays["R"], arrays["t"], int(d["width"]), int(d["height"]),
-                   name).validated(source)
+        """Read the native ``cameras.json`` entry ``{"file", "K", "R", "t", "width", "height"}`` (typed by
+        :mod:`strata.core.fields`). A ``"distortion"`` list must be all zeros: distorted cameras are refused."""
+        d = fields.json_object(d, source, "camera entry")
+        name = fields.string(d["file"], source, "camera.file") if "file" in d else "camera"
+        K, R, t = (fields.numbers(d.get(key, fields.MISSING), source, f"{name}.{key}", shape)
+                   for key, shape in (("K", (3, 3)), ("R", (3, 3)), ("t", (3,))))
+        width, height = (fields.integer(d.get(key, fields.MISSING), source, f"{name}.{key}", minimum=1)
+                         for key in ("width", "height"))
+        if "distortion" in d:
+            coefficients = fields.numbers(d["distortion"], source, f"{name}.distortion", (None,))
+            if np.any(coefficients != 0):
+                raise InputError(source, f"{name}.distortion", "lens distortion is not supported: undistort the "
+                                 "images first and give the pinhole camera (or all-zero coefficients)")
+        return cls(K, R, t, width, height, name).validated(source)
 
     def to_dict(self) -> dict[str, Any]:
         return {"file": self.name, "K": self.K.tolist(), "R": self.R.tolist(), "t": self.t.tolist(),
@@ -135,6 +128,12 @@ class Camera:
     def focal(self) -> float:
         """Geometric mean focal length in pixels."""
         return math.sqrt(self.K[0, 0] * self.K[1, 1])
+
+
+def rotation_error(R: np.ndarray) -> tuple[float, float]:
+    """(max |RRᵀ - I|, det R) of a finite 3×3 matrix, without overflow warnings (huge entries give inf)."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        return float(np.abs(R @ R.T - np.eye(3)).max()), float(np.linalg.det(R))
 
 
 def look_at(eye: np.ndarray, target: np.ndarray, up: np.ndarray, K: np.ndarray, width: int, height: int,

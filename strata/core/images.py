@@ -7,36 +7,89 @@ the object with 255 (any value ≥ 128 counts), an image's alpha channel with al
 
 from __future__ import annotations
 
+import contextlib
 import os
+import struct
 import warnings
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 from PIL import Image, UnidentifiedImageError
 
 from strata.core.errors import InputError
+from strata.core.memory import check_fits
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tga", ".bmp", ".tif", ".tiff", ".ppm", ".pgm")
+
+
+# Pillow's decompression-bomb bound (about 89 million pixels, 358 MB as RGBA): larger images are refused
+MAX_PIXELS = Image.MAX_IMAGE_PIXELS or 89_478_485
+DECODE_BYTES_PER_PIXEL = 12  # Pillow's decoded copy, numpy's (float64 for 16-bit images) and the uint8 result
+
+
+@contextlib.contextmanager
+def _opened(path: Path, what: str) -> Iterator[Image.Image]:
+    """The image file opened (header read, pixels not decoded) after its declared size is checked against
+    :data:`MAX_PIXELS` and available memory; unreadable files become :class:`InputError`."""
+    if not path.is_file():
+        raise InputError(path, "image", "file not found")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)  # the size is checked below
+            try:
+                im = Image.open(path)
+            except Image.DecompressionBombError:  # more than twice Pillow's bound: refused before the size is known
+                size = _declared_size(path)
+                if size is not None:
+                    check_image_size(size, path, "image")
+                raise InputError(path, "image", f"its header declares more than {2 * MAX_PIXELS} pixels, more "
+                                 f"than the {MAX_PIXELS} an image may have") from None
+            with im:
+                check_image_size(im.size, path, "image")
+                yield im
+    except (UnidentifiedImageError, OSError, SyntaxError, ValueError, struct.error) as exc:
+        if isinstance(exc, InputError):
+            raise
+        raise InputError(path, "image", f"{what} ({exc})") from None
+
+
+def check_image_size(size: tuple[int, int], source: object, field: str) -> None:
+    """Refuse an image of ``size`` = (width, height) with more than :data:`MAX_PIXELS` pixels, or one whose
+    decoding would not fit in memory, before it is decoded."""
+    w, h = size
+    if w * h > MAX_PIXELS:
+        raise InputError(source, field, f"its header declares {_pixels_text(size)}, more than the {MAX_PIXELS} "
+                         "pixels an image may have")
+    check_fits(w * h * DECODE_BYTES_PER_PIXEL, source, field, f"decoding its {w}×{h} pixels")
+
+
+def _declared_size(path: Path) -> tuple[int, int] | None:
+    """The size in an image's header, read by its format's Pillow plugin directly (``Image.open`` refuses
+    a very large image before it tells the size); None when that fails."""
+    fmt = Image.registered_extensions().get(path.suffix.lower())
+    try:
+        with Image.OPEN[fmt][0](str(path)) as im:
+            return im.size
+    except Exception:  # only for the message: any failure means "size unknown"
+        return None
+
+
+def _pixels_text(size: tuple[int, int]) -> str:
+    return f"{size[0]}×{size[1]} = {size[0] * size[1]} pixels"
 
 
 def read_image(path: str | os.PathLike) -> np.ndarray:
     """Decode the whole image (so truncated files fail here, not later) as uint8 H×W×C."""
     path = Path(path)
-    if not path.is_file():
-        raise InputError(path, "image", "file not found")
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("error", Image.DecompressionBombWarning)
-            with Image.open(path) as im:
-                im.load()
-                if im.mode in ("I;16", "I;16B", "I"):
-                    arr = (np.asarray(im, dtype=np.float64) / 257.0).round().astype(np.uint8)
-                elif im.mode not in ("L", "RGB", "RGBA"):
-                    arr = np.asarray(im.convert("RGBA" if "A" in im.getbands() else "RGB"))
-                else:
-                    arr = np.asarray(im)
-    except (UnidentifiedImageError, OSError, SyntaxError, ValueError, Image.DecompressionBombWarning) as exc:
-        raise InputError(path, "image", f"unreadable or truncated ({exc})") from None
+    with _opened(path, "unreadable or truncated") as im:
+        im.load()
+        if im.mode in ("I;16", "I;16B", "I"):
+            arr = (np.asarray(im, dtype=np.float64) / 257.0).round().astype(np.uint8)
+        elif im.mode not in ("L", "RGB", "RGBA"):
+            arr = np.asarray(im.convert("RGBA" if "A" in im.getbands() else "RGB"))
+        else:
+            arr = np.asarray(im)
     if arr.ndim == 2:
         arr = arr[:, :, None]
     return np.ascontiguousarray(arr, dtype=np.uint8)
@@ -44,13 +97,8 @@ def read_image(path: str | os.PathLike) -> np.ndarray:
 
 def image_size(path: Path) -> tuple[int, int]:
     """(width, height) from an image's header, without decoding its pixels."""
-    if not path.is_file():
-        raise InputError(path, "image", "file not found")
-    try:
-        with Image.open(path) as im:
-            return im.size
-    except (UnidentifiedImageError, OSError, SyntaxError, ValueError) as exc:
-        raise InputError(path, "image", f"unreadable ({exc})") from None
+    with _opened(Path(path), "unreadable") as im:
+        return im.size
 
 
 def mask_from_pixels(pixels: np.ndarray) -> np.ndarray:

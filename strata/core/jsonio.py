@@ -1,4 +1,10 @@
-"""Reading JSON files with errors that name the file: the one JSON reader every layer uses."""
+"""Reading JSON files with errors that name the file: the one JSON reader every layer uses.
+
+A document nested too deeply for the parser is an :class:`InputError`, not a ``RecursionError``. Python
+accepts the literals ``NaN``, ``Infinity`` and ``-Infinity``, which JSON does not have, and reads ``1e999`` as
+infinity; they are refused where a reader takes the value, by :mod:`strata.core.fields`, which names the field
+("expected a finite number, got NaN").
+"""
 
 from __future__ import annotations
 
@@ -9,9 +15,19 @@ from strata.core.errors import InputError
 
 
 def read_json(path: Path) -> object:
+    path = Path(path)
     try:
-        return json.loads(path.read_text())
+        text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise InputError(path, "file", "not found") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+    except UnicodeDecodeError as exc:
+        raise InputError(path, "JSON", f"not valid JSON (not UTF-8 text: {exc.reason} at byte {exc.start})") from None
+    except OSError as exc:
+        raise InputError(path, "file", f"unreadable ({exc.strerror or exc})") from None
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
         raise InputError(path, "JSON", f"not valid JSON ({exc})") from None
+    except RecursionError:
+        raise InputError(path, "JSON", "lists or objects nested too deeply to parse; no Strata file nests more "
+                         "than a few levels") from None

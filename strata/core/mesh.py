@@ -33,8 +33,10 @@ class TriangleMesh:
             raise InputError(source, "positions", "holds non-finite values")
         if faces.ndim != 2 or faces.shape[1] != 3 or len(faces) == 0 or not np.issubdtype(faces.dtype, np.integer):
             raise InputError(source, "faces", f"expected (m, 3) integer vertex indices, got shape {faces.shape}")
-        if faces.min() < 0 or faces.max() >= len(pos):
-            raise InputError(source, "faces", f"vertex index outside 0..{len(pos) - 1}")
+        bad = (faces < 0) | (faces >= len(pos))
+        if bad.any():
+            f, k = np.argwhere(bad)[0]
+            raise InputError(source, f"faces[{f}]", f"vertex index {faces[f, k]} is outside 0..{len(pos) - 1}")
         extra = {}
         for name, width in (("uvs", 2), ("normals", 3)):
             a = getattr(self, name)

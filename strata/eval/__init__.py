@@ -1,1 +1,2 @@
-"""Eval: figures of merit for Strata's results (silhouette reprojection IoU for the visual hull)."""
+"""Eval: figures of merit, always against a baseline — held-out views and lights (PSNR, SSIM, bytes), silhouette
+reprojection and volume IoU of hulls, structure error of SfM, and the plots of them."""

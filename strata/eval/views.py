@@ -25,6 +25,7 @@ from strata.core.colour import linear_to_srgb8
 from strata.eval.relight import masked_ssim, psnr
 from strata.model.dynamic_model import DynamicModel
 from strata.model.dynamic_texture import DynamicTextureConfig
+from strata.model.capture_model import basis_for
 from strata.model.view_dependent import fit_view_dependent, flat_model
 from strata.model.view_textures import ViewTextures
 from strata.render.scene import Granularity, Scene, SceneObject
@@ -55,7 +56,7 @@ def methods_for(views: ViewTextures, mesh, bases: Sequence[tuple[int, int, int]]
     methods = []
     models = [model] if model is not None else [
         fit_view_dependent(views, mesh, DynamicTextureConfig(basis=b, missing=missing)).stored()
-        for b in bases if max(b) < len(views)]
+        for b in fitting_bases(bases, len(views))]
     for m in models:
         methods.append(Method("DT " + "/".join(map(str, m.basis_counts)), dynamic(m), m.nbytes()))
     flat = flat_model(views, mesh).stored()
@@ -63,6 +64,18 @@ def methods_for(views: ViewTextures, mesh, bases: Sequence[tuple[int, int, int]]
     filled = views.filled()
     methods.append(Method("VDTM", lambda camera: render_vdtm(mesh, filled, camera).colour, vdtm_nbytes(views)))
     return methods
+
+
+def fitting_bases(bases: Sequence[tuple[int, int, int]], views: int) -> list[tuple[int, int, int]]:
+    """The sizes to fit from ``views`` training views: each of ``bases`` that fits, and one too large for
+    the views shrunk as ``strata capture`` shrinks its default (:func:`~strata.model.capture_model.basis_for`);
+    duplicates once."""
+    out = []
+    for b in bases:
+        b = tuple(b) if max(b) < views else basis_for(views, tuple(b))
+        if b not in out:
+            out.append(b)
+    return out
 
 
 Scores = dict[str, dict[str, list]]

@@ -1,4 +1,9 @@
-"""Writing triangle meshes (PLY, OBJ, STL, GLB by suffix, through trimesh), atomically."""
+"""Reading and writing triangle meshes (PLY, OBJ, STL, GLB by suffix, through trimesh); writing atomically.
+
+Reading checks what trimesh does not: every face index lies in 0..n-1 (trimesh keeps a negative index, which
+numpy would wrap to the last vertex, and an index past the end, which fails later as an ``IndexError``) and
+every position is finite, before anything indexes with the faces.
+"""
 
 from __future__ import annotations
 
@@ -8,9 +13,28 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from strata.core.errors import InputError, atomic_path
+from strata.core.errors import InputError
+from strata.core.mesh import TriangleMesh
+from strata.core.outputs import atomic_path
 
 MESH_SUFFIXES = (".ply", ".obj", ".stl", ".glb", ".off")
+
+
+def load_trimesh(path: Path, source: str | os.PathLike, field: str) -> trimesh.Trimesh:
+    """The triangle mesh file ``path`` as trimesh reads it (unprocessed), with its faces and positions checked;
+    a missing file is reported against ``source``'s ``field``, a bad one against the file itself."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(source, field, f"{path} not found")
+    try:
+        loaded = trimesh.load(path, force="mesh", process=False)
+    except Exception as exc:  # trimesh raises many kinds for unreadable files
+        raise InputError(path, "mesh", f"unreadable ({type(exc).__name__}: {' '.join(str(exc).split())[:200]})") \
+            from None
+    if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
+        raise InputError(path, "mesh", "holds no triangles")
+    TriangleMesh(loaded.vertices, loaded.faces).validated(path)
+    return loaded
 
 
 def write_mesh(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray) -> Path:

@@ -27,20 +27,23 @@ world's up axis, which framing and orbiting cameras keep upright (default +y).
 
 from __future__ import annotations
 
+import json
 import os
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
-import trimesh
 from scipy.spatial.transform import Rotation
 
+from strata.core import fields
 from strata.core.colour import srgb_to_linear
 from strata.core.errors import InputError
-from strata.core.images import read_image
+from strata.core.images import check_image_size, read_image
 from strata.core.jsonio import read_json
 from strata.core.mesh import TriangleMesh
-from strata.exchange.glb import read_model_glb
+from strata.exchange.mesh_file import load_trimesh
+from strata.exchange.model_file import read_any_glb
+from strata.model.displacement_bake import DisplacementMap
 from strata.render.scene import DirectionalLight, Material, Scene, SceneObject
 
 MESH_FILES = (".ply", ".obj", ".stl", ".off")
@@ -57,9 +60,9 @@ def load_scene(path: str | os.PathLike, light: np.ndarray | None = None) -> Scen
     if path.suffix.lower() == ".json":
         scene = _read_scene_json(path)
     elif path.suffix.lower() == ".glb":
-        scene = Scene((SceneObject.dynamic(read_model_glb(path), name=path.name),), (DirectionalLight(DEFAULT_LIGHT),))
+        scene = Scene((model_object(path),), (DirectionalLight(DEFAULT_LIGHT),))
     elif path.suffix.lower() in MESH_FILES:
-        mesh, texture = _read_mesh(path, path, "mesh")
+        mesh, texture = _read_mesh(path, path, "file")
         scene = Scene((SceneObject(mesh, material=Material(texture=texture), name=path.name),),
                       (DirectionalLight(DEFAULT_LIGHT),))
     else:
@@ -69,29 +72,42 @@ def load_scene(path: str | os.PathLike, light: np.ndarray | None = None) -> Scen
     return scene.validated(path)
 
 
-def _vector(value: object, path: Path, field: str, size: int = 3) -> np.ndarray:
+def model_object(path: Path, transform: np.ndarray | None = None) -> SceneObject:
+    """The scene object of a Strata ``.glb``: displaced (``STRATA_displacement``) or dynamic-textured."""
+    model = read_any_glb(path)
+    if isinstance(model, DisplacementMap):
+        return SceneObject.displaced(model, transform, name=path.name)
+    return SceneObject.dynamic(model, transform, name=path.name)
+
+
+def scene_files(path: str | os.PathLike) -> list[Path]:
+    """The files a MODEL argument reads: the file itself and, for a ``.json`` scene, every model, mesh and
+    texture it names (unvalidated: :func:`load_scene` reports bad entries). Outputs must stay clear of them."""
+    path = Path(path)
+    files = [path]
+    if path.suffix.lower() != ".json" or not path.is_file():
+        return files
     try:
-        a = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        a = np.zeros(0)
-    if a.shape != (size,) or not np.isfinite(a).all():
-        raise InputError(path, field, f"expected {size} finite numbers, got {value!r}")
-    return a
+        doc = json.loads(path.read_text())
+    except (OSError, ValueError, RecursionError):  # load_scene reports it
+        return files
+    for entry in doc.get("objects", []) if isinstance(doc, dict) and isinstance(doc.get("objects"), list) else []:
+        if not isinstance(entry, dict):
+            continue
+        material = entry.get("material")
+        names = [entry.get("model"), entry.get("mesh"), material.get("texture") if isinstance(material, dict) else None]
+        files += [path.parent / name for name in names if isinstance(name, str)]
+    return files
 
 
 def _transform(entry: dict, path: Path, where: str) -> np.ndarray:
     if "transform" in entry:
-        m = np.asarray(entry["transform"], dtype=np.float64) if isinstance(entry["transform"], list) else np.zeros(0)
-        if m.shape != (4, 4):
-            raise InputError(path, f"{where}.transform", "expected a 4×4 matrix (list of 4 rows)")
-        return m
-    scale = entry.get("scale", 1.0)
-    if not isinstance(scale, int | float) or not scale > 0:
-        raise InputError(path, f"{where}.scale", f"expected a positive number, got {scale!r}")
+        return fields.matrix(entry["transform"], path, f"{where}.transform", (4, 4))
+    scale = fields.number(entry.get("scale", 1.0), path, f"{where}.scale", positive=True)
     m = np.eye(4)
-    m[:3, :3] = scale * Rotation.from_euler("xyz", _vector(entry.get("rotate", [0, 0, 0]), path, f"{where}.rotate"),
-                                            degrees=True).as_matrix()
-    m[:3, 3] = _vector(entry.get("translate", [0, 0, 0]), path, f"{where}.translate")
+    m[:3, :3] = scale * Rotation.from_euler(
+        "xyz", fields.vector(entry.get("rotate", [0, 0, 0]), path, f"{where}.rotate"), degrees=True).as_matrix()
+    m[:3, 3] = fields.vector(entry.get("translate", [0, 0, 0]), path, f"{where}.translate")
     return m
 
 
@@ -103,20 +119,14 @@ def _texture(file: Path, path: Path, field: str) -> np.ndarray:
     return srgb_to_linear(rgb / 255.0).astype(np.float32)
 
 
-def _read_mesh(file: Path, path: Path, where: str) -> tuple[TriangleMesh, np.ndarray | None]:
-    if not file.is_file():
-        raise InputError(path, f"{where}.mesh", f"{file} not found")
-    try:
-        loaded = trimesh.load(file, force="mesh", process=False)
-    except Exception as exc:  # trimesh raises many kinds for unreadable files
-        raise InputError(file, "mesh", f"unreadable ({exc})") from None
-    if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
-        raise InputError(file, "mesh", "holds no triangles")
+def _read_mesh(file: Path, path: Path, field: str) -> tuple[TriangleMesh, np.ndarray | None]:
+    loaded = load_trimesh(file, path, field)
     uv = getattr(loaded.visual, "uv", None)
     image = getattr(getattr(loaded.visual, "material", None), "baseColorTexture", None) or \
         getattr(getattr(loaded.visual, "material", None), "image", None)
     texture = None
     if uv is not None and image is not None:
+        check_image_size(image.size, file, "texture")
         texture = srgb_to_linear(np.asarray(image.convert("RGB")) / 255.0).astype(np.float32)
     mesh = TriangleMesh(loaded.vertices, loaded.faces, uv, None).validated(file)
     return mesh, texture
@@ -126,51 +136,48 @@ def _material(entry: dict, path: Path, where: str, file_texture: np.ndarray | No
     spec = entry.get("material", {})
     if not isinstance(spec, dict) or set(spec) - _MATERIAL_KEYS:
         raise InputError(path, f"{where}.material", f"expected an object with keys from {sorted(_MATERIAL_KEYS)}")
-    values = {}
-    for key in ("ambient", "diffuse", "specular", "shininess"):
-        if key in spec:
-            v = spec[key]
-            if not isinstance(v, int | float) or isinstance(v, bool) or not np.isfinite(v) or v < 0:
-                raise InputError(path, f"{where}.material.{key}", f"expected a number ≥ 0, got {v!r}")
-            values[key] = float(v)
+    values = {key: fields.number(spec[key], path, f"{where}.material.{key}", minimum=0)
+              for key in ("ambient", "diffuse", "specular", "shininess") if key in spec}
     if "colour" in spec:
-        values["colour"] = tuple(_vector(spec["colour"], path, f"{where}.material.colour"))
+        values["colour"] = tuple(fields.vector(spec["colour"], path, f"{where}.material.colour"))
     texture = file_texture
     if "texture" in spec:
-        texture = _texture(path.parent / str(spec["texture"]), path, f"{where}.material.texture")
+        texture = _texture(path.parent / fields.string(spec["texture"], path, f"{where}.material.texture"), path,
+                           f"{where}.material.texture")
     return Material(texture=texture, **values)
 
 
 def _read_scene_json(path: Path) -> Scene:
-    doc = read_json(path)
-    if not isinstance(doc, dict) or not isinstance(doc.get("objects"), list):
-        raise InputError(path, "objects", "expected a JSON object with an \"objects\" list")
+    doc = fields.json_object(read_json(path), path, "scene")
     objects = []
-    for i, entry in enumerate(doc["objects"]):
+    for i, entry in enumerate(fields.json_list(doc.get("objects", fields.MISSING), path, "objects")):
         where = f"objects[{i}]"
         if not isinstance(entry, dict) or ("model" in entry) == ("mesh" in entry):
             raise InputError(path, where, "each object needs exactly one of \"model\" (.glb) or \"mesh\"")
         transform = _transform(entry, path, where)
         if "model" in entry:
-            file = path.parent / str(entry["model"])
+            file = path.parent / fields.string(entry["model"], path, f"{where}.model")
             if not file.is_file():
                 raise InputError(path, f"{where}.model", f"{file} not found")
-            objects.append(SceneObject.dynamic(read_model_glb(file), transform, name=file.name))
+            objects.append(model_object(file, transform))
         else:
-            file = path.parent / str(entry["mesh"])
-            mesh, file_texture = _read_mesh(file, path, where)
+            file = path.parent / fields.string(entry["mesh"], path, f"{where}.mesh")
+            mesh, file_texture = _read_mesh(file, path, f"{where}.mesh")
             objects.append(SceneObject(mesh, transform, _material(entry, path, where, file_texture), name=file.name))
-    lights = tuple(
-        DirectionalLight(_unit(light.get("direction") if isinstance(light, dict) else None, path, f"lights[{j}]"),
-                         tuple(_vector(light.get("colour", [1, 1, 1]), path, f"lights[{j}].colour")))
-        for j, light in enumerate(doc.get("lights", [{"direction": DEFAULT_LIGHT.tolist()}])))
-    return Scene(tuple(objects), lights, tuple(_vector(doc.get("ambient", [1, 1, 1]), path, "ambient")),
-                 tuple(_vector(doc.get("background", [0, 0, 0]), path, "background")),
+    lights = []
+    for j, light in enumerate(fields.json_list(doc.get("lights", [{"direction": DEFAULT_LIGHT.tolist()}]), path,
+                                               "lights")):
+        light = fields.json_object(light, path, f"lights[{j}]")
+        lights.append(DirectionalLight(_unit(light.get("direction", fields.MISSING), path, f"lights[{j}]"),
+                                       tuple(fields.vector(light.get("colour", [1, 1, 1]), path,
+                                                           f"lights[{j}].colour"))))
+    return Scene(tuple(objects), tuple(lights), tuple(fields.vector(doc.get("ambient", [1, 1, 1]), path, "ambient")),
+                 tuple(fields.vector(doc.get("background", [0, 0, 0]), path, "background")),
                  tuple(_unit(doc.get("up", [0, 1, 0]), path, "up", "")))
 
 
 def _unit(value: object, path: Path, where: str, field: str = ".direction") -> np.ndarray:
-    d = _vector(value, path, f"{where}{field}")
+    d = fields.vector(value, path, f"{where}{field}")
     if not np.linalg.norm(d) > 0:
         raise InputError(path, f"{where}{field}", "must not be zero")
     return d / np.linalg.norm(d)

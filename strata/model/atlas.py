@@ -97,16 +97,14 @@ def build_atlas(mesh: TriangleMesh, max_side: int, texels_per_unit: float | None
         side = int(side * min(max_side / max(width, height), 1.0) * 0.98)
         if side < MIN_SIDE:
             break
-    else:
-        raise InputError("--resolution", "resolution", f"the atlas of {charts} charts needs {width}×{height} texels "
-                         f"with {PADDING}-texel padding; {max_side}² does not fit it")
     if max(width, height) > max_side or pages != 1:
-        raise InputError("--resolution", "resolution", f"the atlas of {charts} charts needs {width}×{height} texels "
-                         f"with {PADDING}-texel padding; {max_side}² does not fit it")
+        raise InputError("--texture", "texture", f"the atlas of {charts} charts needs {width}×{height} texels with "
+                         f"{PADDING}-texel padding; {max_side}² does not fit it (raise --texture or lower --faces)")
     least = math.ceil(math.sqrt(charts) * (2 * PADDING + 4))
     if least > max_side:
-        raise InputError("--resolution", "resolution", f"the atlas has {charts} charts: with {PADDING}-texel "
-                         f"padding it needs at least {least}×{least} texels, more than {max_side}²")
+        raise InputError("--texture", "texture", f"the atlas has {charts} charts: with {PADDING}-texel padding it "
+                         f"needs at least {least}×{least} texels, more than {max_side}² (raise --texture or lower "
+                         "--faces)")
     uv = uvs.astype(np.float64)
     new_faces = indices.reshape(-1, 3).astype(np.int32)
     d1, d2 = uv[new_faces[:, 1]] - uv[new_faces[:, 0]], uv[new_faces[:, 2]] - uv[new_faces[:, 0]]

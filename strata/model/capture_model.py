@@ -7,12 +7,16 @@ triangles (:mod:`strata.model.simplify`); a texture atlas sized from the photos'
 (:mod:`strata.model.texture_warp`); the view-dependent dynamic texture over the views' directions
 (:mod:`strata.model.view_dependent`). Each stage's time and peak memory go to a :class:`~strata.core.profile.
 StageLog`. The warped views are returned too, since the flat-texture and VDTM baselines are made from them.
+
+The model's mesh carries smooth vertex normals (welded across the atlas's seams), and the result says which
+way is up in the capture (:mod:`strata.model.orientation`), so the model file can stand it up in glTF's +Y-up
+world.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -23,21 +27,35 @@ from strata.core.profile import StageLog
 from strata.model.atlas import Atlas, build_atlas
 from strata.model.dynamic_model import DynamicModel
 from strata.model.dynamic_texture import DynamicTextureConfig
+from strata.model.orientation import Orientation, capture_orientation, welded_vertex_normals
 from strata.model.simplify import decimate
 from strata.model.texture_warp import WarpConfig, texels_per_unit_of, warp_views
 from strata.model.view_dependent import fit_view_dependent
 from strata.model.view_textures import ViewTextures
 
 
+# The basis of a capture with many views; fewer views get fewer (:func:`basis_for`).
+LARGEST_BASIS = (16, 4, 4)
+
+
+def basis_for(views: int, largest: tuple[int, int, int] = LARGEST_BASIS) -> tuple[int, int, int]:
+    """The default basis for ``views`` photos: Y = min(16, views − 1) (m photos minus their mean span at most
+    m − 1 directions, so a larger basis only pads with empty images), U = V = min(4, ⌈Y/4⌉), the 4 : 1 luma to
+    chroma split of the default sizes 4/1/1, 8/2/2 and 16/4/4."""
+    y = max(0, min(largest[0], views - 1))
+    chroma = -(-y // 4)
+    return y, min(largest[1], chroma), min(largest[2], chroma)
+
+
 @dataclass(frozen=True)
 class CaptureConfig:
-    """Hull resolution (rays per axis), target faces, largest texture side, basis per channel, missing-texel
-    fill, warping tolerances."""
+    """Hull resolution (rays per axis), target faces, largest texture side, basis per channel (None: by the
+    number of views, :func:`basis_for`), missing-texel fill, warping tolerances."""
 
     resolution: int = 256
     faces: int = 20000
     texture: int = 1024
-    basis: tuple[int, int, int] = (16, 4, 4)
+    basis: tuple[int, int, int] | None = None
     missing: str = "mean"
     warp: WarpConfig = field(default_factory=WarpConfig)
 
@@ -48,6 +66,7 @@ class CaptureResult:
     views: ViewTextures
     atlas: Atlas
     log: StageLog
+    orientation: Orientation
 
 
 def capture_mesh(cameras: Sequence[Camera], masks: Sequence[np.ndarray], config: CaptureConfig, log: StageLog,
@@ -87,7 +106,9 @@ def build_capture_model(photos: Callable[[int], np.ndarray], masks: Sequence[np.
     mesh = capture_mesh(cameras, masks, config, log, progress, source)
     atlas, views = texture_views(mesh, photos, masks, cameras, config, log, progress)
     with log.stage("texture") as entry:
-        model = fit_view_dependent(views, atlas.mesh, DynamicTextureConfig(basis=config.basis,
-                                                                           missing=config.missing)).stored()
+        basis = config.basis if config.basis is not None else basis_for(len(cameras))
+        smooth = replace(atlas.mesh, normals=welded_vertex_normals(atlas.mesh.positions, atlas.mesh.faces))
+        model = fit_view_dependent(views, smooth, DynamicTextureConfig(basis=basis, missing=config.missing)).stored()
         entry["bytes"] = model.nbytes()
-    return CaptureResult(model, views, atlas, log)
+    lo, hi = mesh.bounds()
+    return CaptureResult(model, views, atlas, log, capture_orientation(cameras, (lo + hi) / 2))

@@ -27,16 +27,18 @@ the nearly dependent combination: on the dino ring the smallest ratio is 2·10�
 relighting tests has 0.12 and keeps all four. Near a sample θ and r agree to second order, so the
 interpolant is the same in character.
 
-Table. The R×R×k float32 table holds f at the texel centres of the octahedral map of the sphere or the
-hemisphere (:mod:`strata.model.octahedral`). :func:`lookup` samples it bilinearly with texel centres at
-t = (i + 0.5)/R. On the hemisphere the border is the horizon and lookups clamp to the edge texels. On the
-sphere the four neighbours are wrapped across the map's fold: one texel beyond an edge is the mirror image
-in that edge (texel (R, j) is texel (R − 1, R − 1 − j), and likewise for the other edges; beyond a corner is
-the opposite corner), because the edge points (1, v) and (1, −v) are one direction.
+Table. The R×R×k float32 table holds f (this RBF, or any function of direction: relighting bakes the
+coefficient functions chosen by validation in :mod:`strata.model.coefficient_fit`) at the texel centres of
+the octahedral map of the sphere or the hemisphere (:mod:`strata.model.octahedral`). :func:`lookup` samples
+it bilinearly with texel centres at t = (i + 0.5)/R. On the hemisphere the border is the horizon and lookups
+clamp to the edge texels. On the sphere the four neighbours are wrapped across the map's fold: one texel
+beyond an edge is the mirror image in that edge (texel (R, j) is texel (R − 1, R − 1 − j), and likewise for
+the other edges; beyond a corner is the opposite corner), because the edge points (1, v) and (1, −v) are one direction.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -84,7 +86,16 @@ def check_directions(dirs: np.ndarray, source: str, item: str = "direction") -> 
     return d
 
 
-def _cubic_kernel(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def check_distinct(d: np.ndarray, source: str = "sample directions", item: str = "direction") -> None:
+    """:class:`InputError` naming the later of the first two coinciding unit directions (n, 3), if any."""
+    gram = d @ d.T
+    np.fill_diagonal(gram, -1.0)
+    i, j = np.unravel_index(np.argmax(gram), gram.shape)
+    if gram[i, j] > 1.0 - 1e-12:
+        raise InputError(source, f"{item} {max(i, j)}", f"coincides with {item} {min(i, j)}")
+
+
+def cubic_kernel(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """φ(‖a_i − b_j‖) = ‖a_i − b_j‖³ for unit a (m, 3) and b (n, 3), from 2 − 2 a·b = ‖a − b‖²."""
     r2 = np.maximum(2.0 - 2.0 * (a @ b.T), 0.0)
     return r2 * np.sqrt(r2)
@@ -111,13 +122,9 @@ def fit(dirs: np.ndarray, values: np.ndarray, smoothing: float = 0.0) -> Directi
     basis = vt[sv > 0.01 * sv[0]].T  # (4, r): the affine functions the samples tell apart well
     p = _poly(d) @ basis
     r = p.shape[1]
-    gram = d @ d.T
-    np.fill_diagonal(gram, -1.0)
-    i, j = np.unravel_index(np.argmax(gram), gram.shape)
-    if gram[i, j] > 1.0 - 1e-12:
-        raise InputError("sample directions", f"direction {max(i, j)}", f"coincides with direction {min(i, j)}")
+    check_distinct(d)
     a = np.zeros((n + r, n + r))
-    a[:n, :n] = _cubic_kernel(d, d)
+    a[:n, :n] = cubic_kernel(d, d)
     a[:n, :n] += smoothing * a[:n, :n].mean() * np.eye(n)
     a[:n, n:] = p
     a[n:, :n] = p.T
@@ -129,7 +136,7 @@ def fit(dirs: np.ndarray, values: np.ndarray, smoothing: float = 0.0) -> Directi
 def direct(rbf: DirectionRBF, dirs: np.ndarray) -> np.ndarray:
     """The RBF evaluated exactly at unit query directions (m, 3): values (m, k)."""
     q = check_directions(dirs, "query directions")
-    return _cubic_kernel(q, rbf.directions) @ rbf.weights + _poly(q) @ rbf.poly
+    return cubic_kernel(q, rbf.directions) @ rbf.weights + _poly(q) @ rbf.poly
 
 
 def nearest_sample(rbf: DirectionRBF, dirs: np.ndarray) -> np.ndarray:
@@ -138,14 +145,20 @@ def nearest_sample(rbf: DirectionRBF, dirs: np.ndarray) -> np.ndarray:
     return rbf.values[np.argmax(q @ rbf.directions.T, axis=1)]
 
 
-def build_lut(rbf: DirectionRBF, resolution: int, domain: Domain) -> DirectionLUT:
-    """Bake the RBF into an R×R×k float32 table over the octahedral map of the ``domain``."""
+def build_lut(rbf: DirectionRBF | Callable[[np.ndarray], np.ndarray], resolution: int, domain: Domain
+              ) -> DirectionLUT:
+    """Bake the RBF, or any function of unit directions (m, 3) → values (m, k) (such as a
+    :class:`strata.model.coefficient_fit.DirectionFunction`), into an R×R×k float32 table over the
+    octahedral map of the ``domain``."""
     if domain not in DOMAINS:
         raise InputError("direction table", "domain", f"expected one of {DOMAINS}, got {domain!r}")
     if resolution < 2:
         raise InputError("direction table", "resolution", f"expected at least 2, got {resolution}")
     centres = texel_directions(resolution, domain).reshape(-1, 3)
-    table = _cubic_kernel(centres, rbf.directions) @ rbf.weights + _poly(centres) @ rbf.poly
+    if isinstance(rbf, DirectionRBF):
+        table = cubic_kernel(centres, rbf.directions) @ rbf.weights + _poly(centres) @ rbf.poly
+    else:
+        table = np.asarray(rbf(centres), dtype=np.float64).reshape(len(centres), -1)
     return DirectionLUT(table=table.reshape(resolution, resolution, -1).astype(np.float32), domain=domain)
 
 

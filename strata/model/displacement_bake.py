@@ -42,7 +42,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numba import njit, prange
@@ -55,6 +55,7 @@ from strata.model.texture_warp import fill_gutters, surface_map
 
 DEFAULT_REACH = 0.05  # default max_distance as a fraction of the high mesh's bounding-box diagonal
 FAR_LIMIT = 0.10  # refuse when a base vertex is farther than this fraction of the diagonal from the high mesh
+BAKE_BYTES_PER_TEXEL = 256  # peak memory of a bake per texel of the texture (measured: about 250 at 1024²)
 
 
 @dataclass(frozen=True, eq=False)
@@ -362,6 +363,7 @@ def bake_displacement(high: TriangleMesh, base: TriangleMesh, texture: int = 512
             raise InputError(base_source, "uvs", f"the base has no texture coordinates and cannot be atlased "
                              f"({exc.message})") from None
         base = TriangleMesh(atlas.mesh.positions / np.float32(power), atlas.mesh.faces, atlas.mesh.uvs)
+        atlas = replace(atlas, texels_per_unit=atlas.texels_per_unit * power)  # per unit of the unscaled mesh
         size = atlas.size
         if progress:
             progress(f"atlas: {atlas.summary()}")

@@ -2,20 +2,53 @@
 
 For a fixed camera, image space is texture space, and the mesh is one quad of the image's aspect ratio in the
 surface frame (x right, y up, z toward the camera). The training images' coefficients, as functions of the
-light direction in that frame, are interpolated by a cubic RBF and baked into an octahedral look-up table
-over the hemisphere (:mod:`strata.model.dynamic_model`).
+light direction in that frame, are baked into an octahedral look-up table over the hemisphere
+(:mod:`strata.model.dynamic_model`).
+
+**Chosen by validation** (:mod:`strata.model.coefficient_fit`). The dynamic texture is fitted here from the
+Y/U/V stacks' Gram matrices (the same mean + PCA basis as
+:func:`strata.model.dynamic_texture.fit_dynamic_texture`, without masks). From those m×m matrices alone,
+every training image is held out in turn (at most 48 rotating folds): the PCA of the others, its
+projection, and every coefficient-function candidate fitted to the others' coefficients give its exact
+held-out error in linear YUV for every basis count. Channel errors are weighted to linear RGB (the squared
+column norms of the YUV → RGB matrix, times the box factor² for the pixels a chroma texel covers). The
+candidate (and, with ``basis="auto"``, the Y/U/V counts whose stored size is within ``budget`` bytes per
+pixel) with the least summed error wins; its function, refitted to all m lights (λ per coefficient by
+closed-form leave-one-out), is baked into the table, so renderers and the file format are unchanged.
+:class:`RelightFitReport` says what was chosen and the held-out scores behind it.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+from typing import Literal
+
 import numpy as np
 
+from strata.core.colour import YUV_TO_RGB, rgb_to_yuv
+from strata.core.errors import InputError
 from strata.core.mesh import TriangleMesh, quad
-from strata.model.direction_lut import build_lut, fit
+from strata.model.coefficient_fit import AUTO_CANDIDATES, CANDIDATES, candidate, fit_function, validate
+from strata.model.direction_lut import build_lut, check_directions, check_distinct
 from strata.model.dynamic_model import DynamicModel
-from strata.model.dynamic_texture import DynamicTextureConfig, fit_dynamic_texture
+from strata.model.dynamic_texture import (
+    ChannelBasis,
+    DynamicTexture,
+    DynamicTextureConfig,
+    downsample_box,
+    gram_matrix,
+    top_eigenpairs,
+)
+from strata.model.reflectance_fit import PLANE_HEADER_BYTES
 
 LUT_RESOLUTION = 32
+# Bytes per pixel of PTM-LRGB (nine 8-bit planes): the default budget of an automatic basis.
+DEFAULT_BUDGET = 9.0
+# Fewer lights than this are not validated: the old cubic RBF and the given basis are used.
+MIN_VALIDATION_LIGHTS = 5
+# The candidate kept unless another beats it on held-out images by SELECTION_Z standard errors.
+REFERENCE = "rbf-loo"
+SELECTION_Z = 2.0
 
 
 def image_quad(size: tuple[int, int]) -> TriangleMesh:
@@ -24,10 +57,208 @@ def image_quad(size: tuple[int, int]) -> TriangleMesh:
     return quad(w / max(w, h), h / max(w, h))
 
 
+def model_bytes(size: tuple[int, int], factors: tuple[int, int, int], counts: tuple[int, int, int],
+                lut_resolution: int = LUT_RESOLUTION) -> int:
+    """Bytes of the stored model (:meth:`DynamicModel.nbytes`) for an H×W texture with ``counts`` basis
+    images per channel: 1 + k 8-bit planes per channel, each with its scale and bias, and the float16 LUT."""
+    planes = sum((1 + k) * (-(-size[0] // f)) * (-(-size[1] // f)) + (1 + k) * PLANE_HEADER_BYTES
+                 for f, k in zip(factors, counts, strict=True))
+    return planes + 2 * lut_resolution * lut_resolution * sum(counts)
+
+
+def channel_weights(factors: tuple[int, int, int]) -> np.ndarray:
+    """Per Y/U/V channel, the linear-RGB squared error (summed over R, G, B and the full-resolution pixels it
+    covers) of a unit error in one of its texels."""
+    return (YUV_TO_RGB ** 2).sum(axis=0) * np.asarray(factors, dtype=np.float64) ** 2
+
+
+@dataclass(frozen=True)
+class RelightFitReport:
+    """What :func:`fit_relightable_report` chose and why.
+
+    ``loo_psnr``: each candidate's held-out PSNR (linear RGB, dB) at the chosen basis; empty when not
+    validated. ``smoothing``: the chosen function's λ per coefficient (relative to mean Φ; inf = terms
+    only)."""
+
+    basis: tuple[int, int, int]
+    coefficients: str
+    auto_basis: bool
+    budget: float | None
+    bytes_per_pixel: float
+    loo_psnr: dict[str, float] = field(default_factory=dict)
+    smoothing: tuple[float, ...] = ()
+    held_out: int = 0
+    folds: int = 0
+
+    @property
+    def validated(self) -> bool:
+        return bool(self.loo_psnr)
+
+    def summary(self) -> str:
+        counts = "/".join(map(str, self.basis))
+        head = f"basis auto: {counts}" if self.auto_basis else f"basis {counts}"
+        budget = f" ≤ {self.budget:g}" if self.auto_basis and self.budget is not None else ""
+        text = f"{head} ({self.bytes_per_pixel:.2f} B/px{budget}), {self.coefficients} coefficients"
+        if not self.validated:
+            return text + " (not validated: too few lights)"
+        others = ", ".join(f"{k} {v:.1f}" for k, v in sorted(self.loo_psnr.items(), key=lambda kv: -kv[1])
+                           if k != self.coefficients)
+        return (f"{text}, held-out {self.loo_psnr[self.coefficients]:.1f} dB over {self.held_out} training "
+                f"lights (linear RGB; {others})")
+
+
+def _stacks(images: np.ndarray, factors: tuple[int, int, int], chunk: int
+            ) -> tuple[list[np.ndarray], list[np.ndarray], list[tuple[int, int]]]:
+    """Per channel: the image-major m×n stack centred on its mean, the mean, and the channel's h×w."""
+    m, h, w = images.shape[:3]
+    low = [(-(-h // f), -(-w // f)) for f in factors]
+    stacks = [np.empty((m, a * b), dtype=np.float32) for a, b in low]
+    for i in range(m):
+        img = np.asarray(images[i], dtype=np.float32)
+        if not np.isfinite(img).all():
+            raise InputError(f"image {i}", "pixels", f"{np.count_nonzero(~np.isfinite(img).all(axis=2))} "
+                             "texel(s) are not finite (NaN or infinity)")
+        yuv = rgb_to_yuv(img)
+        for c, f in enumerate(factors):
+            stacks[c][i] = downsample_box(yuv[..., c], None, f)[0].ravel()
+    means = []
+    for stack in stacks:
+        mean = stack.sum(axis=0, dtype=np.float64) / m
+        mean = mean.astype(np.float32)
+        for s in range(0, stack.shape[1], chunk):
+            stack[:, s:s + chunk] -= mean[s:s + chunk]
+        means.append(mean)
+    return stacks, means, low
+
+
+def _image_errors(errors: list[np.ndarray], weights: np.ndarray) -> np.ndarray:
+    """Per held-out image, the weighted error of every count triple: (m, K_Y + 1, K_U + 1, K_V + 1)."""
+    return (weights[0] * errors[0][:, :, None, None] + weights[1] * errors[1][:, None, :, None]
+            + weights[2] * errors[2][:, None, None, :])
+
+
+def _image_psnr(per_image: np.ndarray, texel_components: int) -> np.ndarray:
+    """Held-out PSNR (linear RGB, dB) of each image from its squared error summed over texel components."""
+    return -10.0 * np.log10(np.maximum(per_image / texel_components, 1e-30))
+
+
+def _select(per_image: dict[str, np.ndarray]) -> str:
+    """The candidate to keep: :data:`REFERENCE` unless another's held-out PSNR, paired image by image, is
+    higher on average by more than :data:`SELECTION_Z` standard errors; then the best such one."""
+    names = list(per_image)
+    ref = REFERENCE if REFERENCE in per_image else names[0]
+    best, best_gain = ref, 0.0
+    for n in names:
+        diff = per_image[n] - per_image[ref]
+        diff = diff[np.isfinite(diff)] if np.isfinite(per_image[n]).all() else np.array([-np.inf])
+        if n == ref or len(diff) < 2:
+            continue
+        gain, se = float(diff.mean()), float(diff.std(ddof=1) / np.sqrt(len(diff)))
+        if gain > SELECTION_Z * se and gain > best_gain:
+            best, best_gain = n, gain
+    return best
+
+
 def fit_relightable(images: np.ndarray, lights: np.ndarray, config: DynamicTextureConfig | None = None,
-                    lut_resolution: int = LUT_RESOLUTION) -> DynamicModel:
-    """Fit to linear RGB ``images`` (m, H, W, 3) lit from surface-frame ``lights`` (m, 3)."""
-    texture = fit_dynamic_texture(lambda i: images[i], len(images), config)
-    coefficients = np.concatenate([ch.coefficients for ch in texture.channels], axis=1)
-    lut = build_lut(fit(lights, coefficients), lut_resolution, "hemisphere") if coefficients.shape[1] else None
-    return DynamicModel(image_quad(texture.size), texture, lut, "light")
+                    lut_resolution: int = LUT_RESOLUTION, *, basis: Literal["auto"] | None = None,
+                    budget: float = DEFAULT_BUDGET, coefficients: str = "auto") -> DynamicModel:
+    """Fit to linear RGB ``images`` (m, H, W, 3) lit from surface-frame ``lights`` (m, 3).
+
+    ``config.basis`` gives the Y/U/V counts unless ``basis="auto"`` (chosen under ``budget`` bytes per pixel);
+    ``coefficients`` is a candidate of :data:`strata.model.coefficient_fit.CANDIDATES` or ``"auto"``
+    (chosen by validation). :func:`fit_relightable_report` also says what was chosen."""
+    return fit_relightable_report(images, lights, config, lut_resolution, basis=basis, budget=budget,
+                                  coefficients=coefficients)[0]
+
+
+def fit_relightable_report(images: np.ndarray, lights: np.ndarray, config: DynamicTextureConfig | None = None,
+                           lut_resolution: int = LUT_RESOLUTION, *, basis: Literal["auto"] | None = None,
+                           budget: float = DEFAULT_BUDGET, coefficients: str = "auto"
+                           ) -> tuple[DynamicModel, RelightFitReport]:
+    """:func:`fit_relightable`, and the :class:`RelightFitReport` of its choices."""
+    config = config or DynamicTextureConfig()
+    images = np.asarray(images)
+    if images.ndim != 4 or images.shape[3] != 3 or len(images) < 1:
+        raise InputError("images", "shape", f"expected (m, H, W, 3) linear RGB images, got {images.shape}")
+    if basis not in (None, "auto"):
+        raise InputError("relightable fit", "basis", f"expected None or 'auto', got {basis!r}")
+    if coefficients != "auto":
+        candidate(coefficients)
+    if basis == "auto" and not budget > 0:
+        raise InputError("relightable fit", "budget", f"expected a positive number of bytes per pixel, got {budget}")
+    m, size = len(images), images.shape[1:3]
+    d = check_directions(lights, "lights", "light")
+    if len(d) != m:
+        raise InputError("lights", "count", f"{len(d)} lights for {m} images")
+    check_distinct(d, "lights", "light")
+    factors = tuple(int(f) for f in config.factor)
+    stacks, means, low = _stacks(images, factors, config.chunk_texels)
+    grams = [gram_matrix(s, config.chunk_texels) for s in stacks]
+    pixels = size[0] * size[1]
+    allowed = budget * pixels
+
+    fixed = tuple(min(int(k), m) for k in config.basis)
+    if basis == "auto":
+        kmax = []
+        for c in range(3):
+            k = 0
+            while k < m - 2 and model_bytes(size, factors, tuple(k + 1 if j == c else 0 for j in range(3)),
+                                            lut_resolution) <= allowed:
+                k += 1
+            kmax.append(k)
+        kmax = tuple(kmax)
+    else:
+        kmax = fixed
+    names = AUTO_CANDIDATES if coefficients == "auto" else (coefficients,)
+    validated = m >= MIN_VALIDATION_LIGHTS and (coefficients == "auto" or basis == "auto")
+    weights = channel_weights(factors)
+    scores: dict[str, float] = {}
+    held = folds = 0
+    if validated:
+        v = validate(grams, d, kmax, [c for c in CANDIDATES if c.name in names], channel_weights=weights)
+        held, folds = m, v.folds
+        nbytes = None
+        if basis == "auto":
+            grids = np.meshgrid(*(np.arange(k + 1) for k in kmax), indexing="ij")
+            nbytes = np.vectorize(lambda a, b, c: model_bytes(size, factors, (a, b, c), lut_resolution))(*grids)
+        counts = kmax
+        if nbytes is not None:
+            # the counts whose basis best explains held-out images (see the module docstring)
+            score = _image_psnr(_image_errors(v.truncation, weights), 3 * pixels).mean(axis=0)
+            score = np.where(nbytes <= allowed, score, -np.inf)
+            i = np.lexsort((nbytes.ravel(), -score.ravel()))[0]  # ties go to the smaller model
+            counts = tuple(int(a) for a in np.unravel_index(i, score.shape))
+        per_image = {n: _image_psnr(_image_errors([e[:, k:k + 1] for e, k in zip(v.errors[n], counts, strict=True)],
+                                                  weights), 3 * pixels).reshape(m) for n in names}
+        chosen = _select(per_image)
+        scores = {n: float(per_image[n].mean()) for n in names}
+    else:
+        chosen = "rbf" if coefficients == "auto" else coefficients
+        counts = fixed
+        if basis == "auto":  # too few lights to validate: the largest Y count within the budget, no chroma
+            counts = (kmax[0], 0, 0)
+
+    channels = []
+    for c, ((h, w), stack) in enumerate(zip(low, stacks, strict=True)):
+        lam, vec = top_eigenpairs(grams[c], counts[c]) if counts[c] else (np.zeros(0), np.zeros((m, 0)))
+        planes = ((vec / np.sqrt(lam)).T.astype(np.float32) @ stack if len(lam)
+                  else np.zeros((0, h * w), dtype=np.float32))
+        channels.append(ChannelBasis(mean=means[c].reshape(h, w), basis=planes.reshape(-1, h, w),
+                                     coefficients=(vec * np.sqrt(lam)).astype(np.float32), eigenvalues=lam,
+                                     factor=factors[c]))
+    texture = DynamicTexture(channels=tuple(channels), size=size)
+    y = np.concatenate([ch.coefficients for ch in texture.channels], axis=1)
+    lut, smoothing = None, ()
+    if y.shape[1]:
+        if m < 3:
+            raise InputError("lights", "count", f"need at least 3 lights for a coefficient table, got {m}")
+        column_weights = np.repeat(weights, [len(ch.basis) for ch in texture.channels])
+        function, _ = fit_function(d, y, chosen, column_weights=column_weights)
+        lut = build_lut(function, lut_resolution, "hemisphere")
+        smoothing = tuple(float(s) for s in function.smoothing)
+    model = DynamicModel(image_quad(texture.size), texture, lut, "light")
+    report = RelightFitReport(basis=model.basis_counts, coefficients=chosen, auto_basis=basis == "auto",
+                              budget=budget if basis == "auto" else None,
+                              bytes_per_pixel=model.nbytes() / pixels, loo_psnr=scores, smoothing=smoothing,
+                              held_out=held, folds=folds)
+    return model, report

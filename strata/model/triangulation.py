@@ -21,8 +21,10 @@ from pathlib import Path
 import numpy as np
 
 from strata.capture.tracks import Tracks
-from strata.core.errors import InputError, atomic_path
+from strata.core import fields
+from strata.core.errors import InputError
 from strata.core.jsonio import read_json
+from strata.core.outputs import atomic_path
 
 #: Boundary triangles whose smallest angle is under this (degrees) are peeled off by :func:`delaunay`.
 MIN_BOUNDARY_ANGLE = 5.0
@@ -273,16 +275,10 @@ def triangle_at(faces: np.ndarray, positions: np.ndarray, x: float, y: float) ->
 def read_faces(path: str | os.PathLike, points: int) -> np.ndarray:
     """Read and validate a face file against ``points`` tracks."""
     path = Path(path)
-    doc = read_json(path)
-    if not isinstance(doc, dict) or "faces" not in doc:
-        raise InputError(path, "faces", "expected a JSON object with points and faces")
-    if "points" in doc and doc["points"] != points:
+    doc = fields.json_object(read_json(path), path, "faces")
+    if "points" in doc and fields.integer(doc["points"], path, "points") != points:
         raise InputError(path, "points", f"says {doc['points']} but the tracks have {points}")
-    try:
-        arr = np.array(doc["faces"], dtype=np.float64)
-    except (TypeError, ValueError):
-        raise InputError(path, "faces", "expected a list of [a, b, c] point indices") from None
-    return validate_faces(arr, points, path)
+    return validate_faces(fields.numbers(doc.get("faces", fields.MISSING), path, "faces", (None, 3)), points, path)
 
 
 def write_faces(path: str | os.PathLike, faces: np.ndarray, points: int) -> Path:

@@ -53,6 +53,7 @@ from numba import njit, prange
 
 from strata.core.camera import Camera
 from strata.render.displacement_volume import (
+    INTERACTIVE,
     DisplacedFrame,
     RaycastOptions,
     finish_frame,
@@ -460,3 +461,16 @@ def raycast_planar(height: np.ndarray, scale: float, rect_transform: np.ndarray,
     return finish_frame(planar_normals(hmap, float(scale)), depth, uv, face, linear, counts)
 
 
+
+
+class SoftwareTetra:
+    """The ``software-tetra`` technique: :func:`raycast_displaced` with tight volumes and variable sampling."""
+
+    def __init__(self, ctx: object = None) -> None:  # a CPU technique: any GL context offered is unused
+        pass
+
+    def cast(self, dmap: DisplacementMap, camera: Camera) -> DisplacedFrame:
+        return raycast_displaced(dmap, camera, options=INTERACTIVE)
+
+    def release(self) -> None:
+        pass

@@ -31,11 +31,12 @@ frame and per-pixel ray set-up, the planar box of §5.2.1, and Lambert shading o
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
 from strata.core.camera import Camera
+from strata.core.errors import InputError
 from strata.render.sampling import sample_bilinear
 
 if TYPE_CHECKING:
@@ -80,6 +81,15 @@ class RaycastOptions:
             raise ValueError("samples_per_texel and near must be positive")
         if not 0 <= self.silhouette_threshold <= 1:
             raise ValueError("silhouette_threshold must be in [0, 1]")
+
+
+class DisplacementCaster(Protocol):
+    """What every displacement technique implements (:mod:`strata.render.techniques`): ``cast`` a map's
+    surface (object frame = the camera's world) into a :class:`DisplacedFrame`; ``release`` its resources."""
+
+    def cast(self, dmap: DisplacementMap, camera: Camera) -> DisplacedFrame: ...
+
+    def release(self) -> None: ...
 
 
 @dataclass(frozen=True, eq=False)
@@ -215,3 +225,28 @@ def shade(frame: DisplacedFrame, light: np.ndarray, albedo: float | np.ndarray =
     colour = cos[..., None] * np.broadcast_to(np.asarray(albedo, np.float64), (3,))
     colour[~frame.mask] = 0.0
     return colour.astype(np.float32)
+
+
+def rectangle_of(dmap: DisplacementMap) -> np.ndarray:
+    """The affine 4×4 (u, v, w) → model map of a base that is one rectangle (two triangles): w is along its unit
+    normal starting at −scale, so the planar algorithm's [0, 1] height times 2·scale spans the map's
+    [−s, s]; InputError otherwise."""
+    mesh = dmap.base
+    if len(mesh.faces) != 2:
+        raise InputError("--technique", "planar", f"needs a model whose base is one rectangle (2 triangles), "
+                         f"this one has {len(mesh.faces)}")
+    uv, p = mesh.uvs.astype(np.float64), mesh.positions.astype(np.float64)
+    # the affine map through three corners, checked on the fourth
+    a = np.column_stack([uv[:3], np.ones(3)])
+    coeff = np.linalg.lstsq(a, p[:3], rcond=None)[0]  # rows: ∂/∂u, ∂/∂v, origin
+    if np.abs(np.column_stack([uv, np.ones(len(uv))]) @ coeff - p).max() > 1e-5 * np.ptp(p, axis=0).max():
+        raise InputError("--technique", "planar", "the base is not a flat parallelogram in its texture coordinates")
+    normal = mesh.normals.astype(np.float64).mean(axis=0)  # the side the displacement goes (not ∂u × ∂v: v runs
+    normal /= np.linalg.norm(normal)  # down the image, so that cross product may point the other way)
+    m = np.eye(4)
+    m[:3, 0], m[:3, 1], m[:3, 2] = coeff[0], coeff[1], normal  # w in model units: the caster scales h by 2s
+    m[:3, 3] = coeff[2] - normal * dmap.scale
+    return m
+
+
+INTERACTIVE = RaycastOptions(tight=True, variable=True)  # what the renderers draw with: tight volumes, §5.4.3 rates

@@ -36,6 +36,7 @@ import numpy as np
 from strata.core.camera import Camera, intrinsics, look_at
 from strata.core.errors import InputError
 from strata.core.mesh import TriangleMesh
+from strata.model.displacement_bake import DisplacementMap
 from strata.model.dynamic_model import DynamicModel
 
 Granularity = Literal["object", "vertex", "pixel"]
@@ -65,19 +66,34 @@ class DirectionalLight:
 
 @dataclass(frozen=True, eq=False)
 class SceneObject:
-    """A mesh placed in the world, drawn with an ordinary ``material`` or, when ``model`` is set, its dynamic
-    texture (then ``mesh`` is the model's mesh)."""
+    """A mesh placed in the world, drawn with an ordinary ``material``; when ``model`` is set, with its dynamic
+    texture (then ``mesh`` is the model's mesh); when ``displacement`` is set, ray cast as that displacement
+    map's surface (then ``mesh`` is the map's base), Lambert-shaded by its normal map."""
 
     mesh: TriangleMesh
     transform: np.ndarray = field(default_factory=lambda: np.eye(4))
     material: Material = field(default_factory=Material)
     model: DynamicModel | None = None
     name: str = ""
+    displacement: DisplacementMap | None = None
 
     @classmethod
     def dynamic(cls, model: DynamicModel, transform: np.ndarray | None = None, name: str = "") -> SceneObject:
         return cls(model.mesh, np.eye(4) if transform is None else np.asarray(transform, np.float64), model=model,
                    name=name)
+
+    @classmethod
+    def displaced(cls, dmap: DisplacementMap, transform: np.ndarray | None = None, name: str = "") -> SceneObject:
+        return cls(dmap.base, np.eye(4) if transform is None else np.asarray(transform, np.float64), name=name,
+                   displacement=dmap)
+
+    def camera_in_model_frame(self, camera: Camera) -> tuple[Camera, float]:
+        """The camera that sees the model frame as ``camera`` sees the world, and the scale s that turns its
+        depths back into the world camera's: with X = s Q x + T, x_c = R X + t = s (R Q x + (R T + t) / s)."""
+        q, s = self.rotation, self.scale
+        r = camera.R @ q
+        return Camera(camera.K, r, (camera.R @ self.transform[:3, 3] + camera.t) / s, camera.width, camera.height,
+                      camera.name), s
 
     @property
     def rotation(self) -> np.ndarray:
@@ -121,6 +137,8 @@ class Scene:
             if not s > 0 or np.abs(a.T @ a / s**2 - np.eye(3)).max() > 1e-4 or np.abs(m[3] - [0, 0, 0, 1]).max() > 0:
                 raise InputError(source, f"{where}.transform", "must be a rotation, a uniform positive scale and a "
                                  "translation")
+            if obj.model is not None and obj.displacement is not None:
+                raise InputError(source, where, "an object is dynamic-textured or displaced, not both")
             if obj.model is not None and obj.mesh.uvs is None:
                 raise InputError(source, f"{where}.mesh", "a dynamic-textured mesh needs texture coordinates")
             if obj.model is not None and obj.model.parameter == "light" and not self.lights:

@@ -60,8 +60,9 @@ import numpy as np
 
 from strata.core.camera import Camera, intrinsics
 from strata.core.colour import linear_to_srgb8
-from strata.core.errors import InputError, atomic_path
+from strata.core.errors import InputError
 from strata.core.images import write_png
+from strata.core.outputs import atomic_path
 
 INFO_FILE = "light_stage.json"
 MIN_ELEVATION_DEG = 15.0

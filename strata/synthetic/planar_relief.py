@@ -61,8 +61,9 @@ from numba import njit, prange
 
 from strata.core.camera import Camera, intrinsics, look_at
 from strata.core.colour import linear_to_srgb8
-from strata.core.errors import InputError, atomic_path
+from strata.core.errors import InputError
 from strata.core.images import write_png
+from strata.core.outputs import atomic_path
 from strata.synthetic.light_stage import relief_height, shadow_visibility, spiral_directions
 
 CORNERS_FILE = "corners.json"

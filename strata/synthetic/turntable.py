@@ -20,8 +20,8 @@ import numpy as np
 
 from strata.core.camera import Camera, intrinsics, look_at
 from strata.core.colour import linear_to_srgb8
-from strata.core.errors import atomic_path
 from strata.core.images import write_png
+from strata.core.outputs import atomic_path
 
 BOX_HALF = np.array([0.6, 0.35, 0.4])
 TUNNEL_RADIUS = 0.18

@@ -11,15 +11,15 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from strata.apps.track_editor import (
+from strata.apps.track_editor.state import (
     KEYS,
     EditorInput,
     TrackEditorState,
     fit_viewport,
     frame_number,
-    load_frame,
     window_to_image,
 )
+from strata.apps.track_editor.window import load_frame
 from strata.capture.tracks import Tracks, read_tracks, write_tracks
 from strata.core.errors import InputError
 from strata.model import triangulation as tri
@@ -292,6 +292,7 @@ def run_bad(capsys):
     return run
 
 
+@pytest.mark.gpu
 @pytest.mark.skipif(shutil.which("xvfb-run") is None, reason="needs Xvfb (apt-get install xvfb; .ci/run installs it)")
 def test_the_window_draws_markers_where_the_tracks_are(tmp_path):
     tracks = write_synthetic(tmp_path / "frames")
@@ -317,32 +318,29 @@ def test_the_window_draws_markers_where_the_tracks_are(tmp_path):
     assert np.ptp(corner.mean(axis=(0, 1))) < 1.0
 
 
-HOTEL = Path(__file__).resolve().parents[3] / "shared" / "data" / "cmu_hotel_factorization"
-
-
+@pytest.mark.gpu
 @pytest.mark.skipif(shutil.which("xvfb-run") is None, reason="needs Xvfb (apt-get install xvfb; .ci/run installs it)")
-def test_the_window_on_the_hotel_tracks_shows_frame_50_and_every_track(tmp_path):
-    if not (HOTEL / "point_trajectory.mat").is_file():
-        pytest.skip(f"the CMU hotel data is not at {HOTEL}")
+def test_the_window_on_the_hotel_tracks_shows_frame_50_and_every_track(tmp_path, hotel_dir):
     from strata.capture.tracks import hotel_tracks
 
     shot = tmp_path / "hotel.png"
     result = subprocess.run(["xvfb-run", "-a", "-s", "-screen 0 640x480x24", sys.executable, "-m", "strata",
-                             "edit-tracks", str(HOTEL / "point_trajectory.mat"), "--frames", str(HOTEL / "hotel"),
+                             "edit-tracks", str(hotel_dir / "point_trajectory.mat"),
+                             "--frames", str(hotel_dir / "hotel"),
                              "--start", "50", "--frames-to-draw", "2", "--screenshot", str(shot)],
                             capture_output=True, text=True, timeout=60)
     assert result.returncode == 0, result.stderr
     assert "using the first 51 of the 101 images" in result.stdout
     window = np.asarray(Image.open(shot)).astype(int)
-    tracks = hotel_tracks(HOTEL / "point_trajectory.mat")
+    tracks = hotel_tracks(hotel_dir / "point_trajectory.mat")
     cols, rows = np.round(tracks.x[50]).astype(int), np.round(tracks.y[50]).astype(int)
     centres = window[rows, cols]
     green = (centres[:, 1] > 200) & (centres[:, 0] < 100) & (centres[:, 2] < 100)
     rim = (centres == 0).all(axis=1)  # where a neighbour's marker overlaps, its black rim
     assert (green | rim).all() and green.mean() > 0.9, (green.mean(), rim.mean())
     # outside the tracks' hull the window is hotel.seq50 dimmed — not seq53 (50th by name)
-    frame = np.asarray(Image.open(HOTEL / "hotel" / "hotel.seq50.png")).astype(float)
-    other = np.asarray(Image.open(HOTEL / "hotel" / "hotel.seq53.png")).astype(float)
+    frame = np.asarray(Image.open(hotel_dir / "hotel" / "hotel.seq50.png")).astype(float)
+    other = np.asarray(Image.open(hotel_dir / "hotel" / "hotel.seq53.png")).astype(float)
     region = (slice(300, 480), slice(0, 110))  # the textured floor left of the hotel
     right = np.abs(window[region][..., 0] - 0.8 * frame[region]).mean()
     wrong = np.abs(window[region][..., 0] - 0.8 * other[region]).mean()

@@ -8,13 +8,15 @@ import sys
 
 import numpy as np
 import pytest
+from fixtures.displacement_maps import sphere_map
 from PIL import Image
 
 from strata.apps.viewer import Orbit, trackball_light
 from strata.core.colour import linear_to_srgb8
 from strata.eval.relight import psnr
-from strata.exchange.glb import write_model_glb
+from strata.exchange.model_file import write_displaced_glb, write_model_glb
 from strata.exchange.scene_file import load_scene
+from strata.render.frame_renderer import FrameRenderer
 from strata.synthetic.glossy import GlossyModel
 
 
@@ -41,21 +43,37 @@ def test_dragging_the_light_right_turns_it_toward_the_camera_right():
     assert trackball_light(light, cam, 0, 0) is light
 
 
-@pytest.mark.skipif(shutil.which("xvfb-run") is None, reason="needs Xvfb (apt-get install xvfb; .ci/run installs it)")
-def test_the_window_shows_what_the_renderer_draws(tmp_path):
-    model = tmp_path / "sphere.glb"
-    write_model_glb(model, GlossyModel(size=(32, 64), views=48, basis=(6, 2, 2)).build().stored())
+def needs_xvfb(test):
+    """A window test: it needs the GL (marked gpu) and Xvfb (skipped without it)."""
+    reason = "needs Xvfb (apt-get install xvfb; .ci/run installs it)"
+    return pytest.mark.gpu(pytest.mark.skipif(shutil.which("xvfb-run") is None, reason=reason)(test))
+
+
+def _window_against_offscreen(tmp_path, model, technique: str) -> float:
+    """PSNR of `strata view MODEL --technique T` (a real window under Xvfb) against FrameRenderer offscreen."""
     shot = tmp_path / "shot.png"
     result = subprocess.run(["xvfb-run", "-a", "-s", "-screen 0 640x480x24", sys.executable, "-m", "strata", "view",
-                             str(model), "--size", "160x120", "--frames", "3", "--screenshot", str(shot)],
-                            capture_output=True, text=True, timeout=120)
+                             str(model), "--technique", technique, "--size", "160x120", "--frames", "3",
+                             "--screenshot", str(shot)], capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
     window = np.asarray(Image.open(shot))
-    from strata.render.techniques import FrameRenderer
-
     scene = load_scene(model)
-    renderer = FrameRenderer("single", "pixel")
+    renderer = FrameRenderer(technique, "pixel")
     frame = renderer.render(scene, Orbit.framing(scene).camera(160, 120))
     renderer.release()
     assert window.shape == (120, 160, 3)
-    assert psnr(window, linear_to_srgb8(frame.colour), np.ones((120, 160), bool)) > 40
+    return psnr(window, linear_to_srgb8(frame.colour), np.ones((120, 160), bool))
+
+
+@needs_xvfb
+def test_the_window_shows_what_the_renderer_draws(tmp_path):
+    model = tmp_path / "sphere.glb"
+    write_model_glb(model, GlossyModel(size=(32, 64), views=48, basis=(6, 2, 2)).build().stored())
+    assert _window_against_offscreen(tmp_path, model, "single") > 40
+
+
+@needs_xvfb
+def test_a_displaced_model_opens_in_the_window(tmp_path):
+    model = tmp_path / "displaced.glb"
+    write_displaced_glb(model, sphere_map(1, 64))
+    assert _window_against_offscreen(tmp_path, model, "tetra") > 40

@@ -4,8 +4,6 @@ degenerate structure, SFM.json round trip, and the CMU hotel tracks."""
 from __future__ import annotations
 
 import json
-import os
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -195,12 +193,8 @@ def test_sfm_json_round_trip(tmp_path):
 # --- CMU hotel ------------------------------------------------------------------------------------------------
 
 @pytest.fixture(scope="module")
-def hotel() -> Tracks:
-    data = Path(os.environ.get("STRATA_DATA", Path(__file__).resolve().parents[3] / "shared" / "data"))
-    path = data / "cmu_hotel_factorization" / "point_trajectory.mat"
-    if not path.is_file():
-        pytest.skip(f"shared data set cmu_hotel_factorization not found at {path.parent}")
-    return hotel_tracks(path)
+def hotel(hotel_dir) -> Tracks:
+    return hotel_tracks(hotel_dir / "point_trajectory.mat")
 
 
 def test_hotel_orthographic(hotel):

@@ -3,9 +3,6 @@ hotel sequence against its provided KLT tracks."""
 
 from __future__ import annotations
 
-import os
-from pathlib import Path
-
 import cv2
 import numpy as np
 import pytest
@@ -174,14 +171,6 @@ def test_a_video_is_tracked_like_its_frames(texture, tmp_path):
     assert np.median(np.hypot(from_video.x - direct.x, from_video.y - direct.y)[both]) < 0.1  # JPEG noise
 
 
-@pytest.fixture(scope="module")
-def hotel_dir() -> Path:
-    """The CMU hotel data set (same location rule as tests/conftest.py), or skip."""
-    data = Path(os.environ.get("STRATA_DATA", Path(__file__).resolve().parents[3] / "shared" / "data"))
-    path = data / "cmu_hotel_factorization"
-    if not (path / "point_trajectory.mat").is_file() or not (path / "hotel").is_dir():
-        pytest.skip(f"shared data set cmu_hotel_factorization not found at {path}")
-    return path
 
 
 def test_hotel_matches_the_provided_klt_tracks(hotel_dir):

@@ -54,7 +54,7 @@ def test_chessboard_photos(chessboard_dir: Path, tmp_path: Path, capsys: pytest.
     # the board is held about 15 squares from the camera, so the poses come in the square's unit
     assert all(0.1 < np.linalg.norm(im["t"]) < 1.0 for im in d["images"])
     assert main(["calibrate", str(chessboard_dir), "--pattern", "chessboard:9x6", "-o", str(out)]) == 2
-    assert "already exists" in error_line(capsys)
+    assert "exists; pass --overwrite" in error_line(capsys)
 
 
 def test_flat_turntable(flat_turntable: tuple[Path, list[np.ndarray]], tmp_path: Path,

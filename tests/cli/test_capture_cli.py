@@ -3,13 +3,18 @@
 from __future__ import annotations
 
 import json
+import struct
 
 import numpy as np
 import pytest
+import trimesh
 
 from strata.cli import main
-from strata.core.images import write_png
-from strata.exchange.glb import read_model_glb, write_model_glb
+from strata.core.errors import InputError
+from strata.core.images import read_image, write_png
+from strata.eval.relight import psnr
+from strata.eval.silhouette import mask_iou
+from strata.exchange.model_file import read_model_glb, read_model_rotation, write_model_glb
 from strata.synthetic.turntable import write_synthetic_capture
 
 SMALL = ["--resolution", "64", "--faces", "1500", "--texture", "128"]
@@ -34,6 +39,84 @@ def test_capture_writes_a_view_dependent_model_and_its_stage_table(model_file):
     stages = json.loads(model_file.with_suffix(".json").read_text())["stages"]
     assert list(stages) == ["hull", "simplify", "atlas", "warp", "texture", "write"]
     assert all(s["seconds"] >= 0 and s["peak_mb"] > 0 for s in stages.values())
+
+
+@pytest.fixture(scope="module")
+def sixteen_views(tmp_path_factory):
+    return write_synthetic_capture(tmp_path_factory.mktemp("cap16") / "capture", views=16, size=(120, 90), gloss=0.6)
+
+
+def test_the_defaults_work_on_sixteen_views(sixteen_views, tmp_path, run_bad):
+    out = tmp_path / "m.glb"
+    assert main(["capture", str(sixteen_views), "-o", str(out), *SMALL]) == 0  # no --basis: it adapts
+    model = read_model_glb(out)
+    assert model.basis_counts == (15, 4, 4)  # Y = views − 1, chroma ⌈Y/4⌉
+    luma = model.texture.channels[0].basis
+    assert (np.abs(luma).reshape(len(luma), -1).max(axis=1) > 0).all()  # every image carries a direction
+    line = run_bad(["capture", str(sixteen_views), "-o", str(tmp_path / "n.glb"), "--basis", "16,4,4", *SMALL])
+    assert "--basis: basis: at most 15 basis images from 16 views" in line  # an explicit basis is taken as asked
+
+
+def test_the_model_stands_up_in_gltf_viewers_and_still_matches_the_photos(capture_dir, model_file, tmp_path):
+    model = read_model_glb(model_file)
+    rotation = read_model_rotation(model_file)
+    np.testing.assert_allclose(rotation @ [0, 0, 1], [0, 1, 0], atol=1e-6)  # the turntable's z up → glTF +Y
+    node = json.loads(_json_chunk(model_file))["nodes"][0]
+    assert node["extras"]["captureUp"] == [0.0, 0.0, 1.0]
+    # a viewer applies the node: trimesh (like three.js) puts the capture's height along Y
+    shown = trimesh.load(model_file, force="scene").to_geometry()
+    lo, hi = model.mesh.bounds()
+    np.testing.assert_allclose(shown.bounds[:, 1], [lo[2], hi[2]], atol=1e-5)
+    # smooth normals: unit, outward, the same on both sides of every atlas seam
+    normals = model.mesh.normals
+    np.testing.assert_allclose(np.linalg.norm(normals, axis=1), 1, atol=1e-3)
+    p = model.mesh.positions.astype(np.float64)
+    face_n = np.cross(*(p[model.mesh.faces[:, k]] - p[model.mesh.faces[:, 0]] for k in (1, 2)))
+    assert (np.einsum("ij,ij->i", normals[model.mesh.faces[:, 0]], face_n) > 0).mean() > 0.95
+    _, first, weld = np.unique(p, axis=0, return_index=True, return_inverse=True)
+    np.testing.assert_allclose(normals, normals[first][weld.reshape(-1)], atol=1e-6)
+    # strata's own reader un-applies the rotation: the capture's cameras see the model where the photos saw it
+    out = tmp_path / "render"
+    assert main(["render", str(model_file), "--cameras", str(capture_dir / "cameras.json"), "--index", "0",
+                 "--technique", "software", "-o", str(out)]) == 0
+    photo = read_image(capture_dir / "images" / "view_000.png")
+    drawn = read_image(out / "view_000.png")
+    mask = photo[..., 3] > 0
+    assert mask_iou(drawn[..., :3].max(axis=2) > 0, mask) > 0.95  # measured 0.986 (a 64-ray hull)
+    assert psnr(drawn[..., :3], photo[..., :3], mask) > 18  # measured 21.0
+
+
+def test_a_model_without_a_capture_frame_reads_as_before(model_file, tmp_path):
+    model = read_model_glb(model_file)
+    old = write_model_glb(tmp_path / "old.glb", model)  # no orientation: the node has no rotation
+    assert "rotation" not in json.loads(_json_chunk(old))["nodes"][0]
+    np.testing.assert_array_equal(read_model_rotation(old), np.eye(3))
+    np.testing.assert_array_equal(read_model_glb(old).mesh.positions, model.mesh.positions)
+
+
+@pytest.mark.parametrize(("rotation", "message"), [([0, 0, 0, 2], "expected a number in [-1, 1]"),
+                                                  ([0, 0.5, 0, 0.5], "expected a unit quaternion"),
+                                                  ([0, 0, 1], "expected a list of 4")])
+def test_a_bad_rotation_is_refused_naming_the_field(model_file, tmp_path, rotation, message):
+    doc = json.loads(_json_chunk(model_file))
+    doc["nodes"][0]["rotation"] = rotation
+    data = model_file.read_bytes()
+    (length,) = struct.unpack_from("<I", data, 12)
+    text = json.dumps(doc).encode()
+    text += b" " * (-len(text) % 4)
+    rest = data[20 + length:]
+    bad = tmp_path / "bad.glb"
+    bad.write_bytes(struct.pack("<III", 0x46546C67, 2, 20 + len(text) + len(rest)) + struct.pack("<I", len(text))
+                    + data[16:20] + text + rest)
+    with pytest.raises(InputError, match=message) as err:
+        read_model_rotation(bad)
+    assert err.value.field.startswith("nodes[0].rotation")
+
+
+def _json_chunk(path) -> bytes:
+    data = path.read_bytes()
+    (length,) = struct.unpack_from("<I", data, 12)
+    return data[20:20 + length]
 
 
 def test_held_out_views_dt_beats_flat_on_a_glossy_object(capture_dir, tmp_path):
@@ -65,7 +148,8 @@ def test_an_atlas_that_cannot_fit_the_texture(capture_dir, tmp_path, run_bad):
     out = tmp_path / "m.glb"
     line = run_bad(["capture", str(capture_dir), "-o", str(out), "--resolution", "64", "--faces", "1500",
                             "--texture", "16"], out)
-    assert "--resolution" in line and "charts" in line
+    assert line.startswith("strata capture: error: --texture: texture: the atlas") and "charts" in line
+    assert "raise --texture or lower --faces" in line and "--resolution" not in line
 
 
 def test_a_view_that_sees_none_of_the_mesh(capture_dir, model_file, tmp_path, run_bad):
@@ -80,3 +164,13 @@ def test_a_view_that_sees_none_of_the_mesh(capture_dir, model_file, tmp_path, ru
     line = run_bad(["eval", "views", str(capture_dir), str(shifted), "--test", str(test), "-o", str(out)],
                    out)
     assert "visibility: this view sees none of the mesh" in line
+
+
+@pytest.mark.parametrize(("options", "expect"), [
+    (["--holdout", "6", "--folds", "0"], "--folds: folds: must be ≥ 1, got 0"),
+    (["--holdout", "6", "--folds", "-2"], "--folds: folds: must be ≥ 1, got -2"),
+    (["--holdout", "6", "--folds", "99"], "--folds: folds: must be ≤ 8, got 99"),
+])
+def test_eval_folds_is_checked(capture_dir, tmp_path, run_bad, options, expect):
+    out = tmp_path / "eval"
+    assert run_bad(["eval", "views", str(capture_dir), *options, "-o", str(out)], out).endswith(expect)

@@ -84,3 +84,25 @@ def test_unknown_layout(tmp_path, run_bad):
     out = tmp_path / "h.ply"
     err = run_bad(["hull", str(tmp_path / "junk"), "-o", str(out)], out)
     assert "layout" in err
+
+
+@pytest.mark.parametrize("value", ["nan", "inf", "-0.5"])
+def test_line_tolerance_must_be_a_finite_number_at_least_zero(capture_dir, tmp_path, run_bad, value):
+    out = tmp_path / "h.ply"
+    err = run_bad(["hull", str(capture_dir), "-o", str(out), "--line-tolerance", value], out)
+    assert err.startswith("strata hull: error: --line-tolerance: line_tolerance: ")
+    assert "finite" in err or "must be ≥ 0" in err
+
+
+def test_views_that_do_not_enclose_the_object_say_what_to_do(capture_dir, tmp_path, run_bad):
+    """All cameras in one place: the silhouette cones are unbounded. The advice fits capture and hull alike."""
+    same = tmp_path / "same"
+    shutil.copytree(capture_dir, same)
+    cams = json.loads((same / "cameras.json").read_text())
+    for cam in cams[1:]:
+        cam.update(R=cams[0]["R"], t=cams[0]["t"])
+    (same / "cameras.json").write_text(json.dumps(cams))
+    for command, out in (("hull", tmp_path / "h.ply"), ("capture", tmp_path / "m.glb")):
+        err = run_bad([command, str(same), "-o", str(out), "--resolution", "32"], out)
+        assert "the views do not enclose the object" in err, err
+        assert "add views from other directions, or give the box to carve (strata hull --bbox)" in err

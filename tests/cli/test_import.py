@@ -79,11 +79,11 @@ def test_existing_output(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     src = middlebury(tmp_path / "m")
     assert run(capsys, src, "-o", tmp_path / "out")[0] == 0
     rc, _, err = run(capsys, src, "-o", tmp_path / "out")
-    assert rc != 0 and len(err) == 1 and "--force" in err[0]
-    assert run(capsys, src, "-o", tmp_path / "out", "--force")[0] == 0
+    assert rc != 0 and len(err) == 1 and "--overwrite" in err[0]
+    assert run(capsys, src, "-o", tmp_path / "out", "--overwrite")[0] == 0
     (tmp_path / "precious").mkdir()
     (tmp_path / "precious" / "keep.txt").write_text("mine")
-    rc, _, err = run(capsys, src, "-o", tmp_path / "precious", "--force")
+    rc, _, err = run(capsys, src, "-o", tmp_path / "precious", "--overwrite")
     assert rc != 0 and len(err) == 1 and "refusing" in err[0]
     assert (tmp_path / "precious" / "keep.txt").read_text() == "mine"
 
@@ -131,8 +131,53 @@ def _missing_native_field(tmp_path: Path) -> tuple[Path, str, str]:
     return tmp_path / "src", "cameras.json", "v1.png.R"
 
 
+def _huge_image_header(tmp_path: Path) -> tuple[Path, str, str]:
+    import struct
+    import zlib
+
+    src = middlebury(tmp_path / "src")
+    ihdr = struct.pack(">IIBBBBB", 50_000, 50_000, 8, 2, 0, 0, 0)
+    data = bytearray((src / "v1.png").read_bytes())
+    data[16:33] = ihdr + struct.pack(">I", zlib.crc32(b"IHDR" + ihdr) & 0xFFFFFFFF)  # a 2.5-gigapixel header
+    (src / "v1.png").write_bytes(bytes(data))
+    return src, "v1.png", "image"
+
+
+def _native_src(tmp_path: Path) -> Path:
+    assert main(["import", str(middlebury(tmp_path / "mb")), "-o", str(tmp_path / "src")]) == 0
+    return tmp_path / "src"
+
+
+def _deep_cameras_json(tmp_path: Path) -> tuple[Path, str, str]:
+    src = _native_src(tmp_path)
+    (src / "cameras.json").write_text("[" * 100_000 + "]" * 100_000)
+    return src, "cameras.json", "JSON"
+
+
+def _nan_width(tmp_path: Path) -> tuple[Path, str, str]:
+    src = _native_src(tmp_path)
+    text = (src / "cameras.json").read_text()
+    assert '"width": 7' in text
+    (src / "cameras.json").write_text(text.replace('"width": 7', '"width": NaN', 1))
+    return src, "cameras.json", "v0.png.width"
+
+
+def _light_file_list(tmp_path: Path) -> tuple[Path, str, str]:
+    src = _native_src(tmp_path)
+    (src / "lights.json").write_text(json.dumps([{"file": ["v0.png"], "direction": [0, 0, 1]}]))
+    return src, "lights.json", "lights[0].file"
+
+
+def _light_intensity_zero(tmp_path: Path) -> tuple[Path, str, str]:
+    src = _native_src(tmp_path)
+    lights = [{"file": f"v{i}.png", "direction": [0, 0, 1], "intensity": 0} for i in range(3)]
+    (src / "lights.json").write_text(json.dumps(lights))
+    return src, "lights.json", "v0.png.intensity"
+
+
 @pytest.mark.parametrize("make", [_count_mismatch, _native_extra_image, _truncated_image, _non_finite,
-                                  _unknown_layout, _missing_focal, _missing_native_field])
+                                  _unknown_layout, _missing_focal, _missing_native_field, _huge_image_header,
+                                  _deep_cameras_json, _nan_width, _light_file_list, _light_intensity_zero])
 def test_bad_input_is_one_line_and_leaves_nothing(tmp_path: Path, capsys: pytest.CaptureFixture, make) -> None:
     src, file, field = make(tmp_path)
     capsys.readouterr()

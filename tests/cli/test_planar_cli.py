@@ -12,7 +12,7 @@ import strata.cli
 from strata.capture.formats.native import read_native
 from strata.cli import main
 from strata.core.images import write_png
-from strata.exchange.glb import read_model_glb
+from strata.exchange.model_file import read_model_glb
 from strata.synthetic.planar_relief import write_planar_relief_capture
 
 

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -11,8 +13,10 @@ from PIL import Image
 
 from strata.cli import main
 from strata.core.camera import intrinsics, look_at
-from strata.exchange.glb import write_model_glb
+from strata.exchange.model_file import write_model_glb
 from strata.synthetic.glossy import GlossyModel
+
+pytestmark = pytest.mark.gpu
 
 
 @pytest.fixture(scope="module")
@@ -38,8 +42,8 @@ def test_one_png_per_camera_with_depth_and_mask(files, tmp_path):
     out = tmp_path / "frames"
     assert main(["render", str(files / "scene.json"), "--cameras", str(files / "cameras.json"), "-o", str(out),
                  "--technique", "software", "--aov", "depth,mask"]) == 0
-    assert sorted(p.name for p in out.iterdir()) == ["front.depth.npy", "front.mask.png", "front.png",
-                                                     "side.depth.npy", "side.mask.png", "side.png"]
+    assert sorted(p.name for p in out.iterdir()) == [".strata-output.json", "front.depth.npy", "front.mask.png",
+                                                     "front.png", "side.depth.npy", "side.mask.png", "side.png"]
     depth = np.load(out / "front.depth.npy")
     mask = np.asarray(Image.open(out / "front.mask.png")) > 0
     assert (np.isfinite(depth) == mask).all() and 0.2 < mask.mean() < 1.0
@@ -77,7 +81,7 @@ def test_cameras_file_with_the_wrong_schema(files, tmp_path, run_bad):
     bad = tmp_path / "cameras.json"
     bad.write_text(json.dumps([{"file": "a.png", "K": [[1, 0], [0, 1]], "R": np.eye(3).tolist(), "t": [0, 0, 0],
                                 "width": 8, "height": 8}]))
-    assert "a.png.K: expected shape (3, 3)" in run_bad(["render", str(files / "sphere.glb"), "--cameras",
+    assert "a.png.K: expected a list of 3 × 3 numbers" in run_bad(["render", str(files / "sphere.glb"), "--cameras",
                                                               str(bad), "-o", str(out), "--technique", "software"], out)
     bad.write_text(json.dumps({"cameras": []}))
     assert "expected a non-empty JSON list" in run_bad(["render", str(files / "sphere.glb"), "--cameras",
@@ -110,6 +114,81 @@ def test_bad_scene_fields(files, tmp_path, run_bad):
         assert f": {field}" in run_bad(["render", str(scene), "-o", str(out), "--technique", "software"], out)
 
 
+@pytest.mark.parametrize(("change", "expect"), [
+    ({"scale": True}, "objects[0].scale: expected a number, got True"),
+    ({"translate": ["1", "0", "0"]}, "objects[0].translate: expected a list of 3 numbers, got '1' at [0]"),
+    ({"rotate": [0, float("nan"), 0]}, "objects[0].rotate: contains a non-finite number (NaN at [1])"),
+    ({"transform": [[float("inf")] * 4] * 4},
+     "objects[0].transform: contains a non-finite number (Infinity at [0][0])"),
+    ({"transform": "identity"}, "objects[0].transform: expected a list of 4 × 4 numbers, got 'identity'"),
+    ({"mesh": 5}, "objects[0].mesh: expected a non-empty string, got 5"),
+    ({"material": {"shininess": "32"}}, "objects[0].material.shininess: expected a number, got '32'"),
+    ({"material": {"specular": -1}}, "objects[0].material.specular: must be ≥ 0, got -1"),
+])
+def test_untyped_scene_fields(files, tmp_path, run_bad, change, expect):
+    out, scene = tmp_path / "frames", tmp_path / "scene.json"
+    scene.write_text(json.dumps({"objects": [{"mesh": str(files / "floor.ply")} | change]}))
+    assert run_bad(["render", str(scene), "-o", str(out), "--technique", "software"], out).endswith(expect)
+
+
+@pytest.mark.parametrize(("doc", "expect"), [
+    ({"lights": 5}, "lights: expected a list, got 5"),
+    ({"lights": [[0, 1, 0]]}, "lights[0]: expected an object, got [0, 1, 0]"),
+    ({"ambient": [1, 1, True]}, "ambient: expected a list of 3 numbers, got True at [2]"),
+    ({"up": [0, 0, 0]}, "up: must not be zero"),
+])
+def test_untyped_scene_lights_and_colours(files, tmp_path, run_bad, doc, expect):
+    out, scene = tmp_path / "frames", tmp_path / "scene.json"
+    scene.write_text(json.dumps({"objects": [{"mesh": str(files / "floor.ply")}]} | doc))
+    assert run_bad(["render", str(scene), "-o", str(out), "--technique", "software"], out).endswith(expect)
+
+
+@pytest.mark.parametrize(("index", "face"), [(9, 1), (-1, 1)])
+def test_a_mesh_face_index_out_of_range_is_one_line(tmp_path, run_bad, index, face):
+    ply = tmp_path / "bad.ply"
+    ply.write_text("ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\n"
+                   "element face 2\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n0 0 1\n"
+                   f"3 0 1 2\n3 0 2 {index}\n")
+    out = tmp_path / "frames"
+    line = run_bad(["render", str(ply), "-o", str(out), "--technique", "software", "--size", "32x24"], out)
+    assert line.endswith(f"bad.ply: faces[{face}]: vertex index {index} is outside 0..3")
+
+
+def test_a_frame_memory_cannot_hold_is_refused_before_allocating(files, tmp_path):
+    """--size 100000x100000 would need terabytes: refused with the bytes, and the process never grows."""
+    out = tmp_path / "frames"
+    code = (
+        "import resource, sys\n"
+        "from strata.cli import main\n"
+        f"rc = main(['render', {str(files / 'scene.json')!r}, '-o', {str(out)!r}, '--technique', 'software', "
+        "'--size', '100000x100000'])\n"
+        "print(rc, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)\n")
+    child = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    rc, peak_kib = map(int, child.stdout.split())
+    err = child.stderr.strip().splitlines()
+    assert rc == 2 and len(err) == 1, child.stderr
+    assert "--size: size: a 100000×100000 frame" in err[0] and "TiB of memory, more than the" in err[0]
+    assert peak_kib < 200 * 1024, f"peak {peak_kib / 1024:.0f} MB"
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("command", ["render", "view"])
+def test_the_frame_size_bound_holds_for_every_command_that_takes_size(files, tmp_path, run_bad, command):
+    out = tmp_path / "frames"
+    argv = [command, str(files / "scene.json"), "--size", "200000x100000"]
+    line = run_bad(argv + (["-o", str(out)] if command == "render" else []), out)
+    assert "--size: size: a 200000×100000 frame" in line
+
+
+def test_every_command_describes_itself_in_a_whole_sentence():
+    from strata.cli import build_parser
+
+    parser = build_parser()
+    commands = next(a for a in parser._actions if a.dest == "command").choices
+    for name, sub in commands.items():
+        assert sub.description and sub.description.rstrip().endswith("."), (name, sub.description)
+
+
 def test_a_technique_the_context_cannot_run_names_the_gl_limit(tmp_path, run_bad):
     from strata.synthetic.glossy import random_dynamic_model
 
@@ -127,7 +206,7 @@ def test_a_technique_the_context_cannot_run_names_the_gl_limit(tmp_path, run_bad
 def _relief_model(path):
     """A 2 × 1.5 rectangle with two bumps as a displacement map (``planar`` and ``tetra`` can both draw it)."""
     from strata.core.mesh import quad
-    from strata.exchange.glb import write_displaced_glb
+    from strata.exchange.model_file import write_displaced_glb
     from strata.model.displacement_bake import DisplacementMap
 
     base = quad(2.0, 1.5)
@@ -157,11 +236,9 @@ def test_displaced_models_by_tetra_and_planar_agree(tmp_path):
 
 def test_displacement_techniques_refuse_what_they_cannot_draw(files, tmp_path, run_bad):
     out = tmp_path / "frames"
-    line = run_bad(["render", str(files / "sphere.glb"), "-o", str(out), "--technique", "tetra"], out)
-    assert "STRATA_displacement" in line
     sphere = tmp_path / "sphere_d.glb"
     from strata.core.mesh import uv_sphere
-    from strata.exchange.glb import write_displaced_glb
+    from strata.exchange.model_file import write_displaced_glb
     from strata.model.displacement_bake import DisplacementMap
 
     base = uv_sphere(1.0, 4, 8)

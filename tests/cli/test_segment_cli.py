@@ -39,7 +39,7 @@ def test_writes_one_mask_per_image(tmp_path, capsys):
     out = tmp_path / "masks"
     assert main(["segment", str(photos), "--background", "0,0,16,10", "--background", "50,40,64,48@view2.png",
                  "-o", str(out)]) == 0
-    assert sorted(p.name for p in out.iterdir()) == ["view0.png", "view1.png", "view2.png"]
+    assert sorted(p.name for p in out.iterdir()) == [".strata-output.json", "view0.png", "view1.png", "view2.png"]
     for i in range(3):
         expected = np.zeros((H, W), bool)
         expected[12:36, 20:20 + 16 + 4 * i] = True
@@ -49,13 +49,14 @@ def test_writes_one_mask_per_image(tmp_path, capsys):
     assert "3 images" in line and "mean object fraction" in line and "\n" not in line
 
 
-def test_alpha_masks_and_force(tmp_path):
+def test_alpha_masks_and_overwrite(tmp_path):
     photos = _folder(tmp_path, alpha=True)
     out = tmp_path / "masks"
     assert main(["segment", str(photos), "--alpha", "-o", str(out)]) == 0
     assert read_mask(out / "view1.png")[12:36, 20:44].all()
-    assert main(["segment", str(photos), "--alpha", "-o", str(out)]) == 2  # exists, no --force
-    assert main(["segment", str(photos), "--background", "0,0,16,10@view1", "--force", "-o", str(out)]) == 0
+    assert main(["segment", str(photos), "--alpha", "-o", str(out)]) == 2  # exists, no --overwrite
+    assert main(["segment", str(photos), "--background", "0,0,16,10@view1", "--overwrite", "-o", str(out)]) == 0
+    assert main(["segment", str(photos), "--alpha", "--force", "-o", str(out)]) == 0  # the old spelling
 
 
 def test_middlebury_capture(dino_dir, tmp_path):
@@ -92,8 +93,8 @@ def test_bad_input_leaves_nothing(tmp_path, capsys, extra, objects, alpha, expec
 
 def test_refuses_to_write_over_the_images(tmp_path, capsys):
     photos = _folder(tmp_path)
-    assert main(["segment", str(photos), "--background", "0,0,16,10", "--force", "-o", str(photos)]) == 2
-    assert "holds the capture's images" in capsys.readouterr().err
+    assert main(["segment", str(photos), "--background", "0,0,16,10", "--overwrite", "-o", str(photos)]) == 2
+    assert "is the input" in capsys.readouterr().err
     assert len(list_images(photos)) == 3
 
 
@@ -123,3 +124,12 @@ def test_keep_all_regions(tmp_path):
     one, both = read_mask(tmp_path / "one" / "view0.png"), read_mask(tmp_path / "all" / "view0.png")
     assert one[31:43, 41:59].all() and not one[5:15, 5:15].any()  # interiors: the opening rounds corners
     assert both[31:43, 41:59].all() and both[6:14, 6:14].all()
+
+
+@pytest.mark.parametrize(("option", "field"), [(["--grow", "-100000"], "grow"), (["--grow", "201"], "grow"),
+                                               (["--close", "100000"], "close_radius")])
+def test_morphology_radii_are_bounded(tmp_path, run_bad, option, field):
+    photos = _folder(tmp_path)
+    out = tmp_path / "masks"
+    line = run_bad(["segment", str(photos), "--background", "0,0,16,10", *option, "-o", str(out)], out)
+    assert f"segment: {field}: {option[1]} pixels is beyond the ±200 a morphology radius may have" in line

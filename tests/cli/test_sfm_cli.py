@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import numpy as np
@@ -48,11 +47,8 @@ def test_weak_perspective_and_no_robust_flags(tmp_path, capsys):
     assert read_sfm(out).model == "weak-perspective"
 
 
-def test_hotel_mat_file_directly(tmp_path, capsys):
-    data = Path(os.environ.get("STRATA_DATA", Path(__file__).resolve().parents[3] / "shared" / "data"))
-    mat = data / "cmu_hotel_factorization" / "point_trajectory.mat"
-    if not mat.is_file():
-        pytest.skip(f"shared data set cmu_hotel_factorization not found at {mat.parent}")
+def test_hotel_mat_file_directly(tmp_path, capsys, hotel_dir):
+    mat = hotel_dir / "point_trajectory.mat"
     out = tmp_path / "hotel_sfm.json"
     assert main(["sfm", str(mat), "-o", str(out)]) == 0
     line = capsys.readouterr().out.strip().splitlines()[-1]
@@ -90,6 +86,27 @@ def test_non_finite_position(tmp_path, run_bad, value):
     assert ("NaN" if np.isnan(value) else "Infinity") in src.read_text()
     err = run_bad(["sfm", str(src), "-o", str(tmp_path / "SFM.json")], tmp_path / "SFM.json")
     assert "t.json" in err and ("NaN" in err or "Infinity" in err or "infinite" in err)
+
+
+@pytest.mark.parametrize(("edit", "expect"), [
+    (lambda d: d.update(width="wide"), "t.json: width: expected a number, got 'wide'"),
+    (lambda d: d.update(height=True), "t.json: height: expected a number, got True"),
+    (lambda d: d.update(files=5), "t.json: files: expected a list, got 5"),
+    (lambda d: d.update(files=["a.png"]), "t.json: files: names 1 frame images for 12 frames"),
+    (lambda d: d.update(frames="12"), "t.json: frames: expected a number, got '12'"),
+    (lambda d: d["x"][0].__setitem__(3, "12.5"), "t.json: x: expected a list of N × N numbers or null, got '12.5' "
+                                                 "at [0][3]"),
+    (lambda d: d["y"][1].__setitem__(0, False), "t.json: y: expected a list of N × N numbers or null, got False at "
+                                                "[1][0]"),
+    (lambda d: d["x"].__setitem__(2, d["x"][2][:-1]), "t.json: x: expected a list of N × N numbers or null, got a "
+                                                      "list of 39 at [2]"),
+])
+def test_untyped_track_file_fields(tmp_path, run_bad, edit, expect):
+    doc = _doc(box_tracks())
+    edit(doc)
+    src = _write_json(tmp_path / "t.json", doc)
+    err = run_bad(["sfm", str(src), "-o", str(tmp_path / "SFM.json")], tmp_path / "SFM.json")
+    assert err.endswith(expect), err
 
 
 def test_out_of_image_position(tmp_path, run_bad):

@@ -62,8 +62,8 @@ def test_bad_input(frames_dir, tmp_path, run_bad):
     assert "at least 3 frames" in run_bad(["track", str(frames_dir), "-o", str(out), "--frames", "0:2"], out)
     assert "START:STOP" in run_bad(["track", str(frames_dir), "-o", str(out), "--frames", "three"], out)
     pts = tmp_path / "points.json"
-    for doc, message in (({"x": 1}, "list of [x, y] pairs"), ([[1, 2], [3]], "points[1]"),
-                         ([[1, 2], [3, "a"], [4, 5], [6, 7]], "points[1]"), ([[1, 2]] * 2, "at least 4")):
+    for doc, message in (({"x": 1}, "list of N × 2 numbers"), ([[1, 2], [3]], "got a list of 1 at [1]"),
+                         ([[1, 2], [3, "a"], [4, 5], [6, 7]], "got 'a' at [1][1]"), ([[1, 2]] * 2, "at least 4")):
         pts.write_text(json.dumps(doc))
         assert message in run_bad(["track", str(frames_dir), "-o", str(out), "--points", str(pts)], out)
     pts.write_text(json.dumps([[10, 10], [20, 20], [W + 5, 10], [30, 30]]))

@@ -38,3 +38,12 @@ def test_validation_names_the_field(change, field):
     parts = {"positions": q.positions, "faces": q.faces, "uvs": q.uvs, "normals": q.normals} | change
     with pytest.raises(InputError, match=f"m.ply: {field}"):
         TriangleMesh(**parts).validated("m.ply")
+
+
+@pytest.mark.parametrize("index", [-1, 4, 2**40])
+def test_an_out_of_range_face_index_is_named_not_wrapped(index):
+    q = quad(1, 1)
+    faces = q.faces.astype(np.int64)
+    faces[1, 2] = index
+    with pytest.raises(InputError, match=rf"m.ply: faces\[1\]: vertex index {index} is outside 0..3"):
+        TriangleMesh(q.positions, faces).validated("m.ply")

@@ -75,7 +75,7 @@ def test_build_then_render_one_light_and_a_lights_file(tmp_path, capsys):
     assert main(["relight", "render", str(model), "--light", "0.3,-0.2,-0.9", "-o", str(tmp_path / "one.png")]) == 0
     assert main(["relight", "render", str(model), "--lights", str(capture / "lights.json"), "-o",
                  str(tmp_path / "all")]) == 0
-    rendered = sorted(p.name for p in (tmp_path / "all").iterdir())
+    rendered = sorted(p.name for p in (tmp_path / "all").iterdir() if p.name != ".strata-output.json")
     assert rendered == sorted(p.name for p in (capture / "images").iterdir())
     from strata.core.images import read_image
     from strata.eval.relight import psnr

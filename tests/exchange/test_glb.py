@@ -11,7 +11,7 @@ from fixtures.lit_captures import relief_capture
 from strata.core.colour import srgb_to_linear
 from strata.core.errors import InputError
 from strata.eval.relight import to_surface_frame
-from strata.exchange.glb import EXTENSION, read_model_glb, write_model_glb
+from strata.exchange.model_file import EXTENSION, read_model_glb, write_model_glb
 from strata.model.dynamic_texture import DynamicTextureConfig
 from strata.model.relightable import fit_relightable
 

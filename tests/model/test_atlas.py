@@ -47,5 +47,5 @@ def test_a_density_from_the_photos_sets_the_size(blob):
 
 
 def test_too_small_a_texture_for_the_charts_is_refused(blob):
-    with pytest.raises(InputError, match=r"--resolution: resolution: the atlas (has|of) \d+ charts"):
+    with pytest.raises(InputError, match=r"--texture: texture: the atlas (has|of) \d+ charts"):
         build_atlas(blob, 16)

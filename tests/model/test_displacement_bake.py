@@ -9,7 +9,7 @@ import trimesh
 
 from strata.core.errors import InputError
 from strata.core.mesh import TriangleMesh, quad
-from strata.exchange.glb import DISPLACEMENT, read_displaced_glb, write_displaced_glb
+from strata.exchange.model_file import DISPLACEMENT, read_displaced_glb, write_displaced_glb
 from strata.model.displacement_bake import (
     DisplacementMap,
     TriangleGrid,

@@ -148,7 +148,13 @@ def test_face_file_round_trip_and_validation(tmp_path):
     with pytest.raises(InputError, match=r"outside 0\.\.3"):
         tri.read_faces(path, 4)
     path.write_text('{"faces": [[0, 1]]}')
-    with pytest.raises(InputError, match="F×3"):
+    with pytest.raises(InputError, match=r"faces: expected a list of N × 3 numbers, got a list of 2 at \[0\]"):
+        tri.read_faces(path, 4)
+    path.write_text('{"faces": [[0, 1, "2"]], "points": 4}')
+    with pytest.raises(InputError, match=r"got '2' at \[0\]\[2\]"):
+        tri.read_faces(path, 4)
+    path.write_text('{"faces": [[0, 1, 2.5]]}')
+    with pytest.raises(InputError, match="whole numbers"):
         tri.read_faces(path, 4)
     path.write_text('{"faces": [[0, 1, 1]]}')
     with pytest.raises(InputError, match="same point twice"):

@@ -16,15 +16,11 @@ from pathlib import Path
 
 import numpy as np
 
+from strata.apps.window import gl_window, save_screenshot
 from strata.core.camera import Camera, intrinsics, look_at
-from strata.core.colour import linear_to_srgb8
-from strata.core.errors import InputError, atomic_path
-from strata.core.images import write_png
-from strata.render import software
+from strata.render.frame_renderer import FrameRenderer
 from strata.render.scene import GRANULARITIES, DirectionalLight, Granularity, Scene
-from strata.render.techniques import TECHNIQUES
-
-_SHADERS = Path(__file__).parent
+from strata.render.techniques import REGISTRY
 
 
 @dataclass
@@ -94,11 +90,15 @@ class ViewerState:
         return replace(self.scene, lights=lights)
 
     def effective_granularity(self) -> Granularity:
-        """The blend and packed techniques take one direction per object (their coefficients are per pass)."""
-        return self.granularity if self.technique in ("software", "single") else "object"
+        """The granularity asked for where the technique (or its surface partner) does it, else object (blend
+        and packed carry one coefficient vector per pass)."""
+        entry = REGISTRY[self.technique]
+        surface = entry if entry.kind == "surface" else REGISTRY[entry.partner]
+        return self.granularity if self.granularity in surface.granularities else "object"
 
     def cycle_technique(self) -> None:
-        self.technique = TECHNIQUES[(TECHNIQUES.index(self.technique) + 1) % len(TECHNIQUES)]
+        names = tuple(REGISTRY)
+        self.technique = names[(names.index(self.technique) + 1) % len(names)]
 
     def cycle_granularity(self) -> None:
         self.granularity = GRANULARITIES[(GRANULARITIES.index(self.granularity) + 1) % len(GRANULARITIES)]
@@ -108,28 +108,10 @@ def run_viewer(scene: Scene, size: tuple[int, int] = (960, 720), technique: str 
                granularity: Granularity = "pixel", frames: int | None = None,
                screenshot: Path | None = None) -> Path | None:
     """Open the window and run until closed (or for ``frames`` frames); returns the last screenshot's path."""
-    import glfw
-    import moderngl
-
-    from strata.render.gpu import GpuRenderer
-
-    if not glfw.init():
-        raise InputError("display", "GLFW", "cannot open a window (no display: run under Xvfb, e.g. xvfb-run -a)")
     state = ViewerState(scene, Orbit.framing(scene), technique, granularity,
                         np.asarray(scene.lights[0].direction if scene.lights else (0.3, 0.5, 0.81), np.float64))
-    try:
-        for hint, value in ((glfw.CONTEXT_VERSION_MAJOR, 4), (glfw.CONTEXT_VERSION_MINOR, 3),
-                            (glfw.OPENGL_PROFILE, glfw.OPENGL_CORE_PROFILE)):
-            glfw.window_hint(hint, value)
-        window = glfw.create_window(size[0], size[1], "strata view", None, None)
-        if not window:
-            raise InputError("display", "GL 4.3 core", "the display cannot give an OpenGL 4.3 core window")
-        glfw.make_context_current(window)
-        ctx = moderngl.create_context()
-        gpu = GpuRenderer(ctx)
-        blit = ctx.program(vertex_shader=(_SHADERS / "blit.vert").read_text(),
-                           fragment_shader=(_SHADERS / "blit.frag").read_text())
-        triangle = ctx.vertex_array(blit, [])
+    with gl_window(size, "strata view") as (glfw, window, ctx):
+        renderers: dict[tuple[str, str], FrameRenderer] = {}
         drag = {"button": None, "x": 0.0, "y": 0.0}
         saved: list[Path] = []
         shot = screenshot or Path("strata_view.png")
@@ -156,7 +138,7 @@ def run_viewer(scene: Scene, size: tuple[int, int] = (960, 720), technique: str 
             elif key == glfw.KEY_G:
                 state.cycle_granularity()
             elif key == glfw.KEY_S:
-                saved.append(_save(ctx, shot))
+                saved.append(save_screenshot(ctx, shot))
 
         glfw.set_mouse_button_callback(window, on_button)
         glfw.set_cursor_pos_callback(window, on_move)
@@ -166,10 +148,14 @@ def run_viewer(scene: Scene, size: tuple[int, int] = (960, 720), technique: str 
         while not glfw.window_should_close(window):
             width, height = glfw.get_framebuffer_size(window)
             camera = state.orbit.camera(width, height)
-            _draw(ctx, gpu, blit, triangle, state, camera)
+            granularity = state.effective_granularity()
+            key = (state.technique, granularity)
+            if key not in renderers:
+                renderers[key] = FrameRenderer(state.technique, granularity, ctx)
+            renderers[key].draw(state.lit_scene(), camera, ctx.screen)
             count += 1
             if frames is not None and count >= frames:
-                saved.append(_save(ctx, shot))
+                saved.append(save_screenshot(ctx, shot))
                 break
             glfw.swap_buffers(window)
             glfw.poll_events()
@@ -178,30 +164,6 @@ def run_viewer(scene: Scene, size: tuple[int, int] = (960, 720), technique: str 
                 glfw.set_window_title(window, f"strata view — {state.technique}, {state.effective_granularity()}, "
                                       f"{count / elapsed:.1f} fps")
                 count, clock = 0, time.perf_counter()
-        gpu.release()
+        for renderer in renderers.values():
+            renderer.release()
         return saved[-1] if saved else None
-    finally:
-        glfw.terminate()
-
-
-def _draw(ctx, gpu, blit, triangle, state: ViewerState, camera: Camera) -> None:
-    scene = state.lit_scene()
-    ctx.screen.use()
-    granularity = state.effective_granularity()
-    if state.technique == "software":
-        pixels = linear_to_srgb8(software.render(scene, camera, granularity).colour)
-        texture = ctx.texture((camera.width, camera.height), 3, np.ascontiguousarray(pixels).tobytes())
-        texture.use(0)
-        blit["frame"] = 0
-        triangle.render(vertices=3)
-        texture.release()
-    else:
-        gpu.draw(scene, camera, state.technique, granularity, ctx.screen)
-
-
-def _save(ctx, path: Path) -> Path:
-    width, height = ctx.screen.viewport[2:]
-    rows = np.frombuffer(ctx.screen.read(components=3), np.uint8).reshape(height, width, 3)
-    with atomic_path(path) as tmp:
-        write_png(tmp, rows[::-1])  # GL's first row is the window's bottom
-    return path

@@ -98,7 +98,7 @@ def _floats(path: Path, field: str, tokens: list[str]) -> np.ndarray:
 
 
 def _whole(path: Path, field: str, token: str) -> int:
-    if not token.isdigit():
+    if not token.isdecimal():
         raise InputError(path, field, f"expected a whole number, got {token!r}")
     return int(token)
 

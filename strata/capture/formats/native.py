@@ -21,10 +21,12 @@ from pathlib import Path
 import numpy as np
 
 from strata.capture.capture import Capture, Light
+from strata.core import fields
 from strata.core.camera import Camera
-from strata.core.errors import InputError, atomic_path
+from strata.core.errors import InputError
 from strata.core.images import IMAGE_SUFFIXES, alpha_mask, write_png
 from strata.core.jsonio import read_json
+from strata.core.outputs import atomic_path
 
 CAMERAS_FILE = "cameras.json"
 UNIT_TOLERANCE = 1e-3  # how far from 1 a light direction's length may be (files round their floats)
@@ -61,13 +63,13 @@ def _find_mask(folder: Path, stem: str) -> Path | None:
 def read_native(folder: str | os.PathLike) -> Capture:
     folder = Path(folder)
     cam_path = folder / CAMERAS_FILE
-    entries = read_json(cam_path)
-    if not isinstance(entries, list):
-        raise InputError(cam_path, "cameras", "expected a JSON list of camera objects")
+    entries = fields.json_list(read_json(cam_path), cam_path, "cameras")
     cameras = [Camera.from_dict(e, str(cam_path)) for e in entries]
     images = []
     for cam in cameras:
         p = folder / "images" / cam.name
+        if Path(cam.name).name != cam.name:
+            raise InputError(cam_path, f"{cam.name}.file", "expected the name of a file in images/, not a path")
         if not cam.name or not p.is_file():
             raise InputError(cam_path, f"{cam.name or 'camera'}.file", f"no such image in {folder / 'images'}")
         images.append(p)
@@ -87,25 +89,18 @@ def read_native(folder: str | os.PathLike) -> Capture:
 
 def read_lights(path: Path, files: list[str] | None = None) -> list[Light]:
     """The lights of ``lights.json``: one per name in ``files`` (in that order), or every entry if None."""
-    entries = read_json(path)
-    if not isinstance(entries, list):
-        raise InputError(path, "lights", "expected a JSON list")
+    entries = fields.json_list(read_json(path), path, "lights")
     by_file = {}
-    for e in entries:
-        if not isinstance(e, dict) or "file" not in e or "direction" not in e:
-            raise InputError(path, "lights", "each entry needs 'file' and 'direction'")
-        try:
-            d = np.asarray(e["direction"], dtype=np.float64)
-            intensity = float(e.get("intensity", 1.0))
-        except (TypeError, ValueError) as exc:
-            raise InputError(path, f"{e['file']}", f"not numeric ({exc})") from None
-        if d.shape != (3,) or not np.all(np.isfinite(d)):
-            raise InputError(path, f"{e['file']}.direction", "expected a finite 3-vector")
+    for i, e in enumerate(entries):
+        e = fields.json_object(e, path, f"lights[{i}]")
+        file = fields.string(e.get("file", fields.MISSING), path, f"lights[{i}].file")
+        d = fields.vector(e.get("direction", fields.MISSING), path, f"{file}.direction")
+        intensity = fields.number(e.get("intensity", 1.0), path, f"{file}.intensity", positive=True)
         if abs(np.linalg.norm(d) - 1.0) > UNIT_TOLERANCE:
-            raise InputError(path, f"{e['file']}.direction", f"not a unit vector (length {np.linalg.norm(d):.6g})")
-        if not np.isfinite(intensity):
-            raise InputError(path, f"{e['file']}.intensity", "not finite")
-        by_file[e["file"]] = Light(e["file"], d / np.linalg.norm(d), intensity)
+            raise InputError(path, f"{file}.direction", f"not a unit vector (length {np.linalg.norm(d):.6g})")
+        if file in by_file:
+            raise InputError(path, f"lights[{i}].file", f"{file} has two lights")
+        by_file[file] = Light(file, d / np.linalg.norm(d), intensity)
     if files is None:
         return list(by_file.values())
     missing = [f for f in files if f not in by_file]

@@ -39,7 +39,8 @@ from typing import Any
 import numpy as np
 
 from strata.capture.capture import Capture
-from strata.core.camera import ORTHONORMAL_TOLERANCE, Camera
+from strata.core import fields
+from strata.core.camera import ORTHONORMAL_TOLERANCE, Camera, rotation_error
 from strata.core.errors import InputError
 from strata.core.images import IMAGE_SUFFIXES, image_size
 from strata.core.jsonio import read_json
@@ -107,14 +108,6 @@ def _frame_image(source: Path, frame: dict[str, Any], i: int) -> Path:
     raise InputError(source, f"frames[{i}].file_path", f"no such image: {image} (with or without an image suffix)")
 
 
-def _number(source: Path, field: str, value: object, positive: bool = False) -> float:
-    if not isinstance(value, int | float) or isinstance(value, bool) or not math.isfinite(value):
-        raise InputError(source, field, f"expected a finite number, got {value!r}")
-    if positive and value <= 0:
-        raise InputError(source, field, f"must be positive, got {value!r}")
-    return float(value)
-
-
 def _intrinsics(source: Path, doc: dict[str, Any], frame: dict[str, Any], where: str,
                 image: Path) -> tuple[np.ndarray, int, int]:
     def field(key: str) -> str:
@@ -122,7 +115,7 @@ def _intrinsics(source: Path, doc: dict[str, Any], frame: dict[str, Any], where:
 
     def get(key: str, positive: bool = False) -> float | None:
         value = frame.get(key, doc.get(key))
-        return None if value is None else _number(source, field(key), value, positive)
+        return None if value is None else fields.number(value, source, field(key), positive=positive)
 
     model = frame.get("camera_model", doc.get("camera_model", "PINHOLE"))
     if model not in PINHOLE_MODELS:
@@ -132,13 +125,11 @@ def _intrinsics(source: Path, doc: dict[str, Any], frame: dict[str, Any], where:
         if get(key):
             raise InputError(source, field(key), "lens distortion is not supported: undistort the images first "
                              "(e.g. colmap image_undistorter) and set it to 0")
-    w, h = get("w", positive=True), get("h", positive=True)
+    w, h = (frame.get(key, doc.get(key)) for key in ("w", "h"))
     if w is None or h is None:
         width, height = image_size(image)
-    elif w != int(w) or h != int(h):
-        raise InputError(source, field("w"), f"image size must be whole numbers, got {w!r} × {h!r}")
     else:
-        width, height = int(w), int(h)
+        width, height = (fields.integer(v, source, field(key), minimum=1) for key, v in (("w", w), ("h", h)))
     fx, fy = get("fl_x", positive=True), get("fl_y", positive=True)
     if fx is None:
         fx = _focal_from_angle(source, field("camera_angle_x"), get("camera_angle_x"), width, "fl_x")
@@ -161,23 +152,16 @@ def _focal_from_angle(source: Path, field: str, angle: float | None, size: int, 
 
 def _pose(source: Path, frame: dict[str, Any], where: str) -> tuple[np.ndarray, np.ndarray]:
     field = f"{where}.transform_matrix"
-    if "transform_matrix" not in frame:
-        raise InputError(source, field, "missing")
-    try:
-        M = np.asarray(frame["transform_matrix"], dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise InputError(source, field, f"not a numeric matrix ({exc})") from None
+    M = fields.numbers(frame.get("transform_matrix", fields.MISSING), source, field, (None, None))
     if M.shape not in ((4, 4), (3, 4)):
         raise InputError(source, field, f"expected a 4×4 matrix, got shape {M.shape}")
-    if not np.all(np.isfinite(M)):
-        raise InputError(source, field, "contains a non-finite number")
     if M.shape == (4, 4) and np.abs(M[3] - [0.0, 0.0, 0.0, 1.0]).max() > ORTHONORMAL_TOLERANCE:
         raise InputError(source, field, f"last row must be (0, 0, 0, 1), got {M[3].tolist()}")
     A, centre = M[:3, :3], M[:3, 3]
-    err = np.abs(A @ A.T - np.eye(3)).max()
-    if err > ORTHONORMAL_TOLERANCE or np.linalg.det(A) <= 0:
+    err, det = rotation_error(A)
+    if err > ORTHONORMAL_TOLERANCE or det <= 0:
         raise InputError(source, field, f"rotation part is not a rotation (|AAᵀ - I| = {err:.2g}, "
-                         f"det = {np.linalg.det(A):.3f}): scaled or mirrored poses are not supported")
+                         f"det = {det:.3f}): scaled or mirrored poses are not supported")
     U, _, Vt = np.linalg.svd(A)
     R = (U @ Vt @ GL_TO_CV).T
     return R, -R @ centre

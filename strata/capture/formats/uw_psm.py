@@ -69,7 +69,7 @@ def read_uw_lights(path: Path) -> np.ndarray:
         lines = [line.split() for line in path.read_text().splitlines() if line.strip()]
     except (OSError, UnicodeDecodeError) as exc:
         raise InputError(path, "file", f"unreadable ({exc})") from None
-    if not lines or len(lines[0]) != 1 or not lines[0][0].isdigit():
+    if not lines or len(lines[0]) != 1 or not lines[0][0].isdecimal():
         raise InputError(path, "count", "the first line must be the number of lights")
     count = int(lines[0][0])
     if count != len(lines) - 1:

@@ -19,21 +19,16 @@ can carry; per-vertex or per-pixel weights need a programmable pass (:mod:`.pack
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import moderngl
 import numpy as np
 
 from strata.core.colour import YUV_TO_RGB
 from strata.model.dynamic_model import DynamicModel, channel_planes
+from strata.render.gpu.base import SurfacePasses, View
 from strata.render.gpu.context import Limits, require_texture, set_uniforms
 from strata.render.sampling import channel_uv_scale
 from strata.render.scene import Granularity, SceneObject, object_direction
-
-if TYPE_CHECKING:
-    from strata.render.gpu.renderer import GpuRenderer, View
-
-GRANULARITIES: tuple[Granularity, ...] = ("object",)
 
 
 @dataclass(frozen=True, eq=False)
@@ -50,7 +45,7 @@ def check(limits: Limits, model: DynamicModel, granularity: Granularity) -> None
         require_texture("blend", limits, ch.mean.shape, f"the {'YUV'[c]} planes")
 
 
-def _upload(r: GpuRenderer, model: DynamicModel) -> list[_Plane]:
+def _upload(r: SurfacePasses, model: DynamicModel) -> list[_Plane]:
     out = []
     for c, planes in enumerate(channel_planes(model.texture)):
         for p, plane in enumerate(planes):
@@ -63,7 +58,7 @@ def _upload(r: GpuRenderer, model: DynamicModel) -> list[_Plane]:
     return out
 
 
-def draw(r: GpuRenderer, view: View, obj: SceneObject, granularity: Granularity) -> None:
+def draw(r: SurfacePasses, view: View, obj: SceneObject, granularity: Granularity) -> None:
     model = obj.model
     planes = r.cache.get(model, "blend", lambda: _upload(r, model))
     y = model.coefficient_table(object_direction(obj, view.scene, view.camera))[0]

@@ -21,16 +21,12 @@ import numpy as np
 
 from strata.core.camera import Camera
 from strata.render.displacement_volume import DisplacedFrame, finish_frame
+from strata.render.gpu.base import GpuBase, clip_matrix
 from strata.render.gpu.context import (
-    FloatTarget,
-    ResourceCache,
     column_major,
-    create_context,
     float_texture,
     set_uniforms,
-    shader_source,
 )
-from strata.render.gpu.renderer import clip_matrix
 
 if TYPE_CHECKING:
     from strata.core.mesh import TriangleMesh
@@ -62,17 +58,17 @@ def tangent_frame(mesh: TriangleMesh) -> tuple[np.ndarray, np.ndarray]:
     return t / w, b / w
 
 
-class GpuParallax:
+class GpuParallax(GpuBase):
     """Parallax occlusion / bump mapping of :class:`~strata.model.displacement_bake.DisplacementMap` surfaces on a
     moderngl context (its own headless EGL one by default)."""
 
     def __init__(self, ctx: moderngl.Context | None = None):
-        self._own = ctx is None
-        self.ctx = create_context() if ctx is None else ctx
-        self.cache = ResourceCache(self.ctx)
-        self.program = self.ctx.program(vertex_shader=shader_source("parallax.vert"),
-                                         fragment_shader=shader_source("parallax.frag"))
-        self._target = FloatTarget(self.ctx)
+        super().__init__(ctx)
+        self._target = self.float_target()
+
+    @property
+    def parallax_program(self) -> moderngl.Program:
+        return self.program("parallax.vert", "parallax.frag")
 
     def render(self, dmap: DisplacementMap, camera: Camera, steps: int = 16) -> DisplacedFrame:
         """``dmap`` (object frame = world) seen by ``camera`` with ``steps`` march steps (0: bump mapping):
@@ -82,8 +78,8 @@ class GpuParallax:
         mesh = dmap.base
         if mesh.uvs is None or mesh.normals is None:
             raise ValueError("the displacement map's base mesh needs uvs and normals")
-        with self.ctx:
-            return self._render(dmap, camera, steps)
+        self.make_current()
+        return self._render(dmap, camera, steps)
 
     def _render(self, dmap: DisplacementMap, camera: Camera, steps: int) -> DisplacedFrame:
         self.cache.collect()
@@ -103,8 +99,8 @@ class GpuParallax:
         self.ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
         self.ctx.depth_func = "<"
         height.use(0)
-        set_uniforms(self.program, mvp=column_major(clip_matrix(camera, near, far) @ view), view=column_major(view),
-                     height=0, origin=camera.centre, scale=dmap.scale, steps=steps)
+        set_uniforms(self.parallax_program, mvp=column_major(clip_matrix(camera, near, far) @ view),
+                     view=column_major(view), height=0, origin=camera.centre, scale=dmap.scale, steps=steps)
         vao.render(moderngl.TRIANGLES)
         H, W = camera.height, camera.width
         out = np.frombuffer(fbo.read(components=4, dtype="f4"), np.float32).reshape(H, W, 4).astype(np.float64)
@@ -114,15 +110,6 @@ class GpuParallax:
         face = np.where(hit, np.rint(out[..., 3]), -1).astype(np.int32)
         return finish_frame(dmap.normals, depth, uv, face, np.eye(3), {})
 
-    def release(self) -> None:
-        """Release every GL object (and the context, if this made it)."""
-        with self.ctx:
-            self.cache.release()
-            self.program.release()
-            self._target.release()
-        if self._own:
-            self.ctx.release()
-
     # -- internals --------------------------------------------------------------------------------
 
     def _geometry(self, mesh: TriangleMesh):
@@ -130,6 +117,20 @@ class GpuParallax:
         data = np.hstack([mesh.positions, mesh.uvs, mesh.normals, t, b]).astype(np.float32)
         vbo = self.ctx.buffer(data.tobytes())
         ibo = self.ctx.buffer(np.asarray(mesh.faces, np.int32).tobytes())
-        vao = self.ctx.vertex_array(self.program, [(vbo, "3f 2f 3f 3f 3f", "in_position", "in_uv", "in_normal",
+        vao = self.ctx.vertex_array(self.parallax_program, [(vbo, "3f 2f 3f 3f 3f", "in_position", "in_uv", "in_normal",
                                                     "in_tangent", "in_bitangent")], ibo)
         return vao, vbo, ibo
+
+
+class Pom(GpuParallax):
+    """The ``pom`` technique: parallax occlusion mapping with 16 steps (a baseline)."""
+
+    def cast(self, dmap: DisplacementMap, camera: Camera) -> DisplacedFrame:
+        return self.render(dmap, camera, 16)
+
+
+class Bump(GpuParallax):
+    """The ``bump`` technique: normal mapping on the base mesh (a baseline)."""
+
+    def cast(self, dmap: DisplacementMap, camera: Camera) -> DisplacedFrame:
+        return self.render(dmap, camera, 0)

@@ -61,6 +61,7 @@ import numpy as np
 
 from strata.core.camera import Camera
 from strata.render.displacement_volume import (
+    INTERACTIVE,
     DisplacedFrame,
     RaycastOptions,
     finish_frame,
@@ -68,20 +69,17 @@ from strata.render.displacement_volume import (
     planar_normals,
     planar_setup,
     ray_setup,
+    rectangle_of,
     tetrahedron_maps,
     volume_bounds,
 )
+from strata.render.gpu.base import GpuBase, clip_matrix
 from strata.render.gpu.context import (
-    FloatTarget,
-    ResourceCache,
     column_major,
-    create_context,
     float_texture,
     set_uniforms,
-    shader_source,
 )
 from strata.render.gpu.displacement_parallax import GpuParallax
-from strata.render.gpu.renderer import clip_matrix
 
 if TYPE_CHECKING:
     from strata.model.displacement_bake import DisplacementMap
@@ -90,28 +88,26 @@ if TYPE_CHECKING:
 _FACES = np.array([[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]], dtype=np.int64)
 
 
-class GpuDisplacement:
+class GpuDisplacement(GpuBase):
     """Renders :class:`~strata.model.displacement_bake.DisplacementMap` surfaces on a moderngl context (its own
-    headless EGL one by default)."""
+    headless EGL one by default, or one shared with other GPU classes)."""
 
     def __init__(self, ctx: moderngl.Context | None = None):
-        self._own = ctx is None
-        self.ctx = create_context() if ctx is None else ctx
-        self.cache = ResourceCache(self.ctx)
-        self.program = self.ctx.program(vertex_shader=shader_source("displacement.vert"),
-                                         fragment_shader=shader_source("displacement.frag"))
-        self._planar: moderngl.Program | None = None
-        self._inner: moderngl.Program | None = None
-        self._inner_target = FloatTarget(self.ctx, components=1)
+        super().__init__(ctx)
+        self._inner_target = self.float_target(components=1)
         self._parallax: GpuParallax | None = None
-        self._target = FloatTarget(self.ctx)
+        self._target = self.float_target()
+
+    @property
+    def tetra_program(self) -> moderngl.Program:
+        return self.program("displacement.vert", "displacement.frag")
 
     def render(self, dmap: DisplacementMap, camera: Camera, options: RaycastOptions | None = None,
                transform: np.ndarray | None = None) -> DisplacedFrame:
         """The displaced surface of ``dmap`` (object frame; ``transform`` 4×4 object → world) seen by
         ``camera``: depth (camera z, +∞ empty), uv, normal and base triangle per pixel."""
-        with self.ctx:  # current for the call (other contexts of the process may be current)
-            return self._render(dmap, camera, options or RaycastOptions(), transform)
+        self.make_current()
+        return self._render(dmap, camera, options or RaycastOptions(), transform)
 
     def _render(self, dmap: DisplacementMap, camera: Camera, options: RaycastOptions,
                 transform: np.ndarray | None) -> DisplacedFrame:
@@ -177,7 +173,7 @@ class GpuDisplacement:
             H, W = camera.height, camera.width
             depth, uv, face = np.full((H, W), np.inf), np.zeros((H, W, 2)), np.full((H, W), -1, np.int32)
         else:
-            depth, uv, face = self._draw(self.program, vao, height, camera, linear, offset, depth_far, uniforms,
+            depth, uv, face = self._draw(self.tetra_program, vao, height, camera, linear, offset, depth_far, uniforms,
                                          vertices)
         frame = finish_frame(dmap.normals, depth, uv, face, linear, {})
         if not options.silhouette_only:
@@ -189,23 +185,21 @@ class GpuDisplacement:
         """The GPU counterpart of :func:`~strata.render.displacement_raycast.raycast_planar`: ``height`` H×W in
         [0, 1] displaced by ``scale`` along the rectangle's normal, local (u, v, w) → world by the affine
         ``rect_transform``, ``n_samples`` samples per ray (ends included)."""
-        with self.ctx:
-            return self._render_planar(height, scale, rect_transform, camera, n_samples, near)
+        self.make_current()
+        return self._render_planar(height, scale, rect_transform, camera, n_samples, near)
 
     def _render_planar(self, height: np.ndarray, scale: float, rect_transform: np.ndarray, camera: Camera,
                        n_samples: int, near: float) -> DisplacedFrame:
         linear, offset, origin, pixel_to_dir, box = planar_setup(scale, rect_transform, camera, n_samples)
         hmap = np.ascontiguousarray(height, dtype=np.float32)
         self.cache.collect()
-        if self._planar is None:
-            self._planar = self.ctx.program(vertex_shader=shader_source("displacement_planar.vert"),
-                                            fragment_shader=shader_source("displacement_planar.frag"))
+        planar = self.program("displacement_planar.vert", "displacement_planar.frag")
         vbo = self.ctx.buffer(_box_faces(scale).tobytes())
-        vao = self.ctx.vertex_array(self._planar, [(vbo, "3f 3f", "in_position", "in_outward")])
+        vao = self.ctx.vertex_array(planar, [(vbo, "3f 3f", "in_position", "in_outward")])
         tex = float_texture(self.ctx, hmap)
         z = camera.to_camera(box @ linear.T + offset)[:, 2]
         try:
-            depth, uv, face = self._draw(self._planar, vao, tex, camera, linear, offset,
+            depth, uv, face = self._draw(planar, vao, tex, camera, linear, offset,
                                          max(float(z.max()), near) * 1.01 + 1e-6, dict(
                                              pixel_to_dir=column_major(pixel_to_dir), origin=origin, scale=scale,
                                              near_t=near, entry_tol=1e-5 * scale, samples=n_samples))
@@ -215,22 +209,10 @@ class GpuDisplacement:
         face[np.isfinite(depth)] = 0
         return finish_frame(planar_normals(hmap.astype(np.float64), float(scale)), depth, uv, face, linear, {})
 
-    def release(self) -> None:
-        """Release every GL object (and the context, if this made it)."""
-        with self.ctx:
-            self.cache.release()
-            self.program.release()
-            if self._planar is not None:
-                self._planar.release()
-            if self._inner is not None:
-                self._inner.release()
-            if self._parallax is not None:
-                self._parallax.release()
-                self._parallax = None
-            self._inner_target.release()
-            self._target.release()
-        if self._own:
-            self.ctx.release()
+    def release_resources(self) -> None:
+        if self._parallax is not None:
+            self._parallax.release()
+            self._parallax = None
 
     # -- internals --------------------------------------------------------------------------------
 
@@ -241,7 +223,7 @@ class GpuDisplacement:
         verts, m_inv, g_map, tex0 = X[ok], m_inv[ok], g_map[ok], tex0[ok]
         tris = verts[:, _FACES].reshape(-1, 3)  # (T · 12, 3)
         vbo = self.ctx.buffer(tris.astype(np.float32).tobytes())
-        vao = self.ctx.vertex_array(self.program, [(vbo, "3f", "in_position")])
+        vao = self.ctx.vertex_array(self.tetra_program, [(vbo, "3f", "in_position")])
         return vao, vbo, (verts, m_inv, g_map, tex0, faces)
 
     def _draw(self, program: moderngl.Program, vao: moderngl.VertexArray, height: moderngl.Texture,
@@ -270,7 +252,7 @@ class GpuDisplacement:
         """A vertex array over the tetrahedra's face vertices drawn through an index buffer (a subset and / or
         an order; gl_VertexID is then the index, so the SSBO lookup is unchanged)."""
         ibo = self.ctx.buffer(reserve=max(n_tets, 1) * 12 * 4)
-        vao = self.ctx.vertex_array(self.program, [(vbo, "3f", "in_position")], index_buffer=ibo,
+        vao = self.ctx.vertex_array(self.tetra_program, [(vbo, "3f", "in_position")], index_buffer=ibo,
                                     index_element_size=4)
         return vao, ibo
 
@@ -297,9 +279,7 @@ class GpuDisplacement:
         geo = np.cross(bottoms[:, 1] - bottoms[:, 0], bottoms[:, 2] - bottoms[:, 0])
         facing = (geo * (origin - bottoms[:, 0])).sum(1) > 0
         tris = np.ascontiguousarray(bottoms[facing].reshape(-1, 3), np.float32)
-        if self._inner is None:
-            self._inner = self.ctx.program(vertex_shader=shader_source("displacement_inner.vert"),
-                                           fragment_shader=shader_source("displacement_inner.frag"))
+        inner = self.program("displacement_inner.vert", "displacement_inner.frag")
         W, H = camera.width, camera.height
         tex, fbo = self._inner_target.of(W, H)
         fbo.use()
@@ -309,10 +289,10 @@ class GpuDisplacement:
             self.ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
             self.ctx.depth_func = "<"
             z_row = np.append(camera.R[2] @ linear, camera.R[2] @ offset + camera.t[2])
-            set_uniforms(self._inner, mvp=column_major(_mvp(camera, linear, offset)), z_row=z_row,
+            set_uniforms(inner, mvp=column_major(_mvp(camera, linear, offset)), z_row=z_row,
                          depth_far=depth_far)
             vbo = self.ctx.buffer(tris.tobytes())
-            vao = self.ctx.vertex_array(self._inner, [(vbo, "3f", "in_position")])
+            vao = self.ctx.vertex_array(inner, [(vbo, "3f", "in_position")])
             try:
                 vao.render(moderngl.TRIANGLES)
             finally:
@@ -384,3 +364,18 @@ def _box_faces(scale: float) -> np.ndarray:
             for k in (0, 1, 2, 0, 2, 3):
                 rows.append(np.concatenate([quad[k], normal]))
     return np.asarray(rows, np.float32)
+
+
+class Tetra(GpuDisplacement):
+    """The ``tetra`` technique: tetrahedral ray casting with tight volumes and variable sampling."""
+
+    def cast(self, dmap: DisplacementMap, camera: Camera) -> DisplacedFrame:
+        return self.render(dmap, camera, INTERACTIVE)
+
+
+class Planar(GpuDisplacement):
+    """The ``planar`` technique: the §5.2.1 algorithm on a map whose base is one rectangle."""
+
+    def cast(self, dmap: DisplacementMap, camera: Camera) -> DisplacedFrame:
+        rectangle, s = rectangle_of(dmap), max(dmap.scale, 1e-12)  # a flat map still draws its rectangle
+        return self.render_planar((dmap.height + s) / (2 * s), 2 * s, rectangle, camera, INTERACTIVE.samples)

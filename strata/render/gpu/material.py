@@ -12,16 +12,12 @@ technique draws ordinary objects with this one program in a single pass.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 
 from strata.core.errors import InputError
+from strata.render.gpu.base import SurfacePasses, View
 from strata.render.gpu.context import Limits, require_texture, set_uniforms
 from strata.render.scene import Scene, SceneObject
-
-if TYPE_CHECKING:
-    from strata.render.gpu.renderer import GpuRenderer, View
 
 MAX_LIGHTS = 8  # the uniform arrays' size
 
@@ -34,7 +30,7 @@ def check(limits: Limits, obj: SceneObject, scene: Scene) -> None:
         require_texture("material", limits, np.shape(obj.material.texture), f"the texture of {obj.name or 'an object'}")
 
 
-def draw(r: GpuRenderer, view: View, obj: SceneObject) -> None:
+def draw(r: SurfacePasses, view: View, obj: SceneObject) -> None:
     """Draw one ordinary object in one pass."""
     mat, scene = obj.material, view.scene
     prog = r.program("surface.vert", "material.frag", {"MAX_LIGHTS": MAX_LIGHTS})

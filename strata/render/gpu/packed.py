@@ -21,7 +21,6 @@ varyings (interpolating a = y ⊙ scale is interpolating y). That costs 8 output
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import moderngl
 import numpy as np
@@ -29,14 +28,11 @@ import numpy as np
 from strata.core.colour import YUV_TO_RGB
 from strata.model.dynamic_model import DynamicModel, channel_planes
 from strata.model.dynamic_texture import quantize_basis
+from strata.render.gpu.base import SurfacePasses, View
 from strata.render.gpu.context import Limits, require, require_texture, set_uniforms
 from strata.render.sampling import channel_uv_scale
 from strata.render.scene import Granularity, SceneObject, model_direction, object_direction
 
-if TYPE_CHECKING:
-    from strata.render.gpu.renderer import GpuRenderer, View
-
-GRANULARITIES: tuple[Granularity, ...] = ("object", "vertex")
 MEAN, PADDING = -1, -2  # plane_index codes for the mean (weight 1) and an unused component (weight 0)
 VERTEX_SLOT_COMPONENTS = 8  # varyings per texture at vertex granularity: a (vec4) and b (padded to a vec4)
 VERTEX_FIXED_COMPONENTS = 8  # v_uv and v_camz
@@ -83,7 +79,7 @@ def check(limits: Limits, model: DynamicModel, granularity: Granularity) -> None
                 "per-vertex weights of one texture")
 
 
-def _upload(r: GpuRenderer, model: DynamicModel) -> list[_Slot]:
+def _upload(r: SurfacePasses, model: DynamicModel) -> list[_Slot]:
     slots = []
     start = np.cumsum([0, *model.basis_counts])
     for c, planes in enumerate(channel_planes(model.texture)):
@@ -100,7 +96,7 @@ def _upload(r: GpuRenderer, model: DynamicModel) -> list[_Slot]:
     return slots
 
 
-def draw(r: GpuRenderer, view: View, obj: SceneObject, granularity: Granularity) -> None:
+def draw(r: SurfacePasses, view: View, obj: SceneObject, granularity: Granularity) -> None:
     model = obj.model
     slots = r.cache.get(model, "packed", lambda: _upload(r, model))
     k = sum(model.basis_counts)

@@ -19,23 +19,17 @@ camera centre (view) or the model-frame light (light), per fragment.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
+import moderngl
 import numpy as np
 
 from strata.core.colour import YUV_TO_RGB
 from strata.model.direction_lut import padded_sphere_table
 from strata.model.dynamic_model import DynamicModel, channel_planes
+from strata.render.gpu.base import SurfacePasses, View
 from strata.render.gpu.context import Limits, column_major, require, require_texture, set_uniforms
 from strata.render.sampling import channel_uv_scale
 from strata.render.scene import Granularity, SceneObject, object_direction
 
-if TYPE_CHECKING:
-    import moderngl
-
-    from strata.render.gpu.renderer import GpuRenderer, View
-
-GRANULARITIES: tuple[Granularity, ...] = ("object", "vertex", "pixel")
 SAMPLERS = 4  # three plane arrays and the table
 VERTEX_FIXED_COMPONENTS = 12  # v_uv, v_camz and v_model, each counted as a whole slot
 
@@ -69,7 +63,7 @@ def check(limits: Limits, model: DynamicModel, granularity: Granularity) -> None
                 f"per-vertex interpolation of {sum(model.basis_counts)} coefficients")
 
 
-def _upload(r: GpuRenderer, model: DynamicModel) -> tuple[list[moderngl.TextureArray], moderngl.TextureArray]:
+def _upload(r: SurfacePasses, model: DynamicModel) -> tuple[list[moderngl.TextureArray], moderngl.TextureArray]:
     planes = [r.cache.texture_array(p[..., None]) for p in channel_planes(model.texture)]
     nv = _layers(model)
     if model.lut is None:
@@ -83,7 +77,7 @@ def _upload(r: GpuRenderer, model: DynamicModel) -> tuple[list[moderngl.TextureA
     return planes, lut
 
 
-def draw(r: GpuRenderer, view: View, obj: SceneObject, granularity: Granularity) -> None:
+def draw(r: SurfacePasses, view: View, obj: SceneObject, granularity: Granularity) -> None:
     model = obj.model
     planes, lut = r.cache.get(model, "single", lambda: _upload(r, model))
     ky, ku, kv = model.basis_counts

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from camera_cases import assert_same_cameras, random_cameras
 
-from strata.capture.formats.middlebury import read_middlebury
+from strata.capture.formats.middlebury import MissingImagesWarning, read_middlebury
 from strata.capture.formats.native import read_native
 from strata.cli import main
 from strata.core.camera import Camera
@@ -93,13 +93,60 @@ def _replace_token(lines: list[str], line: int, index: int, value: str) -> None:
     (lambda lines: _replace_token(lines, 2, 1, "1,5"), "line 3 (obj0001.png).K", "not a number"),
     (lambda lines: _replace_token(lines, 1, 12, "3.0"), "line 2 (obj0000.png).R", "not a rotation"),
     (lambda lines: lines.__setitem__(2, lines[2] + " 1.0"), "line 3", "got 23 fields"),
-    (lambda lines: _replace_token(lines, 1, 0, "missing.png"), "line 2 (missing.png).imgname", "no such image"),
 ])
 def test_errors_name_line_and_field(tmp_path: Path, edit, field: str, message: str) -> None:
     par = _broken(tmp_path, edit)
     with pytest.raises(InputError, match=message) as err:
         read_middlebury(tmp_path / "mb")
     assert err.value.source == str(par) and err.value.field == field
+
+
+def test_views_listed_without_an_image_are_left_out_with_a_warning(tmp_path: Path) -> None:
+    cams = random_cameras(np.random.default_rng(6), [f"obj{i:04d}.png" for i in range(6)], W, H, skew=True)
+    par = write_middlebury(tmp_path / "mb", cams)
+    for k in (1, 4, 5):
+        (tmp_path / "mb" / cams[k].name).unlink()
+    with pytest.warns(MissingImagesWarning) as caught:
+        capture = read_middlebury(tmp_path / "mb")
+    assert len(caught) == 1
+    message = str(caught[0].message)
+    assert message.startswith(str(par)) and "3 of the 6 listed views have no image" in message
+    assert "obj0001.png, obj0004.png, …" in message and "reading the 3 present" in message
+    assert_same_cameras([cams[k] for k in (0, 2, 3)], capture.cameras)  # each present view keeps its own camera
+    assert [p.name for p in capture.images] == [cams[k].name for k in (0, 2, 3)]
+
+
+def test_a_camera_file_none_of_whose_images_is_present(tmp_path: Path) -> None:
+    cams = random_cameras(np.random.default_rng(7), [f"obj{i:04d}.png" for i in range(3)], W, H, skew=True)
+    par = write_middlebury(tmp_path / "mb", cams)
+    for cam in cams:
+        (tmp_path / "mb" / cam.name).unlink()
+    with pytest.raises(InputError, match="none of the 3 listed images is in") as err:
+        read_middlebury(tmp_path / "mb")
+    assert err.value.source == str(par) and err.value.field == "line 2 (obj0000.png).imgname"
+
+
+def test_dino47_reads_the_views_whose_images_are_present(dino47_dir: Path, tmp_path: Path, capsys) -> None:
+    present = sorted(p.name for p in dino47_dir.glob("dino*.png"))
+    with pytest.warns(MissingImagesWarning, match=f"{363 - len(present)} of the 363 listed views"):
+        capture = read_middlebury(dino47_dir)
+    assert [p.name for p in capture.images] == present and len(present) >= 47
+    listed = {line.split()[0]: line.split() for line in (dino47_dir / "dino_par.txt").read_text().splitlines()[1:]}
+    for cam in capture.cameras:
+        np.testing.assert_array_equal(cam.t, np.array(listed[cam.name][19:22], float))  # its own line's camera
+    # the dino sits where every present view looks: its bright pixels project from near the cameras' common point
+    centre = np.linalg.lstsq(np.vstack([np.eye(3) - np.outer(d, d) for d in (c.R[2] for c in capture.cameras)]),
+                             np.concatenate([(np.eye(3) - np.outer(c.R[2], c.R[2])) @ c.centre
+                                             for c in capture.cameras]), rcond=None)[0]
+    for i in (0, len(capture) // 2, len(capture) - 1):
+        uv, _ = capture.cameras[i].project(centre[None])
+        ys, xs = np.nonzero(capture.image(i).max(axis=2) > 0.19 * 255)
+        assert np.hypot(xs.mean() - uv[0, 0], ys.mean() - uv[0, 1]) < 120, capture.cameras[i].name
+    # the command line prints the warning as one line and goes on
+    assert main(["import", str(dino47_dir), "-o", str(tmp_path / "native")]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("strata import: warning: ") and "reading the" in err[0]
+    assert len(read_native(tmp_path / "native")) == len(present)
 
 
 def test_unlisted_image_and_several_par_files(tmp_path: Path) -> None:

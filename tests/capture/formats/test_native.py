@@ -104,6 +104,12 @@ def test_extra_image_without_camera(tmp_path: Path) -> None:
     (lambda e: e[0].pop("R"), "view0.png.R"),
     (lambda e: e[2]["t"].__setitem__(1, float("nan")), "view2.png.t"),
     (lambda e: e.append(dict(e[0])), "cameras"),
+    (lambda e: e[0].update(width=float("nan")), "view0.png.width"),
+    (lambda e: e[0].update(height=float("inf")), "view0.png.height"),
+    (lambda e: e[1]["K"][0].__setitem__(0, "20"), "view1.png.K"),
+    (lambda e: e[1].update(t=[True, False, False]), "view1.png.t"),
+    (lambda e: e[2].update(distortion=[0.1, 0, 0, 0, 0]), "view2.png.distortion"),
+    (lambda e: e[2].update(file="../view2.png"), "../view2.png.file"),
 ])
 def test_bad_cameras_json(tmp_path: Path, edit, field: str) -> None:
     folder = _native(tmp_path)
@@ -129,3 +135,27 @@ def test_bad_masks_and_lights(tmp_path: Path) -> None:
     (folder / "lights.json").write_text("[{")
     with pytest.raises(InputError, match="not valid JSON"):
         read_native(folder)
+
+
+def test_all_zero_distortion_is_accepted(tmp_path: Path) -> None:
+    folder = _native(tmp_path)
+    entries = json.loads((folder / "cameras.json").read_text())
+    entries[0]["distortion"] = [0, 0, 0, 0, 0]
+    (folder / "cameras.json").write_text(json.dumps(entries))
+    assert len(read_native(folder)) == 3
+
+
+@pytest.mark.parametrize(("light", "field", "message"), [
+    ({"file": ["view0.png"], "direction": [0, 0, 1]}, "lights[0].file", "expected a non-empty string"),
+    ({"file": "view0.png", "direction": [0, 0, 1], "intensity": 0}, "view0.png.intensity", "must be positive"),
+    ({"file": "view0.png", "direction": [0, 0, 1], "intensity": -1}, "view0.png.intensity", "must be positive"),
+    ({"file": "view0.png", "direction": [0, 0, 1], "intensity": True}, "view0.png.intensity", "expected a number"),
+    ({"file": "view0.png", "direction": ["0", 0, 1]}, "view0.png.direction", "expected a list of 3 numbers"),
+    ({"file": "view0.png", "direction": [0, 0, 1e999]}, "view0.png.direction", "non-finite"),
+])
+def test_bad_light_fields(tmp_path: Path, light: dict, field: str, message: str) -> None:
+    folder = _native(tmp_path)
+    (folder / "lights.json").write_text(json.dumps([light]))
+    with pytest.raises(InputError, match=message) as err:
+        read_native(folder)
+    assert (err.value.source, err.value.field) == (str(folder / "lights.json"), field)

@@ -14,6 +14,8 @@ from strata.render.gpu.context import UnsupportedTechnique
 from strata.render.gpu.displacement_parallax import GpuParallax, tangent_frame
 from strata.render.scene import Material, Scene, SceneObject
 
+pytestmark = pytest.mark.gpu
+
 H = 0.08  # the plateau's height
 SIZE = 256
 

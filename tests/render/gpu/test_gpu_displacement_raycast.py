@@ -15,6 +15,8 @@ from strata.render.displacement_volume import RaycastOptions
 from strata.render.gpu.context import UnsupportedTechnique
 from strata.render.gpu.displacement_raycast import GpuDisplacement, one_ring
 
+pytestmark = pytest.mark.gpu
+
 
 @pytest.fixture(scope="module")
 def caster():

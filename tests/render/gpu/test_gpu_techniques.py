@@ -23,6 +23,8 @@ from strata.render.frame import Frame
 from strata.render.gpu import TECHNIQUES, GpuRenderer, UnsupportedTechnique, packed
 from strata.render.scene import Material, Scene, SceneObject, single_model_scene
 
+pytestmark = pytest.mark.gpu
+
 SUPPORTED = {"blend": ("object",), "packed": ("object", "vertex"), "single": ("object", "vertex", "pixel")}
 SYNTHETIC = ("relief, front camera", "relief, oblique camera", "view sphere, near camera", "mixed scene")
 COMBOS = [(t, g) for t in TECHNIQUES for g in SUPPORTED[t]]

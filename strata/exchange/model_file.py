@@ -1,0 +1,136 @@
+"""Strata model files: one glTF 2.0 binary (.glb) per model, written and read here (format: docs/model_file.md).
+
+* :func:`write_model_glb` / :func:`read_model_glb`: a dynamic-textured model. The mesh (positions in the
+  model's frame, texture coordinates, normals when the mesh has them; for a fixed-camera relighting model one
+  quad, the camera's image plane in the surface frame: x right, y up, z toward the viewer), the mean texture as
+  the material's ``baseColorTexture`` so any glTF viewer shows it, and ``materials[0].extensions.
+  STRATA_dynamic_texture`` (:mod:`strata.exchange.dynamic_texture_ext`). A captured model's node carries the
+  rotation from the capture's frame to glTF's +Y up (``rotation``, with the capture's up in ``extras``), so
+  viewers show it standing; the mesh and the texture's directions stay in the capture's frame, and
+  :func:`read_model_glb` reads them there (the node's rotation un-applied), so the capture's own cameras still
+  see the model as the photos did. :func:`read_model_rotation` gives the rotation (identity for files
+  without one).
+* :func:`write_displaced_glb` / :func:`read_displaced_glb`: a displacement-mapped model (thesis §5). The base
+  mesh with ``NORMAL`` (the displacement directions) and ``TANGENT``, ``materials[0].extensions.
+  STRATA_displacement`` (:mod:`strata.exchange.displacement_ext`) and the tangent-space normal map as the
+  material's ``normalTexture``; optionally a dynamic texture over the same mesh beside it.
+
+The container (chunks, buffer views, accessors, PNG images, the mesh primitive) is
+:mod:`strata.exchange.gltf_container`. Readers check every field before use: a file gives a valid model or an
+:class:`~strata.core.errors.InputError` naming the file and the JSON path of the bad field.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from strata.core.errors import InputError
+from strata.exchange.displacement_ext import DISPLACEMENT, build_displacement, read_displacement
+from strata.exchange.dynamic_texture_ext import EXTENSION, build_dynamic_texture, read_dynamic_texture
+from strata.exchange.gltf_container import GlbBuilder, mesh_primitive, read_glb, write_glb
+from strata.model.displacement_bake import DisplacementMap, vertex_tangents
+from strata.model.dynamic_model import DynamicModel
+from strata.model.orientation import Orientation
+
+__all__ = ["DISPLACEMENT", "EXTENSION", "read_any_glb", "read_displaced_glb", "read_model_glb",
+           "read_model_rotation", "write_displaced_glb", "write_model_glb"]
+
+SAMPLERS = [{"magFilter": 9729, "minFilter": 9729}]  # LINEAR
+
+
+def write_model_glb(path: str | os.PathLike, model: DynamicModel, orientation: Orientation | None = None) -> Path:
+    """Write ``model`` as a .glb (atomically); with ``orientation`` (a capture's up), its node turns the
+    capture's frame to glTF's +Y up."""
+    b = GlbBuilder()
+    primitive = mesh_primitive(b, model.mesh)
+    base, extension = build_dynamic_texture(b, model)
+    node = {"mesh": 0, "name": f"dynamic texture ({model.parameter})"}
+    if orientation is not None and orientation.up is not None:
+        node["rotation"] = orientation.quaternion
+        node["extras"] = {"captureUp": [float(v) for v in orientation.up],
+                          "frame": "rotation: the capture's frame (POSITION, NORMAL, the dynamic texture's "
+                                   "directions) to +Y up"}
+    gltf = {
+        "asset": {"version": "2.0", "generator": "strata"},
+        "extensionsUsed": [EXTENSION],
+        "scene": 0, "scenes": [{"nodes": [0]}], "nodes": [node],
+        "meshes": [{"primitives": [primitive]}],
+        "materials": [{"pbrMetallicRoughness": {"baseColorTexture": {"index": 0}, "metallicFactor": 0.0,
+                                                "roughnessFactor": 1.0},
+                       "extensions": {EXTENSION: extension}}],
+        "textures": [{"source": base, "sampler": 0}], "samplers": SAMPLERS,
+    }
+    return write_glb(Path(path), gltf, b)
+
+
+def read_model_glb(path: str | os.PathLike) -> DynamicModel:
+    """The (stored) dynamic-textured model of a .glb written by :func:`write_model_glb`, in its mesh's own frame
+    (a captured model's: the capture's, the node's rotation un-applied), or InputError."""
+    return read_dynamic_texture(read_glb(path))
+
+
+def read_model_rotation(path: str | os.PathLike) -> np.ndarray:
+    """The rotation (3, 3) a model's root node applies, mesh frame → glTF +Y up: from ``nodes[0].rotation``, a
+    unit quaternion (x, y, z, w); the identity when the node has none (files from before it was written)."""
+    glb = read_glb(path)
+    node = glb.root.member("nodes").items(min_length=1)[0]
+    if not node.has("rotation"):
+        return np.eye(3)
+    field = node.member("rotation")
+    q = np.array([v.number(-1.0, 1.0) for v in field.items(length=4)])
+    if abs(np.linalg.norm(q) - 1) > 1e-3:
+        raise field.error(f"expected a unit quaternion, got length {np.linalg.norm(q):.6g}")
+    x, y, z, w = q / np.linalg.norm(q)
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+def write_displaced_glb(path: str | os.PathLike, dmap: DisplacementMap, appearance: DynamicModel | None = None) -> Path:
+    """Write the base mesh (with ``NORMAL`` and ``TANGENT``), its displacement map and normal maps, and
+    optionally a dynamic texture over the same mesh, as one .glb (atomically)."""
+    mesh = dmap.base
+    if appearance is not None and (appearance.mesh.faces.shape != mesh.faces.shape or appearance.mesh.uvs is None
+                                   or appearance.mesh.uvs.shape != mesh.uvs.shape
+                                   or not np.allclose(appearance.mesh.uvs, mesh.uvs, atol=1e-6)):
+        raise InputError("appearance", "mesh", "the dynamic texture's mesh is not the displacement's base mesh "
+                         "(its faces or texture coordinates differ)")
+    b = GlbBuilder()
+    primitive = mesh_primitive(b, mesh, vertex_tangents(mesh))
+    extensions, used, textures = {}, [DISPLACEMENT], []
+    material = {"pbrMetallicRoughness": {"metallicFactor": 0.0, "roughnessFactor": 1.0}}
+    if appearance is not None:
+        base_image, extensions[EXTENSION] = build_dynamic_texture(b, appearance)
+        textures.append({"source": base_image, "sampler": 0})
+        material["pbrMetallicRoughness"]["baseColorTexture"] = {"index": len(textures) - 1}
+        used.insert(0, EXTENSION)
+    extensions[DISPLACEMENT], normal_image = build_displacement(b, dmap)
+    textures.append({"source": normal_image, "sampler": 0})
+    material["normalTexture"] = {"index": len(textures) - 1}
+    material["extensions"] = extensions
+    gltf = {
+        "asset": {"version": "2.0", "generator": "strata"}, "extensionsUsed": used,
+        "scene": 0, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0, "name": "displacement-mapped base mesh"}],
+        "meshes": [{"primitives": [primitive]}], "materials": [material],
+        "textures": textures, "samplers": SAMPLERS,
+    }
+    return write_glb(Path(path), gltf, b)
+
+
+def read_displaced_glb(path: str | os.PathLike) -> DisplacementMap:
+    """The displacement map of a .glb written by :func:`write_displaced_glb`, or InputError."""
+    return read_displacement(read_glb(path))
+
+
+def read_any_glb(path: str | os.PathLike) -> DynamicModel | DisplacementMap:
+    """The model of any Strata .glb: its displacement map when its material carries ``STRATA_displacement``
+    (an appearance beside it is not drawn yet), else its dynamic texture; InputError naming the bad field."""
+    glb = read_glb(path)
+    materials = glb.root.object().get("materials")
+    first = materials[0] if isinstance(materials, list) and materials else None
+    extensions = first.get("extensions") if isinstance(first, dict) else None
+    displaced = isinstance(extensions, dict) and DISPLACEMENT in extensions
+    return read_displacement(glb) if displaced else read_dynamic_texture(glb)

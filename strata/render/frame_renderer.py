@@ -1,0 +1,135 @@
+"""The one front every caller draws frames through: a scene and a camera → a :class:`Frame`, with any
+registered technique (:mod:`strata.render.techniques`).
+
+A scene's objects split by what they are: surface objects (ordinary and dynamic-textured meshes) go to the
+surface technique, displaced objects (``SceneObject.displacement``) to the displacement technique, each the
+one asked for or its partner. Each displaced object is cast in its own model frame (a similarity transform is
+folded into the camera, :meth:`~strata.render.scene.SceneObject.camera_in_model_frame`) and shaded by its
+normal map under the scene's first light, Lambert with ambient a (thesis ch. 5 draws its maps so):
+
+    c = ρ (a + (1 − a) max(n·l, 0)),   ρ = 0.8, a = 0.15   (c = ρ a without a light).
+
+Frames then meet by depth per pixel (:func:`strata.render.frame.nearest`), so a displaced surface hides and
+is hidden by the other objects where it is nearer or farther. All GPU techniques of one renderer share one GL
+context (a window's, when one is given). ``raster`` draws displaced objects as their plain base meshes.
+"""
+
+from __future__ import annotations
+
+import moderngl
+import numpy as np
+
+from strata.core.camera import Camera
+from strata.render import software
+from strata.render.displacement_volume import DisplacementCaster, shade
+from strata.render.frame import Frame, nearest
+from strata.render.scene import Granularity, Scene, SceneObject
+from strata.render.techniques import technique
+
+ALBEDO, AMBIENT = 0.8, 0.15
+
+
+class FrameRenderer:
+    """Renders frames of scenes with one technique; reuse it across frames (GPU resources stay cached).
+
+    The GL context is made only when a GPU technique is first needed (or ``ctx`` is used), so the CPU
+    techniques run on machines without OpenGL.
+    """
+
+    def __init__(self, name: str, granularity: Granularity = "pixel", ctx: moderngl.Context | None = None) -> None:
+        chosen = technique(name)
+        self.technique, self.granularity = name, granularity
+        self.surface = chosen if chosen.kind == "surface" else technique(chosen.partner)
+        self.displacement = None if name == "raster" else (
+            chosen if chosen.kind == "displacement" else technique(chosen.partner))
+        self._ctx, self._own_ctx = ctx, False
+        self._gpu = None
+        self._caster: DisplacementCaster | None = None
+
+    # -- public API -------------------------------------------------------------------------------
+
+    def check(self, scene: Scene) -> None:
+        """Raise :class:`InputError` (naming the GL feature) if this technique cannot draw ``scene``."""
+        surface = self._surface_scene(scene)
+        if surface is not None and self.surface.gpu:
+            self._surface_gpu().supports(surface, self._gpu_name(), self.granularity)
+
+    def render(self, scene: Scene, camera: Camera) -> Frame:
+        """The scene as ``camera`` sees it: linear RGB colour and camera z (+∞ where empty)."""
+        scene.validated()
+        surface = self._surface_scene(scene)
+        frames = [self._render_surface(surface, camera) if surface is not None else Frame(
+            np.broadcast_to(np.asarray(scene.background, np.float32), (camera.height, camera.width, 3)).copy(),
+            np.full((camera.height, camera.width), np.inf, np.float32))]
+        if self.displacement is not None:
+            frames += [self._render_displaced(obj, scene, camera) for obj in scene.objects
+                       if obj.displacement is not None]
+        return frames[0] if len(frames) == 1 else nearest(frames)
+
+    def draw(self, scene: Scene, camera: Camera, framebuffer: moderngl.Framebuffer) -> None:
+        """Draw the frame into ``framebuffer`` (a window of this renderer's context), sRGB-encoded."""
+        gpu = self._surface_gpu()
+        surface = self._surface_scene(scene)
+        if self.surface.gpu and surface is scene:  # nothing to compose: straight from the offscreen target
+            gpu.draw(scene, camera, self._gpu_name(), self.granularity, framebuffer)
+        else:
+            gpu.present(self.render(scene, camera), framebuffer)
+
+    def release(self) -> None:
+        for part in (self._caster, self._gpu):
+            if part is not None:
+                part.release()
+        self._caster = self._gpu = None
+        if self._own_ctx:
+            self._ctx.release()
+            self._ctx, self._own_ctx = None, False
+
+    # -- internals --------------------------------------------------------------------------------
+
+    def _gpu_name(self) -> str:
+        return "single" if self.surface.name == "raster" else self.surface.name
+
+    def _context(self) -> moderngl.Context:
+        if self._ctx is None:
+            from strata.render.gpu.context import create_context  # needs OpenGL: only made when asked for
+
+            self._ctx, self._own_ctx = create_context(), True
+        return self._ctx
+
+    def _surface_gpu(self):
+        if self._gpu is None:
+            from strata.render.gpu.renderer import GpuRenderer
+
+            self._gpu = GpuRenderer(self._context())
+        return self._gpu
+
+    def _surface_scene(self, scene: Scene) -> Scene | None:
+        """The scene of the objects the surface technique draws (``scene`` itself when that is all), or None."""
+        if self.displacement is None:
+            objects = tuple(SceneObject(o.mesh, o.transform, o.material, None, o.name) if o.displacement is not None
+                            else o for o in scene.objects)
+            return scene if objects == scene.objects else Scene(objects, scene.lights, scene.ambient,
+                                                                scene.background, scene.up)
+        objects = tuple(o for o in scene.objects if o.displacement is None)
+        if not objects:
+            return None
+        return scene if len(objects) == len(scene.objects) else Scene(objects, scene.lights, scene.ambient,
+                                                                      scene.background, scene.up)
+
+    def _render_surface(self, scene: Scene, camera: Camera) -> Frame:
+        if not self.surface.gpu:
+            return software.render(scene, camera, self.granularity)
+        return self._surface_gpu().render(scene, camera, self._gpu_name(), self.granularity)
+
+    def _render_displaced(self, obj: SceneObject, scene: Scene, camera: Camera) -> Frame:
+        if self._caster is None:
+            entry = self.displacement
+            self._caster = getattr(entry.implementation(), entry.caster)(self._context() if entry.gpu else None)
+        model_camera, scale = obj.camera_in_model_frame(camera)
+        cast = self._caster.cast(obj.displacement, model_camera)
+        colour = np.full((camera.height, camera.width, 3), ALBEDO * AMBIENT, np.float32)
+        if scene.lights:
+            light = obj.to_model_direction(scene.lights[0].direction)
+            colour += (1 - AMBIENT) * shade(cast, light, ALBEDO)
+        colour[~cast.mask] = np.asarray(scene.background, np.float32)
+        return Frame(colour, (cast.depth * scale).astype(np.float32))
