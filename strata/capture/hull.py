@@ -22,9 +22,11 @@ from strata.capture.voxel_carving import carve_voxels, voxel_surface
 from strata.core import fields
 from strata.core.camera import Camera
 from strata.core.errors import InputError
+from strata.core.memory import check_fits
 from strata.core.mesh import TriangleMesh
 
 METHODS = ("mi", "voxel")
+VOXEL_BYTES_PER_SAMPLE = 6  # the occupancy (1 byte) and marching cubes' padded float32 copy (4) and more
 
 
 @dataclass
@@ -62,6 +64,9 @@ def visual_hull(cameras: list[Camera], masks: list[np.ndarray], config: HullConf
     if not 8 <= config.resolution <= 4096:
         raise InputError("--resolution", "resolution", f"{config.resolution} is outside 8..4096")
     fields.number(config.line_tolerance, "--line-tolerance", "line_tolerance", minimum=0)
+    if config.method == "voxel":
+        check_fits(config.resolution**3 * VOXEL_BYTES_PER_SAMPLE, "--resolution", "resolution",
+                   f"voxel carving {config.resolution}³ samples (about {VOXEL_BYTES_PER_SAMPLE} bytes a sample)")
     if len(cameras) != len(masks):
         raise InputError(source, "masks", f"{len(masks)} masks for {len(cameras)} cameras")
     for cam, m in zip(cameras, masks, strict=True):

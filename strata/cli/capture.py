@@ -3,7 +3,8 @@
 Silhouettes come from the capture (mask files or the images' alpha), ``--masks DIR`` (as ``strata segment``
 writes them) or ``--threshold T`` (grey > T, the Middlebury recipe for dark backgrounds). Then: the visual
 hull by marching intersections, decimation to ``--faces``, a texture atlas at the photos' footprint (at most
-``--texture`` texels a side), occlusion-aware warping of every photo, and the view-dependent dynamic texture
+``--texture`` texels a side), occlusion-aware warping of every photo, each photo's exposure and white balance
+equalized (``--no-exposure``: as shot), and the view-dependent dynamic texture
 with ``--basis`` Y,U,V images. Prints the time, peak memory and bytes of every stage, and the capture's up axis
 (from the cameras), which the model file's root node turns to glTF's +Y up.
 """
@@ -23,8 +24,8 @@ from strata.capture.segment import threshold_recipe
 from strata.cli.outputs import FILE, Output, add_overwrite_option, capture_inputs, plan
 from strata.cli.relight import parse_basis
 from strata.core.errors import InputError
-from strata.core.profile import StageLog
 from strata.core.outputs import atomic_path
+from strata.core.profile import StageLog
 from strata.eval.silhouette import reprojection_iou
 from strata.exchange.model_file import write_model_glb
 from strata.model.capture_model import LARGEST_BASIS, CaptureConfig, build_capture_model
@@ -42,6 +43,8 @@ def add_capture_options(parser: argparse.ArgumentParser) -> None:
                         help=f"largest texture side in texels (default {CaptureConfig.texture})")
     parser.add_argument("--missing", choices=("mean", "em"), default="mean",
                         help="texels a view does not see: mean fill or EM (weighted) PCA")
+    parser.add_argument("--no-exposure", dest="exposure", action="store_false",
+                        help="fit the photos as they are, without equalizing their exposure and white balance")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -52,8 +55,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="the model file; its stage table goes beside it as MODEL.json")
     add_overwrite_option(parser)
     parser.add_argument("--basis", type=parse_basis, default=None, metavar="Y,U,V",
-                        help="basis images per channel (default {0}, fewer with fewer views: Y = min({1}, views − 1), "
-                             "U = V = ⌈Y/4⌉)".format(",".join(map(str, LARGEST_BASIS)), LARGEST_BASIS[0]))
+                        help=f"basis images per channel (default {','.join(map(str, LARGEST_BASIS))}, fewer with fewer "
+                             f"views: Y = min({LARGEST_BASIS[0]}, views − 1), U = V = ⌈Y/4⌉)")
     add_capture_options(parser)
     parser.set_defaults(func=run)
 
@@ -76,7 +79,7 @@ def config_of(args: argparse.Namespace, basis: tuple[int, int, int] | None = Non
     if args.faces < 4 or args.texture < 16:
         raise InputError("--faces" if args.faces < 4 else "--texture", "value", "need --faces ≥ 4, --texture ≥ 16")
     return CaptureConfig(resolution=args.resolution, faces=args.faces, texture=args.texture, basis=basis,
-                         missing=args.missing)
+                         missing=args.missing, exposure=args.exposure)
 
 
 # A view whose mask the model's silhouette matches worse than this is named (its mask or camera disagrees with
@@ -146,6 +149,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"model {args.output}: {len(capture)} views, {len(result.model.mesh.faces)} faces, "
           f"{result.atlas.summary()}, basis {'/'.join(map(str, result.model.basis_counts))}")
     print(f"  {result.orientation.summary()}")
+    if result.exposure is not None:
+        print(f"  {result.exposure.summary()}")
     print(f"  {check}")
     for line in result.log.table():
         print(line)
@@ -153,6 +158,9 @@ def run(args: argparse.Namespace) -> int:
         up = result.orientation.up
         tmp.write_text(json.dumps({"stages": result.log.stages, "atlas": result.atlas.summary(),
                                    "up": None if up is None else [float(v) for v in up],
+                                   "exposure_gains": None if result.exposure is None else {
+                                       c.name: [round(float(g), 4) for g in gains]
+                                       for c, gains in zip(capture.cameras, result.exposure.gains, strict=True)},
                                    "reprojection_iou": {c.name: round(float(v), 4)
                                                         for c, v in zip(capture.cameras, ious, strict=True)}},
                                   indent=1))

@@ -34,6 +34,7 @@ from strata.eval.relight import folds
 from strata.eval.views import DEFAULT_BASES, merge, methods_for, score_views, summarize
 from strata.exchange.model_file import read_model_glb
 from strata.model.capture_model import capture_mesh, texture_views
+from strata.model.exposure import corrected, estimate_exposure
 from strata.model.texture_warp import WarpConfig, warp_views
 from strata.render.preview import contact_sheet
 from strata.render.scene import GRANULARITIES
@@ -112,12 +113,14 @@ def run_views(args: argparse.Namespace) -> int:
         try:
             if model is None:
                 mesh = capture_mesh(cams, train_masks, config, log, bars, capture.source)
-                atlas, views = texture_views(mesh, photo, train_masks, cams, config, log, bars)
+                atlas, views, _ = texture_views(mesh, photo, train_masks, cams, config, log, bars)
                 mesh = atlas.mesh
             else:
                 mesh = model.mesh
                 views = warp_views(photo, train_masks, cams, mesh, model.texture.size,
                                    _texel_density(mesh, model.texture.size), WarpConfig(), None)
+                if config.exposure:
+                    views = corrected(views, estimate_exposure(views))
         finally:
             bars.close()
         methods = methods_for(views, mesh, args.bases, args.missing, model, args.granularity)

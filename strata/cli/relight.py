@@ -1,9 +1,10 @@
 """``strata relight build|render|eval``: textures that vary with the light, from a fixed camera (thesis ch. 4).
 
-``build CAPTURE -o MODEL.glb [--basis Y,U,V]`` fits the relightable dynamic texture and writes the model
-file; ``render MODEL --light x,y,z -o OUT.png`` (or ``--lights lights.json -o DIR``) relights it; ``eval``
-measures relighting quality on held-out lights. Light directions are in the brief's camera frame (x right,
-y down, z forward, pointing toward the light), as in ``lights.json``.
+``build CAPTURE -o MODEL.glb [--basis auto|Y,U,V] [--budget B]`` fits the relightable dynamic texture (by
+default the basis counts and coefficient functions chosen on held-out training lights, within B bytes per
+pixel) and writes the model file; ``render MODEL --light x,y,z -o OUT.png`` (or ``--lights lights.json -o
+DIR``) relights it; ``eval`` measures relighting quality on held-out lights. Light directions are in the
+brief's camera frame (x right, y down, z forward, pointing toward the light), as in ``lights.json``.
 
 ``strata relight eval CAPTURE --holdout K``: relighting quality on held-out lights (thesis ch. 4, §6.2).
 
@@ -43,7 +44,7 @@ from strata.eval.relight import (
 )
 from strata.exchange.model_file import read_model_glb, write_model_glb
 from strata.model.dynamic_texture import DynamicTextureConfig
-from strata.model.relightable import fit_relightable
+from strata.model.relightable import DEFAULT_BUDGET, fit_relightable_report
 from strata.render.frame_renderer import FrameRenderer
 from strata.render.scene import front_camera, single_model_scene
 from strata.render.techniques import names
@@ -68,8 +69,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     build.add_argument("capture", metavar="CAPTURE", type=Path, help="capture with lights (lights.json or lights.txt)")
     build.add_argument("-o", "--output", type=Path, required=True, metavar="MODEL.glb")
     add_overwrite_option(build)
-    build.add_argument("--basis", type=parse_basis, default=(6, 2, 2), metavar="Y,U,V",
-                       help="basis images per channel (default 6,2,2)")
+    build.add_argument("--basis", type=parse_basis, default="auto", metavar="auto|Y,U,V",
+                       help="basis images per channel, or auto (default): the counts whose basis best explains "
+                            "held-out training lights within --budget")
+    build.add_argument("--budget", type=float, default=DEFAULT_BUDGET, metavar="B",
+                       help=f"bytes per pixel the model may take with --basis auto (default {DEFAULT_BUDGET:g}, "
+                            "PTM-LRGB's nine 8-bit planes)")
     build.add_argument("--sphere", type=parse_sphere, default=None, metavar="KIND:cx,cy,r",
                        help="estimate the lights from a chrome or matte sphere in view instead of reading them")
     build.set_defaults(func=run_build)
@@ -88,7 +93,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     render.set_defaults(func=run_render)
 
 
-def parse_basis(text: str) -> tuple[int, int, int]:
+def parse_basis(text: str) -> tuple[int, int, int] | str:
+    if text == "auto":
+        return text
     try:
         counts = tuple(int(v) for v in text.split(","))
     except ValueError:
@@ -144,15 +151,21 @@ def _lit_capture(path: Path, sphere: tuple[str, Circle] | None = None):
 def run_build(args: argparse.Namespace) -> int:
     if args.output.suffix.lower() != ".glb":
         raise InputError(args.output, "-o", "the model file must end in .glb")
+    if not (args.budget > 0 and np.isfinite(args.budget)):
+        raise InputError("--budget", "budget", f"expected a positive number of bytes per pixel, got {args.budget}")
     plan(args, [Output(args.output, FILE)], capture_inputs(args.capture))
     _, photos, lights = _lit_capture(args.capture, args.sphere)
-    if max(args.basis) >= len(photos):
+    auto = args.basis == "auto"
+    if not auto and max(args.basis) >= len(photos):
         raise InputError("--basis", "basis", f"at most {len(photos) - 1} basis images from {len(photos)} images")
     linear = np.stack([srgb_to_linear(p / 255.0) for p in photos]).astype(np.float32)
-    model = fit_relightable(linear, to_surface_frame(lights), DynamicTextureConfig(basis=args.basis))
+    config = DynamicTextureConfig() if auto else DynamicTextureConfig(basis=args.basis)
+    model, report = fit_relightable_report(linear, to_surface_frame(lights), config, basis="auto" if auto else None,
+                                           budget=args.budget)
     write_model_glb(args.output, model.stored())
     print(f"relightable model {args.output}: {len(photos)} images, basis {'/'.join(map(str, model.basis_counts))}, "
           f"{args.output.stat().st_size} bytes ({model.nbytes() / photos[0][..., 0].size:.2f} B/px in planes)")
+    print(f"  {report.summary()}")
     return 0
 
 

@@ -41,7 +41,7 @@ def load_tracks(path: Path) -> Tracks:
     except _NonFinite as exc:
         raise InputError(path, "x/y", f"holds {exc.args[0]}, which is not a position (use null for a lost point)") \
             from None
-    except (OSError, ValueError):
+    except (OSError, ValueError, RecursionError):
         pass  # read_tracks reports a missing file or bad JSON
     return read_tracks(path)
 

@@ -28,6 +28,8 @@ def shown(value: object, limit: int = 40) -> str:
     if isinstance(value, float) and not math.isfinite(value):
         return "NaN" if math.isnan(value) else "Infinity" if value > 0 else "-Infinity"
     text = "nothing" if value is MISSING else repr(value)
+    if len(text) > limit and isinstance(value, list | dict):
+        return f"a list of {len(value)}" if isinstance(value, list) else f"an object of {len(value)} keys"
     return text if len(text) <= limit else text[:limit - 1] + "…"
 
 

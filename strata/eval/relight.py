@@ -12,8 +12,10 @@ Light directions are taken into the surface frame of the fixed camera, x right, 
 lie on the upper hemisphere that PTM, HSH and the hemispherical LUT expect.
 
 Methods: the dynamic texture (thesis ch. 4: mean + per-channel basis in linear YUV, chroma at half
-resolution, coefficients interpolated over the light direction by the cubic-RBF LUT of
-:mod:`strata.model.direction_lut`) at several basis counts; RGB and LRGB PTM; HSH of order 2 and 3.
+resolution, coefficients as functions of the light direction baked into the LUT of
+:mod:`strata.model.direction_lut`, chosen by validation on the training lights or named, see
+:mod:`strata.model.coefficient_fit`) at several basis counts or with its counts chosen within a byte budget;
+RGB and LRGB PTM; HSH of order 2 and 3.
 Scores: PSNR and SSIM of the sRGB-encoded 8-bit images over the mask.
 """
 
@@ -28,7 +30,7 @@ from skimage.metrics import structural_similarity
 from strata.core.colour import linear_to_srgb8, srgb_to_linear
 from strata.model import reflectance_fit as rf
 from strata.model.dynamic_texture import DynamicTextureConfig, quantize_basis
-from strata.model.relightable import LUT_RESOLUTION, fit_relightable
+from strata.model.relightable import DEFAULT_BUDGET, LUT_RESOLUTION, fit_relightable, fit_relightable_report
 
 # Basis counts (Y, U, V) evaluated by default. In linear light the chroma channels scale with the shading too,
 # so they need more than one basis image once Y has a few.
@@ -53,12 +55,34 @@ class Method:
     fit: Callable[[np.ndarray, np.ndarray], tuple[Callable[[np.ndarray], np.ndarray], int]]
 
 
-def dynamic_texture_method(basis: tuple[int, int, int]) -> Method:
+def dynamic_texture_method(basis: tuple[int, int, int], coefficients: str = "auto") -> Method:
+    """The dynamic texture with fixed Y/U/V counts; coefficient functions chosen by validation (``"auto"``) or
+    a named candidate of :mod:`strata.model.coefficient_fit` (then named in the method's name)."""
+
     def fit_dt(images: np.ndarray, lights: np.ndarray):
-        model = fit_relightable(images, lights, DynamicTextureConfig(basis=basis), LUT_RESOLUTION).stored()
+        model = fit_relightable(images, lights, DynamicTextureConfig(basis=basis), LUT_RESOLUTION,
+                                coefficients=coefficients).stored()
         return model.texture_at, model.nbytes()
 
-    return Method(f"DT {basis[0]}/{basis[1]}/{basis[2]}", fit_dt)
+    suffix = "" if coefficients == "auto" else f" {coefficients}"
+    return Method(f"DT {basis[0]}/{basis[1]}/{basis[2]}{suffix}", fit_dt)
+
+
+def auto_dynamic_texture_method(budget: float = DEFAULT_BUDGET, coefficients: str = "auto",
+                                reports: list | None = None) -> Method:
+    """The dynamic texture with its basis counts chosen within ``budget`` bytes per pixel (``--basis auto``);
+    each fit's :class:`strata.model.relightable.RelightFitReport` is appended to ``reports`` if given."""
+
+    def fit_dt(images: np.ndarray, lights: np.ndarray):
+        model, report = fit_relightable_report(images, lights, None, LUT_RESOLUTION, basis="auto", budget=budget,
+                                               coefficients=coefficients)
+        if reports is not None:
+            reports.append(report)
+        model = model.stored()
+        return model.texture_at, model.nbytes()
+
+    suffix = "" if coefficients == "auto" else f" {coefficients}"
+    return Method(f"DT auto ≤{budget:g}{suffix}", fit_dt)
 
 
 def _stored_model(model):

@@ -23,9 +23,9 @@ import numpy as np
 from strata.core.camera import Camera
 from strata.core.colour import linear_to_srgb8
 from strata.eval.relight import masked_ssim, psnr
+from strata.model.capture_model import basis_for
 from strata.model.dynamic_model import DynamicModel
 from strata.model.dynamic_texture import DynamicTextureConfig
-from strata.model.capture_model import basis_for
 from strata.model.view_dependent import fit_view_dependent, flat_model
 from strata.model.view_textures import ViewTextures
 from strata.render.scene import Granularity, Scene, SceneObject

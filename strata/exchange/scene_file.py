@@ -1,7 +1,8 @@
 """Scene files: several models and ordinary meshes placed with transforms, and the lights (JSON).
 
 Accepted wherever a MODEL is (``strata render``, ``strata view``): a ``.glb`` model file is a scene of that
-one model at the origin, a mesh file (PLY, OBJ, STL, OFF) one ordinary mesh; a ``.json`` file is read as
+one model at the origin (dynamic-textured, or displaced when it carries ``STRATA_displacement``), a mesh file
+(PLY, OBJ, STL, OFF) one ordinary mesh; a ``.json`` file is read as
 below. Paths are relative to the scene file. Colours are linear RGB; directions are world-frame unit vectors
 pointing toward the light.
 

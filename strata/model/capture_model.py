@@ -4,7 +4,8 @@ Fig. 6.4–6.7).
 Stages: visual hull by marching intersections (:mod:`strata.capture.hull`); decimation to about ``faces``
 triangles (:mod:`strata.model.simplify`); a texture atlas sized from the photos' footprint
 (:mod:`strata.model.atlas`); occlusion-aware warping of every photo into it
-(:mod:`strata.model.texture_warp`); the view-dependent dynamic texture over the views' directions
+(:mod:`strata.model.texture_warp`); equalized exposure and white balance (:mod:`strata.model.exposure`); the
+view-dependent dynamic texture over the views' directions
 (:mod:`strata.model.view_dependent`). Each stage's time and peak memory go to a :class:`~strata.core.profile.
 StageLog`. The warped views are returned too, since the flat-texture and VDTM baselines are made from them.
 
@@ -27,12 +28,12 @@ from strata.core.profile import StageLog
 from strata.model.atlas import Atlas, build_atlas
 from strata.model.dynamic_model import DynamicModel
 from strata.model.dynamic_texture import DynamicTextureConfig
+from strata.model.exposure import Exposure, corrected, estimate_exposure
 from strata.model.orientation import Orientation, capture_orientation, welded_vertex_normals
 from strata.model.simplify import decimate
 from strata.model.texture_warp import WarpConfig, texels_per_unit_of, warp_views
 from strata.model.view_dependent import fit_view_dependent
 from strata.model.view_textures import ViewTextures
-
 
 # The basis of a capture with many views; fewer views get fewer (:func:`basis_for`).
 LARGEST_BASIS = (16, 4, 4)
@@ -58,6 +59,7 @@ class CaptureConfig:
     basis: tuple[int, int, int] | None = None
     missing: str = "mean"
     warp: WarpConfig = field(default_factory=WarpConfig)
+    exposure: bool = True
 
 
 @dataclass(frozen=True, eq=False)
@@ -67,6 +69,7 @@ class CaptureResult:
     atlas: Atlas
     log: StageLog
     orientation: Orientation
+    exposure: Exposure | None = None
 
 
 def capture_mesh(cameras: Sequence[Camera], masks: Sequence[np.ndarray], config: CaptureConfig, log: StageLog,
@@ -84,8 +87,10 @@ def capture_mesh(cameras: Sequence[Camera], masks: Sequence[np.ndarray], config:
 
 def texture_views(mesh: TriangleMesh, photos: Callable[[int], np.ndarray], masks: Sequence[np.ndarray],
                   cameras: Sequence[Camera], config: CaptureConfig, log: StageLog,
-                  progress: Callable[[str, int, int], object] | None = None) -> tuple[Atlas, ViewTextures]:
-    """Atlas the mesh at the photos' footprint and warp every photo into it."""
+                  progress: Callable[[str, int, int], object] | None = None
+                  ) -> tuple[Atlas, ViewTextures, Exposure | None]:
+    """Atlas the mesh at the photos' footprint, warp every photo into it and (``config.exposure``) divide each
+    by its exposure and white-balance gains (:mod:`strata.model.exposure`)."""
     lo, hi = mesh.bounds()
     with log.stage("atlas") as entry:
         atlas = build_atlas(mesh, config.texture, texels_per_unit_of(cameras, (lo + hi) / 2))
@@ -94,7 +99,13 @@ def texture_views(mesh: TriangleMesh, photos: Callable[[int], np.ndarray], masks
         views = warp_views(photos, masks, cameras, atlas.mesh, atlas.size, atlas.texels_per_unit, config.warp,
                            None if progress is None else lambda n: progress("warp", n, len(cameras)))
         entry["bytes"] = views.textures.nbytes + views.weights.nbytes
-    return atlas, views
+    exposure = None
+    if config.exposure:
+        with log.stage("exposure") as entry:
+            exposure = estimate_exposure(views)
+            views = corrected(views, exposure)
+            entry["texels"] = exposure.texels
+    return atlas, views, exposure
 
 
 def build_capture_model(photos: Callable[[int], np.ndarray], masks: Sequence[np.ndarray], cameras: Sequence[Camera],
@@ -104,11 +115,11 @@ def build_capture_model(photos: Callable[[int], np.ndarray], masks: Sequence[np.
     """Every stage, from sRGB photos (``photos(i)``), silhouettes and cameras to the stored model."""
     log = StageLog()
     mesh = capture_mesh(cameras, masks, config, log, progress, source)
-    atlas, views = texture_views(mesh, photos, masks, cameras, config, log, progress)
+    atlas, views, exposure = texture_views(mesh, photos, masks, cameras, config, log, progress)
     with log.stage("texture") as entry:
         basis = config.basis if config.basis is not None else basis_for(len(cameras))
         smooth = replace(atlas.mesh, normals=welded_vertex_normals(atlas.mesh.positions, atlas.mesh.faces))
         model = fit_view_dependent(views, smooth, DynamicTextureConfig(basis=basis, missing=config.missing)).stored()
         entry["bytes"] = model.nbytes()
     lo, hi = mesh.bounds()
-    return CaptureResult(model, views, atlas, log, capture_orientation(cameras, (lo + hi) / 2))
+    return CaptureResult(model, views, atlas, log, capture_orientation(cameras, (lo + hi) / 2), exposure)

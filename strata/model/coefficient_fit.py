@@ -18,11 +18,16 @@ minimizing Σ_i (f(d_i) − y_i)² + λ wᵀΦw over w ⊥ P (Pᵀw = 0, the usu
 λ = 0 is the interpolant, λ → ∞ the least-squares fit of the terms p_t alone (w → 0). The term sets
 (:func:`terms`): ``affine`` (1, x, y, z), ``ptm`` (PTM's biquadratic in (x, y)), ``quadratic`` (PTM's terms
 and z), ``cubic`` (all monomials of degree ≤ 3 in (x, y)), ``hsh2`` / ``hsh3`` (hemispherical harmonics of
-order 2 and 3, :mod:`strata.model.reflectance_fit`). :data:`CANDIDATES`: ``rbf`` (affine, λ = 0: the old
-default), ``rbf-loo`` (affine, λ per coefficient by leave-one-out), ``ptm``, ``cubic``, ``hsh2``, ``hsh3``
-(λ = ∞), and ``hybrid`` (quadratic terms plus an RBF of their residual, λ by leave-one-out from 0 to ∞, so
-it includes the pure quadratic fit and the interpolant). A kernel part needs the affine functions among the
-terms: r³ is conditionally positive definite of order 2, so QᵀΦQ > 0 on the null space Q of Pᵀ.
+order 2 and 3, :mod:`strata.model.reflectance_fit`), ``hsh3+xy`` (order 3 and x, y). :data:`CANDIDATES`:
+``rbf`` (affine, λ = 0: the old default), ``rbf-loo`` and ``rbf-gcv`` (affine, λ by leave-one-out or by
+generalized cross-validation), ``ptm``, ``cubic``, ``hsh2``, ``hsh3`` (λ = ∞), ``hybrid`` and ``hybrid-hsh``
+(the quadratic or ``hsh3+xy`` terms plus an RBF of their residual, λ by leave-one-out from 0 to ∞, so each
+includes its pure polynomial fit and the interpolant). A kernel part needs the affine functions among the
+terms: r³ is conditionally positive definite of order 2, so QᵀΦQ > 0 on the null space Q of Pᵀ. Where λ
+is chosen, one λ serves every coefficient of the model (the least leave-one-out error summed over them,
+each weighted by its image-space weight): a λ per coefficient fitted the noise of the validation instead.
+Every function is clamped to its training values' range widened by half of it on each side, so the table
+never extrapolates far beyond anything seen (at the horizon, below the lowest light).
 
 **Leave-one-out in closed form** (Rippa 1999, here with the smoothing term): with Q an orthonormal basis of
 null(Pᵀ) and QᵀΦQ = V D Vᵀ, the solution is w = U diag(g) Uᵀ y with U = QV and g = 1/(D + λ), and the
@@ -42,6 +47,11 @@ from the subset's mean is ‖x_h‖² = K_hh − 2 mean_t K_th + mean(K_TT). Wit
 
 the part outside the subset's basis plus the coefficient error. So every fold of every basis count and
 candidate is scored in image space (linear YUV) without refitting a texture: only m×m matrices.
+
+**Choosing** (:func:`select`): per held-out sample (image) a score (its PSNR); :data:`REFERENCE`
+(``rbf-loo``, which spans the interpolant and the affine fit) is kept unless another candidate's scores,
+paired sample by sample, are higher on average by more than :data:`SELECTION_Z` = 2 standard errors. With a
+dozen lights the held-out scores are too noisy to pick the best of eight on their means alone.
 """
 
 from __future__ import annotations
@@ -116,6 +126,9 @@ CANDIDATE_NAMES = tuple(c.name for c in CANDIDATES)
 # What "auto" chooses among: all but GCV, which validation on held-out lights prefers more often than test
 # lights between the training lights bear out (docs/architecture.md, "Decisions: the micro tier").
 AUTO_CANDIDATES = tuple(c for c in CANDIDATE_NAMES if c != "rbf-gcv")
+# The candidate kept unless another beats it on held-out samples by SELECTION_Z standard errors.
+REFERENCE = "rbf-loo"
+SELECTION_Z = 2.0
 
 
 def candidate(name: str) -> Candidate:
@@ -157,9 +170,9 @@ class _Space:
         self.reduce = vt[sv > TERM_CUT.get(term_set, DEFAULT_TERM_CUT) * sv[0]].T  # (r_full, r)
         p = full @ self.reduce
         n, r = p.shape
-        q, _ = np.linalg.qr(p, mode="complete")
+        q, rr = np.linalg.qr(p, mode="complete")
         null = q[:, r:]
-        self.pinv = np.linalg.pinv(p)
+        self.pinv = np.linalg.solve(rr[:r], q[:, :r].T)  # p⁺ (p has full column rank after the cut)
         self.phi = None
         self.scale = 1.0
         if kernel and n > r:
@@ -171,6 +184,7 @@ class _Space:
         else:
             self.d = None
             self.u = null
+        self.u2 = self.u ** 2
 
     def _gains(self, s: float) -> np.ndarray:
         if not np.isfinite(s) or self.d is None:
@@ -183,9 +197,28 @@ class _Space:
             return np.full(y.shape, np.inf)
         g = self._gains(s)
         num = self.u @ (g[:, None] * (self.u.T @ y))
-        den = (self.u ** 2) @ g
+        den = self.u2 @ g
         ok = den > 1e-10 * max(float(den.max()), 1e-300)
         return np.where(ok[:, None], num / np.where(ok, den, 1.0)[:, None], np.inf)
+
+    def scan(self, y: np.ndarray, smoothing: Sequence[float], weights: np.ndarray, rule: str) -> np.ndarray:
+        """Per relative λ of ``smoothing``: the leave-one-out (or GCV) mean squared error summed over the
+        channels with ``weights``."""
+        out = np.full(len(smoothing), np.inf)
+        ok = [i for i, v in enumerate(smoothing) if not (np.isfinite(v) and self.d is None)]
+        if self.u.shape[1] == 0 or not ok:
+            return out
+        g = np.stack([self._gains(smoothing[i]) for i in ok])  # (L, n − r)
+        num = self.u @ (g[:, :, None] * (self.u.T @ y)[None])  # (L, n, k)
+        if rule == "gcv":
+            err = len(y) * np.mean(num ** 2, axis=1) / (g.sum(axis=1) ** 2)[:, None]
+        else:
+            den = g @ self.u2.T  # (L, n)
+            good = den > 1e-10 * np.maximum(den.max(axis=1, keepdims=True), 1e-300)
+            e = np.where(good[:, :, None], num / np.where(good, den, 1.0)[:, :, None], np.inf)
+            err = np.mean(e ** 2, axis=1)
+        out[ok] = err @ weights
+        return out
 
     def gcv(self, y: np.ndarray, s: float) -> np.ndarray:
         """Generalized cross-validation score per channel (k,) at relative λ = s."""
@@ -244,10 +277,7 @@ def fit_function(dirs: np.ndarray, values: np.ndarray, cand: Candidate | str, *,
         best = cand.smoothing[0]
     else:
         # one λ for all channels: the least weighted LOO (or GCV) error summed over them
-        if cand.rule == "gcv":
-            table = [float(space.gcv(y, v) @ cw) for v in cand.smoothing]
-        else:
-            table = [float(np.mean(space.loo(y, v) ** 2, axis=0) @ cw) for v in cand.smoothing]
+        table = space.scan(y, cand.smoothing, cw, cand.rule)
         table = np.where(np.isfinite(table), table, np.inf)
         best = cand.smoothing[int(np.argmin(table))]
     s = np.full(y.shape[1], best)
@@ -264,6 +294,52 @@ def loo_errors(dirs: np.ndarray, values: np.ndarray, cand: Candidate | str, smoo
     y = np.asarray(values, dtype=np.float64)
     return _Space(d, cand.terms, cand.kernel or np.isfinite(smoothing)).loo(y[:, None] if y.ndim == 1 else y,
                                                                           smoothing)
+
+
+def select(scores: dict[str, np.ndarray], reference: str = REFERENCE, z: float = SELECTION_Z) -> str:
+    """The candidate to keep, from each candidate's held-out scores per sample (higher is better, e.g. PSNR):
+    ``reference`` unless another's scores, paired sample by sample, are higher on average by more than ``z``
+    standard errors of the mean difference; then the one with the largest such gain."""
+    names = list(scores)
+    ref = reference if reference in scores else names[0]
+    best, best_gain = ref, 0.0
+    for n in names:
+        diff = np.asarray(scores[n], dtype=np.float64) - np.asarray(scores[ref], dtype=np.float64)
+        if n == ref or len(diff) < 2 or not np.isfinite(diff).all():
+            continue
+        gain, se = float(diff.mean()), float(diff.std(ddof=1) / np.sqrt(len(diff)))
+        if gain > z * se and gain > best_gain:
+            best, best_gain = n, gain
+    return best
+
+
+def cross_validate(dirs: np.ndarray, values: np.ndarray, names: Sequence[str] = AUTO_CANDIDATES,
+                   column_weights: np.ndarray | None = None, n_folds: int | None = None) -> dict[str, np.ndarray]:
+    """Per candidate, each sample's weighted squared error (n,) when its fold was held out and the
+    candidate (λ chosen inside, on the rest) was fitted to the others; leave-one-out by default."""
+    d = check_directions(dirs, "sample directions")
+    y = np.asarray(values, dtype=np.float64)
+    y = y[:, None] if y.ndim == 1 else y
+    cw = np.ones(y.shape[1]) if column_weights is None else np.asarray(column_weights, dtype=np.float64)
+    out = {n: np.zeros(len(d)) for n in names}
+    for held in rotating_folds(len(d), min(len(d), 48) if n_folds is None else n_folds):
+        train = np.setdiff1d(np.arange(len(d)), held)
+        spaces: dict = {}
+        for n in names:
+            f, _ = fit_function(d[train], y[train], n, column_weights=cw, _spaces=spaces)
+            out[n][held] = ((f(d[held]) - y[held]) ** 2) @ cw
+    return out
+
+
+def choose_function(dirs: np.ndarray, values: np.ndarray, names: Sequence[str] = AUTO_CANDIDATES,
+                    column_weights: np.ndarray | None = None) -> tuple[str, DirectionFunction, dict[str, float]]:
+    """The candidate :func:`select` keeps on :func:`cross_validate`'s held-out errors (as −10 log₁₀ of each
+    sample's error), refitted to all samples; and every candidate's mean held-out score."""
+    errors = cross_validate(dirs, values, names, column_weights)
+    scores = {n: -10.0 * np.log10(np.maximum(e, 1e-300)) for n, e in errors.items()}
+    name = select(scores)
+    return name, fit_function(dirs, values, name, column_weights=column_weights)[0], \
+        {n: float(v.mean()) for n, v in scores.items()}
 
 
 # ---------------------------------------------------------------------------------------------------------

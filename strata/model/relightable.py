@@ -11,10 +11,18 @@ Y/U/V stacks' Gram matrices (the same mean + PCA basis as
 every training image is held out in turn (at most 48 rotating folds): the PCA of the others, its
 projection, and every coefficient-function candidate fitted to the others' coefficients give its exact
 held-out error in linear YUV for every basis count. Channel errors are weighted to linear RGB (the squared
-column norms of the YUV → RGB matrix, times the box factor² for the pixels a chroma texel covers). The
-candidate (and, with ``basis="auto"``, the Y/U/V counts whose stored size is within ``budget`` bytes per
-pixel) with the least summed error wins; its function, refitted to all m lights (λ per coefficient by
-closed-form leave-one-out), is baked into the table, so renderers and the file format are unchanged.
+column norms of the YUV → RGB matrix, times the box factor² for the pixels a chroma texel covers), and each
+held-out image's error becomes a PSNR, the measure relighting is judged by.
+
+* ``basis="auto"``: the Y/U/V counts whose stored size (:func:`model_bytes`, as :meth:`DynamicModel.nbytes`
+  counts it) is within ``budget`` bytes per pixel and whose **basis** best explains the held-out images (the
+  mean held-out PSNR of their projection onto the others' basis). The coefficient error is left out of this
+  choice: a held-out light leaves a gap twice the spacing of the training lights, so leave-one-out overstates
+  how badly the coefficients of the later basis images are predicted between lights, and chose too few.
+* The coefficient functions: :func:`strata.model.coefficient_fit.select` over the candidates' held-out PSNRs
+  at those counts. The winner, refitted to all m lights (its λ by closed-form leave-one-out), is baked into
+  the table, so renderers and the file format are unchanged.
+
 :class:`RelightFitReport` says what was chosen and the held-out scores behind it.
 """
 
@@ -28,7 +36,7 @@ import numpy as np
 from strata.core.colour import YUV_TO_RGB, rgb_to_yuv
 from strata.core.errors import InputError
 from strata.core.mesh import TriangleMesh, quad
-from strata.model.coefficient_fit import AUTO_CANDIDATES, CANDIDATES, candidate, fit_function, validate
+from strata.model.coefficient_fit import AUTO_CANDIDATES, CANDIDATES, candidate, fit_function, select, validate
 from strata.model.direction_lut import build_lut, check_directions, check_distinct
 from strata.model.dynamic_model import DynamicModel
 from strata.model.dynamic_texture import (
@@ -46,9 +54,6 @@ LUT_RESOLUTION = 32
 DEFAULT_BUDGET = 9.0
 # Fewer lights than this are not validated: the old cubic RBF and the given basis are used.
 MIN_VALIDATION_LIGHTS = 5
-# The candidate kept unless another beats it on held-out images by SELECTION_Z standard errors.
-REFERENCE = "rbf-loo"
-SELECTION_Z = 2.0
 
 
 def image_quad(size: tuple[int, int]) -> TriangleMesh:
@@ -89,6 +94,8 @@ class RelightFitReport:
     smoothing: tuple[float, ...] = ()
     held_out: int = 0
     folds: int = 0
+    too_few: bool = False  # fewer than MIN_VALIDATION_LIGHTS lights: nothing was validated
+    basis_psnr: float | None = None  # held-out images projected onto the others' basis (linear RGB, dB)
 
     @property
     def validated(self) -> bool:
@@ -98,9 +105,16 @@ class RelightFitReport:
         counts = "/".join(map(str, self.basis))
         head = f"basis auto: {counts}" if self.auto_basis else f"basis {counts}"
         budget = f" ≤ {self.budget:g}" if self.auto_basis and self.budget is not None else ""
-        text = f"{head} ({self.bytes_per_pixel:.2f} B/px{budget}), {self.coefficients} coefficients"
+        if self.auto_basis and self.basis_psnr is not None:
+            budget += f"; the basis that best explains held-out lights, {self.basis_psnr:.1f} dB"
+        lam = ""
+        if self.smoothing and candidate(self.coefficients).kernel:
+            value = self.smoothing[0]
+            lam = " (λ = 0)" if value == 0 else " (λ = ∞: terms only)" if not np.isfinite(value) else \
+                f" (λ = {value:.2g})"
+        text = f"{head} ({self.bytes_per_pixel:.2f} B/px{budget}), {self.coefficients} coefficients{lam}"
         if not self.validated:
-            return text + " (not validated: too few lights)"
+            return text + (" (not validated: too few lights)" if self.too_few else " (as named, not validated)")
         others = ", ".join(f"{k} {v:.1f}" for k, v in sorted(self.loo_psnr.items(), key=lambda kv: -kv[1])
                            if k != self.coefficients)
         return (f"{text}, held-out {self.loo_psnr[self.coefficients]:.1f} dB over {self.held_out} training "
@@ -140,23 +154,6 @@ def _image_errors(errors: list[np.ndarray], weights: np.ndarray) -> np.ndarray:
 def _image_psnr(per_image: np.ndarray, texel_components: int) -> np.ndarray:
     """Held-out PSNR (linear RGB, dB) of each image from its squared error summed over texel components."""
     return -10.0 * np.log10(np.maximum(per_image / texel_components, 1e-30))
-
-
-def _select(per_image: dict[str, np.ndarray]) -> str:
-    """The candidate to keep: :data:`REFERENCE` unless another's held-out PSNR, paired image by image, is
-    higher on average by more than :data:`SELECTION_Z` standard errors; then the best such one."""
-    names = list(per_image)
-    ref = REFERENCE if REFERENCE in per_image else names[0]
-    best, best_gain = ref, 0.0
-    for n in names:
-        diff = per_image[n] - per_image[ref]
-        diff = diff[np.isfinite(diff)] if np.isfinite(per_image[n]).all() else np.array([-np.inf])
-        if n == ref or len(diff) < 2:
-            continue
-        gain, se = float(diff.mean()), float(diff.std(ddof=1) / np.sqrt(len(diff)))
-        if gain > SELECTION_Z * se and gain > best_gain:
-            best, best_gain = n, gain
-    return best
 
 
 def fit_relightable(images: np.ndarray, lights: np.ndarray, config: DynamicTextureConfig | None = None,
@@ -214,6 +211,7 @@ def fit_relightable_report(images: np.ndarray, lights: np.ndarray, config: Dynam
     weights = channel_weights(factors)
     scores: dict[str, float] = {}
     held = folds = 0
+    basis_psnr = None
     if validated:
         v = validate(grams, d, kmax, [c for c in CANDIDATES if c.name in names], channel_weights=weights)
         held, folds = m, v.folds
@@ -228,9 +226,10 @@ def fit_relightable_report(images: np.ndarray, lights: np.ndarray, config: Dynam
             score = np.where(nbytes <= allowed, score, -np.inf)
             i = np.lexsort((nbytes.ravel(), -score.ravel()))[0]  # ties go to the smaller model
             counts = tuple(int(a) for a in np.unravel_index(i, score.shape))
+            basis_psnr = float(score.ravel()[i])
         per_image = {n: _image_psnr(_image_errors([e[:, k:k + 1] for e, k in zip(v.errors[n], counts, strict=True)],
                                                   weights), 3 * pixels).reshape(m) for n in names}
-        chosen = _select(per_image)
+        chosen = select(per_image)
         scores = {n: float(per_image[n].mean()) for n in names}
     else:
         chosen = "rbf" if coefficients == "auto" else coefficients
@@ -260,5 +259,6 @@ def fit_relightable_report(images: np.ndarray, lights: np.ndarray, config: Dynam
     report = RelightFitReport(basis=model.basis_counts, coefficients=chosen, auto_basis=basis == "auto",
                               budget=budget if basis == "auto" else None,
                               bytes_per_pixel=model.nbytes() / pixels, loo_psnr=scores, smoothing=smoothing,
+                              too_few=m < MIN_VALIDATION_LIGHTS, basis_psnr=basis_psnr,
                               held_out=held, folds=folds)
     return model, report

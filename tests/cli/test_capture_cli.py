@@ -11,7 +11,7 @@ import trimesh
 
 from strata.cli import main
 from strata.core.errors import InputError
-from strata.core.images import read_image, write_png
+from strata.core.images import read_image, read_mask, write_png
 from strata.eval.relight import psnr
 from strata.eval.silhouette import mask_iou
 from strata.exchange.model_file import read_model_glb, read_model_rotation, write_model_glb
@@ -37,7 +37,7 @@ def test_capture_writes_a_view_dependent_model_and_its_stage_table(model_file):
     assert model.parameter == "view" and model.lut.domain == "sphere" and model.basis_counts == (4, 1, 1)
     assert 1000 < len(model.mesh.faces) <= 1550 and max(model.texture.size) <= 128  # the decimator stops near F
     stages = json.loads(model_file.with_suffix(".json").read_text())["stages"]
-    assert list(stages) == ["hull", "simplify", "atlas", "warp", "texture", "write"]
+    assert list(stages) == ["hull", "simplify", "atlas", "warp", "texture", "check", "write"]
     assert all(s["seconds"] >= 0 and s["peak_mb"] > 0 for s in stages.values())
 
 
@@ -117,6 +117,28 @@ def _json_chunk(path) -> bytes:
     data = path.read_bytes()
     (length,) = struct.unpack_from("<I", data, 12)
     return data[20:20 + length]
+
+
+def test_every_capture_checks_its_silhouettes_and_names_the_views_that_disagree(sixteen_views, tmp_path, capsys):
+    assert main(["capture", str(sixteen_views), "-o", str(tmp_path / "good.glb"), *SMALL]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert any(line.strip().startswith("silhouettes: hull reprojection IoU mean") for line in lines)
+    good = json.loads((tmp_path / "good.json").read_text())["reprojection_iou"]
+    assert len(good) == 16 and min(good.values()) > 0.9  # exact masks: the hull reproduces every one
+    # one mask gets a blob the object does not have: no other view carves it away, so only that view disagrees
+    masks = tmp_path / "masks"
+    masks.mkdir()
+    for path in sorted((sixteen_views / "masks").iterdir()):
+        m = read_mask(path)
+        if path.name == "view_005.png":
+            m[:30, :40] = True
+        write_png(masks / path.name, m)
+    assert main(["capture", str(sixteen_views), "--masks", str(masks), "-o", str(tmp_path / "bad.glb"), *SMALL]) == 0
+    check = [line.strip() for line in capsys.readouterr().out.splitlines() if "silhouettes" in line]
+    assert len(check) == 1 and check[0].startswith("silhouettes disagree: the hull's reprojection IoU is below 0.9 "
+                                                   "in 1 of 16 views (view_005.png 0.")
+    bad = json.loads((tmp_path / "bad.json").read_text())["reprojection_iou"]
+    assert bad["view_005.png"] < 0.9 and min(v for k, v in bad.items() if k != "view_005.png") > 0.9
 
 
 def test_held_out_views_dt_beats_flat_on_a_glossy_object(capture_dir, tmp_path):

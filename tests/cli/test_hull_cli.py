@@ -106,3 +106,13 @@ def test_views_that_do_not_enclose_the_object_say_what_to_do(capture_dir, tmp_pa
         err = run_bad([command, str(same), "-o", str(out), "--resolution", "32"], out)
         assert "the views do not enclose the object" in err, err
         assert "add views from other directions, or give the box to carve (strata hull --bbox)" in err
+
+
+def test_a_voxel_grid_memory_cannot_hold_is_refused_before_carving(capture_dir, tmp_path, run_bad, monkeypatch):
+    from strata.core import memory
+
+    monkeypatch.setattr(memory, "available_bytes", lambda: 64 << 30)  # this test's verdict on any machine
+    out = tmp_path / "h.ply"
+    err = run_bad(["hull", str(capture_dir), "-o", str(out), "--method", "voxel", "--resolution", "4096"], out)
+    assert "--resolution: resolution: voxel carving 4096³ samples (about 6 bytes a sample) needs 384.0 GiB of " \
+           "memory, more than the 64.0 GiB available" in err

@@ -155,14 +155,21 @@ def test_a_mesh_face_index_out_of_range_is_one_line(tmp_path, run_bad, index, fa
 
 
 def test_a_frame_memory_cannot_hold_is_refused_before_allocating(files, tmp_path):
-    """--size 100000x100000 would need terabytes: refused with the bytes, and the process never grows."""
+    """--size 100000x100000 would need terabytes: refused with the bytes, and the process never grows.
+
+    The child's peak is the kernel's VmHWM: Linux carries ru_maxrss over fork and exec, so getrusage in a child
+    of this (large) test process reports the parent's size; getrusage is the fallback elsewhere."""
     out = tmp_path / "frames"
     code = (
-        "import resource, sys\n"
+        "import resource\n"
         "from strata.cli import main\n"
         f"rc = main(['render', {str(files / 'scene.json')!r}, '-o', {str(out)!r}, '--technique', 'software', "
         "'--size', '100000x100000'])\n"
-        "print(rc, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)\n")
+        "try:\n"
+        "    peak = next(int(l.split()[1]) for l in open('/proc/self/status') if l.startswith('VmHWM:'))\n"
+        "except (OSError, StopIteration):\n"
+        "    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss\n"
+        "print(rc, peak)\n")
     child = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     rc, peak_kib = map(int, child.stdout.split())
     err = child.stderr.strip().splitlines()

@@ -14,7 +14,7 @@ reads it back after hypothesis mutates it:
   PNG's header size rewritten (with a valid CRC, so it reaches the size checks: 0, 1, 50 000, 2³¹ - 1, …).
 
 A successful read is also checked for what it promises (finite cameras, in-range faces). Cases per loader:
-``STRATA_FUZZ_EXAMPLES`` (default 120; ``make fuzz`` runs 10 000). Derandomized: every run draws the same
+``STRATA_FUZZ_EXAMPLES`` (default 200; ``make fuzz`` runs 10 000). Derandomized: every run draws the same
 cases; ``STRATA_FUZZ_SEED`` draws others.
 """
 
@@ -47,7 +47,7 @@ from strata.capture.tracks import Tracks, read_tracks, write_tracks
 from strata.core.camera import intrinsics, look_at
 from strata.core.errors import InputError
 
-EXAMPLES = int(os.environ.get("STRATA_FUZZ_EXAMPLES", "120"))
+EXAMPLES = int(os.environ.get("STRATA_FUZZ_EXAMPLES", "200"))
 SEED = os.environ.get("STRATA_FUZZ_SEED")
 FUZZ = settings(max_examples=EXAMPLES, deadline=None, database=None, derandomize=SEED is None, print_blob=True,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])

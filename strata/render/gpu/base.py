@@ -102,6 +102,26 @@ class GpuBase:
         and shared uses (measured: after ``with a: pass`` no call on ``a`` or any other context works)."""
         self.ctx.__enter__()
 
+    def begin_hit_pass(self, target: FloatTarget, camera: Camera) -> moderngl.Framebuffer:
+        """Bind and clear ``target`` at the camera's size for a pass that writes each pixel's nearest hit as
+        (camera z, u, v, face) — 0 and face −1 where empty — under the LESS test, no culling or blending."""
+        _, fbo = target.of(camera.width, camera.height)
+        fbo.use()
+        fbo.clear(0.0, 0.0, 0.0, -1.0, depth=1.0)
+        self.ctx.enable(moderngl.DEPTH_TEST)
+        self.ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
+        self.ctx.depth_func = "<"
+        return fbo
+
+    @staticmethod
+    def read_hits(fbo: moderngl.Framebuffer, camera: Camera) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The hit pass's depth (+∞ empty), uv and face (−1 empty) per pixel."""
+        h, w = camera.height, camera.width
+        out = np.frombuffer(fbo.read(components=4, dtype="f4"), np.float32).reshape(h, w, 4).astype(np.float64)
+        hit = out[..., 0] > 0
+        return (np.where(hit, out[..., 0], np.inf), np.where(hit[..., None], out[..., 1:3], 0.0),
+                np.where(hit, np.rint(out[..., 3]), -1).astype(np.int32))
+
     def release(self) -> None:
         """Release every GL object (and the context, if this made it)."""
         self.make_current()

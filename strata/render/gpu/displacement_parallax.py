@@ -92,22 +92,12 @@ class GpuParallax(GpuBase):
         near = max(float(z.min()) - 0.05 * span, 1e-4 * far)
         view = np.eye(4)
         view[:3, :3], view[:3, 3] = camera.R, camera.t
-        _, fbo = self._target.of(camera.width, camera.height)
-        fbo.use()
-        fbo.clear(0.0, 0.0, 0.0, -1.0, depth=1.0)
-        self.ctx.enable(moderngl.DEPTH_TEST)
-        self.ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
-        self.ctx.depth_func = "<"
+        fbo = self.begin_hit_pass(self._target, camera)
         height.use(0)
         set_uniforms(self.parallax_program, mvp=column_major(clip_matrix(camera, near, far) @ view),
                      view=column_major(view), height=0, origin=camera.centre, scale=dmap.scale, steps=steps)
         vao.render(moderngl.TRIANGLES)
-        H, W = camera.height, camera.width
-        out = np.frombuffer(fbo.read(components=4, dtype="f4"), np.float32).reshape(H, W, 4).astype(np.float64)
-        hit = out[..., 0] > 0
-        depth = np.where(hit, out[..., 0], np.inf)
-        uv = np.where(hit[..., None], out[..., 1:3], 0.0)
-        face = np.where(hit, np.rint(out[..., 3]), -1).astype(np.int32)
+        depth, uv, face = self.read_hits(fbo, camera)
         return finish_frame(dmap.normals, depth, uv, face, np.eye(3), {})
 
     # -- internals --------------------------------------------------------------------------------

@@ -231,22 +231,11 @@ class GpuDisplacement(GpuBase):
               vertices: int = -1) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Draw ``vao`` (object frame) into the RGBA32F target and read back depth (+∞ empty), uv and face."""
         mvp = _mvp(camera, linear, offset)
-        _, fbo = self._target.of(camera.width, camera.height)
-        fbo.use()
-        fbo.clear(0.0, 0.0, 0.0, -1.0, depth=1.0)
-        self.ctx.enable(moderngl.DEPTH_TEST)
-        self.ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
-        self.ctx.depth_func = "<"
+        fbo = self.begin_hit_pass(self._target, camera)
         height.use(0)
         set_uniforms(program, mvp=column_major(mvp), height=0, depth_far=depth_far, **uniforms)
         vao.render(moderngl.TRIANGLES, vertices=vertices)
-        H, W = camera.height, camera.width
-        out = np.frombuffer(fbo.read(components=4, dtype="f4"), np.float32).reshape(H, W, 4).astype(np.float64)
-        hit = out[..., 0] > 0
-        depth = np.where(hit, out[..., 0], np.inf)
-        uv = np.where(hit[..., None], out[..., 1:3], 0.0)
-        face = np.where(hit, np.rint(out[..., 3]), -1).astype(np.int32)
-        return depth, uv, face
+        return self.read_hits(fbo, camera)
 
     def _indexed(self, vbo: moderngl.Buffer, n_tets: int):
         """A vertex array over the tetrahedra's face vertices drawn through an index buffer (a subset and / or

@@ -1,0 +1,16 @@
+"""Held-out-view evaluation: which dynamic-texture sizes a fold can fit."""
+
+from __future__ import annotations
+
+import pytest
+
+from strata.eval.views import DEFAULT_BASES, fitting_bases
+from strata.model.capture_model import basis_for
+
+
+@pytest.mark.parametrize("views", range(2, 30))
+def test_every_size_fits_the_training_views_and_the_largest_is_the_capture_default(views):
+    sizes = fitting_bases(DEFAULT_BASES, views)
+    assert all(max(b) < views for b in sizes) and len(set(sizes)) == len(sizes)
+    assert sizes[-1] == basis_for(views)  # what `strata capture` would build from these views
+    assert [b for b in DEFAULT_BASES if max(b) < views] == [b for b in sizes if b in DEFAULT_BASES]
