@@ -21,7 +21,7 @@ from strata.core import fields
 from strata.core.errors import InputError
 from strata.core.memory import check_fits
 from strata.core.mesh import TriangleMesh
-from strata.exchange.mesh_file import load_trimesh
+from strata.exchange.mesh_file import load_trimesh, texture_coordinates
 from strata.exchange.model_file import write_displaced_glb
 from strata.model.displacement_bake import BAKE_BYTES_PER_TEXEL, bake_displacement, nonmanifold_edges
 from strata.model.simplify import decimate
@@ -52,11 +52,9 @@ def read_mesh(path: Path, option: str) -> TriangleMesh:
     used = np.zeros(len(loaded.vertices), bool)
     used[faces.ravel()] = True
     remap = np.cumsum(used) - 1
-    uv = getattr(loaded.visual, "uv", None)
-    uvs = None
-    if uv is not None and len(uv) == len(loaded.vertices):
-        uvs = np.column_stack([uv[used, 0], 1.0 - uv[used, 1]])  # trimesh's v grows upward
-    return TriangleMesh(np.asarray(loaded.vertices)[used], remap[faces], uvs).validated(path)
+    uvs = texture_coordinates(loaded)
+    return TriangleMesh(np.asarray(loaded.vertices)[used], remap[faces],
+                        None if uvs is None else uvs[used]).validated(path)
 
 
 def run(args: argparse.Namespace) -> int:

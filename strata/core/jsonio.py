@@ -28,6 +28,8 @@ def read_json(path: Path) -> object:
         return json.loads(text)
     except json.JSONDecodeError as exc:
         raise InputError(path, "JSON", f"not valid JSON ({exc})") from None
+    except ValueError as exc:  # an integer of more digits than Python converts
+        raise InputError(path, "JSON", f"not readable JSON ({' '.join(str(exc).split(';')[0].split())})") from None
     except RecursionError:
         raise InputError(path, "JSON", "lists or objects nested too deeply to parse; no Strata file nests more "
                          "than a few levels") from None

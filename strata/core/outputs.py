@@ -36,6 +36,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from strata.core.errors import InputError
+from strata.core.jsonio import read_json
 
 MARKER = ".strata-output.json"
 FILE, FOLDER = "file", "folder"
@@ -108,8 +109,8 @@ def _entries(folder: Path) -> set[str]:
 def read_marker(folder: PathLike) -> dict | None:
     """The marker of a folder strata wrote (``command``, ``entries``), or None."""
     try:
-        doc = json.loads((Path(folder) / MARKER).read_text())
-    except (OSError, ValueError):
+        doc = read_json(Path(folder) / MARKER)
+    except InputError:  # missing, unreadable, not JSON or nested too deeply: not a marker
         return None
     if not isinstance(doc, dict) or not isinstance(doc.get("entries"), list):
         return None

@@ -15,7 +15,7 @@ file's, each chunk's length against the bytes that follow it; each buffer view's
 the buffer, the buffer's length against the BIN chunk; each accessor's type, component type and count, and
 its byte range against its view; each image's PNG header (size, bit depth, colour type) against what the
 caller expects and against :data:`MAX_PIXELS`, before decoding it; floats read from accessors are finite and
-vertex indices name vertices. Every JSON field is type-checked (:mod:`strata.exchange.json_node`). Any failure
+vertex indices name vertices. Every JSON field is type-checked (:mod:`strata.core.json_node`). Any failure
 is an :class:`~strata.core.errors.InputError` naming the file and the JSON path of the field. Only what a
 Strata model uses is supported: buffer 0 in the BIN chunk (no external ``uri``), no sparse or normalized
 accessors, no byte strides, triangles.
@@ -35,9 +35,9 @@ import numpy as np
 from PIL import Image
 
 from strata.core.errors import InputError
+from strata.core.json_node import JsonNode
 from strata.core.mesh import TriangleMesh
 from strata.core.outputs import atomic_path
-from strata.exchange.json_node import JsonNode
 
 GLB_MAGIC, JSON_CHUNK, BIN_CHUNK = 0x46546C67, 0x4E4F534A, 0x004E4942
 MAX_FILE_BYTES = 2**32 - 1  # the header's length is a uint32

@@ -37,6 +37,17 @@ def load_trimesh(path: Path, source: str | os.PathLike, field: str) -> trimesh.T
     return loaded
 
 
+def texture_coordinates(loaded: trimesh.Trimesh) -> np.ndarray | None:
+    """The per-vertex texture coordinates (n, 2) of a mesh trimesh read, with Strata's (glTF's) origin at the
+    texture's top-left corner, v growing downward; None when it has none. trimesh's grow upward, as OBJ's and
+    PLY's do (its glTF reader flips them so), so v becomes 1 − v."""
+    uv = getattr(loaded.visual, "uv", None)
+    if uv is None or len(uv) != len(loaded.vertices):
+        return None
+    uv = np.asarray(uv, dtype=np.float64)
+    return np.column_stack([uv[:, 0], 1.0 - uv[:, 1]])
+
+
 def write_mesh(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray) -> Path:
     path = Path(path)
     if path.suffix.lower() not in MESH_SUFFIXES:

@@ -22,8 +22,10 @@ pointing toward the light.
 An object's transform is either ``transform`` (a 4×4 model → world similarity) or ``scale``, then ``rotate``
 (degrees about x, then y, then z), then ``translate``. ``mesh`` files are read by trimesh (PLY, OBJ, STL, glTF
 …); a mesh with texture coordinates uses its file's texture unless the material names one (sRGB images are
-converted to linear). Without ``lights`` a scene gets one light from the default direction. ``up`` is the
-world's up axis, which framing and orbiting cameras keep upright (default +y).
+converted to linear); its coordinates, whose v grows upward in OBJ and PLY, are turned to glTF's top-left origin
+(:func:`~strata.exchange.mesh_file.texture_coordinates`), as ``strata displace`` reads them. Without
+``lights`` a scene gets one light from the default direction. ``up`` is the world's up axis, which framing
+and orbiting cameras keep upright (default +y).
 """
 
 from __future__ import annotations
@@ -42,7 +44,7 @@ from strata.core.errors import InputError
 from strata.core.images import check_image_size, read_image
 from strata.core.jsonio import read_json
 from strata.core.mesh import TriangleMesh
-from strata.exchange.mesh_file import load_trimesh
+from strata.exchange.mesh_file import load_trimesh, texture_coordinates
 from strata.exchange.model_file import read_any_glb
 from strata.model.displacement_bake import DisplacementMap
 from strata.render.scene import DirectionalLight, Material, Scene, SceneObject
@@ -122,7 +124,7 @@ def _texture(file: Path, path: Path, field: str) -> np.ndarray:
 
 def _read_mesh(file: Path, path: Path, field: str) -> tuple[TriangleMesh, np.ndarray | None]:
     loaded = load_trimesh(file, path, field)
-    uv = getattr(loaded.visual, "uv", None)
+    uv = texture_coordinates(loaded)  # glTF's top-left origin, as every texture in a scene is sampled
     image = getattr(getattr(loaded.visual, "material", None), "baseColorTexture", None) or \
         getattr(getattr(loaded.visual, "material", None), "image", None)
     texture = None

@@ -251,6 +251,8 @@ def test_viewport_mapping_round_trips():
 def test_frames_sort_by_number_and_sizes_are_checked(tmp_path):
     names = [Path(f"hotel.seq{k}.png") for k in (10, 2, 0, 1)]
     assert [p.name for p in sorted(names, key=frame_number)] == [f"hotel.seq{k}.png" for k in (0, 1, 2, 10)]
+    odd = [Path(n) for n in ("f3²1.png", "f2.png", "f٣.png", "f1²2.png")]  # "²" is a digit int() refuses; ٣ is 3
+    assert [p.name for p in sorted(odd, key=frame_number)] == ["f1²2.png", "f2.png", "f٣.png", "f3²1.png"]
     Image.fromarray(np.zeros((10, 12), np.uint8)).save(tmp_path / "f.png")
     assert load_frame(tmp_path / "f.png", (12, 10)).shape == (10, 12, 3)
     with pytest.raises(InputError, match="is 12×10"):

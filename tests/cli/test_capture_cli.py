@@ -94,7 +94,7 @@ def test_a_model_without_a_capture_frame_reads_as_before(model_file, tmp_path):
     np.testing.assert_array_equal(read_model_glb(old).mesh.positions, model.mesh.positions)
 
 
-@pytest.mark.parametrize(("rotation", "message"), [([0, 0, 0, 2], "expected a number in [-1, 1]"),
+@pytest.mark.parametrize(("rotation", "message"), [([0, 0, 0, 2], r"must be in -1\.\.1, got 2"),
                                                   ([0, 0.5, 0, 0.5], "expected a unit quaternion"),
                                                   ([0, 0, 1], "expected a list of 4")])
 def test_a_bad_rotation_is_refused_naming_the_field(model_file, tmp_path, rotation, message):

@@ -115,7 +115,7 @@ def test_bad_scene_fields(files, tmp_path, run_bad):
 
 
 @pytest.mark.parametrize(("change", "expect"), [
-    ({"scale": True}, "objects[0].scale: expected a number, got True"),
+    ({"scale": True}, "objects[0].scale: expected a number, got true"),
     ({"translate": ["1", "0", "0"]}, "objects[0].translate: expected a list of 3 numbers, got '1' at [0]"),
     ({"rotate": [0, float("nan"), 0]}, "objects[0].rotate: contains a non-finite number (NaN at [1])"),
     ({"transform": [[float("inf")] * 4] * 4},
@@ -134,7 +134,7 @@ def test_untyped_scene_fields(files, tmp_path, run_bad, change, expect):
 @pytest.mark.parametrize(("doc", "expect"), [
     ({"lights": 5}, "lights: expected a list, got 5"),
     ({"lights": [[0, 1, 0]]}, "lights[0]: expected an object, got [0, 1, 0]"),
-    ({"ambient": [1, 1, True]}, "ambient: expected a list of 3 numbers, got True at [2]"),
+    ({"ambient": [1, 1, True]}, "ambient: expected a list of 3 numbers, got true at [2]"),
     ({"up": [0, 0, 0]}, "up: must not be zero"),
 ])
 def test_untyped_scene_lights_and_colours(files, tmp_path, run_bad, doc, expect):

@@ -90,13 +90,13 @@ def test_non_finite_position(tmp_path, run_bad, value):
 
 @pytest.mark.parametrize(("edit", "expect"), [
     (lambda d: d.update(width="wide"), "t.json: width: expected a number, got 'wide'"),
-    (lambda d: d.update(height=True), "t.json: height: expected a number, got True"),
+    (lambda d: d.update(height=True), "t.json: height: expected a number, got true"),
     (lambda d: d.update(files=5), "t.json: files: expected a list, got 5"),
     (lambda d: d.update(files=["a.png"]), "t.json: files: names 1 frame images for 12 frames"),
     (lambda d: d.update(frames="12"), "t.json: frames: expected a number, got '12'"),
     (lambda d: d["x"][0].__setitem__(3, "12.5"), "t.json: x: expected a list of N × N numbers or null, got '12.5' "
                                                  "at [0][3]"),
-    (lambda d: d["y"][1].__setitem__(0, False), "t.json: y: expected a list of N × N numbers or null, got False at "
+    (lambda d: d["y"][1].__setitem__(0, False), "t.json: y: expected a list of N × N numbers or null, got false at "
                                                 "[1][0]"),
     (lambda d: d["x"].__setitem__(2, d["x"][2][:-1]), "t.json: x: expected a list of N × N numbers or null, got a "
                                                       "list of 39 at [2]"),

@@ -118,10 +118,10 @@ def test_dict_round_trip_and_errors() -> None:
 @pytest.mark.parametrize(("change", "field", "message"), [
     ({"width": float("nan")}, "cam.width", "expected a finite number, got NaN"),
     ({"height": float("inf")}, "cam.height", "expected a finite number, got Infinity"),
-    ({"width": True}, "cam.width", "expected a number, got True"),
+    ({"width": True}, "cam.width", "expected a number, got true"),
     ({"width": 0}, "cam.width", "must be ≥ 1"),
     ({"K": [["50", 0, 31.5], [0, 50, 23.5], [0, 0, 1]]}, "cam.K", "got '50' at [0][0]"),
-    ({"t": [True, False, False]}, "cam.t", "got True at [0]"),
+    ({"t": [True, False, False]}, "cam.t", "got true at [0]"),
     ({"R": [[1, 0, 0], [0, 1, 0], [0, 0, 1e300]]}, "cam.R", "not a rotation"),
     ({"distortion": [0.1, 0, 0, 0, 0]}, "cam.distortion", "lens distortion is not supported"),
     ({"distortion": "none"}, "cam.distortion", "expected a list of N numbers"),

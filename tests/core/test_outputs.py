@@ -40,6 +40,18 @@ def test_a_folder_gets_a_marker_listing_what_it_holds(tmp_path):
     assert leftovers(tmp_path) == []
 
 
+@pytest.mark.parametrize("text", ["[" * 100_000 + "]" * 100_000, '{"entries": [' + "9" * 5000 + "]}", "{not json",
+                                  '["entries"]'])
+def test_a_damaged_marker_is_no_marker_and_the_folder_is_kept(tmp_path, text):
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / MARKER).write_text(text)
+    (tmp_path / "out" / "mine.txt").write_text("mine")
+    assert read_marker(tmp_path / "out") is None  # not a RecursionError or ValueError traceback
+    with pytest.raises(InputError, match="strata did not write"):
+        planned("render", [Output(tmp_path / "out", FOLDER)], overwrite=True)
+    assert (tmp_path / "out" / "mine.txt").read_text() == "mine"
+
+
 def test_a_marked_folder_is_replaced_whole(tmp_path):
     for text in ("first", "second"):
         with atomic_path(tmp_path / "out") as tmp:

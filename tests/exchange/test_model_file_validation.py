@@ -125,7 +125,7 @@ MODEL_CASES = {  # name: (edit of (doc, blob), field the error names, words in t
     "negative count": (json_case(lambda d: d["accessors"][0].__setitem__("count", -1)), "accessors[0].count", "-1"),
     "count too large": (json_case(lambda d: d["accessors"][0].__setitem__("count", 5)), "accessors[0].count", "bytes"),
     "count a string": (json_case(lambda d: d["accessors"][0].__setitem__("count", "4")), "accessors[0].count",
-                       "a string"),
+                       "got '4'"),
     "factor 0": (json_case(lambda d: ext(d)["channels"][1].__setitem__("factor", 0)), f"{DT}.channels[1].factor", "0"),
     "factor true": (json_case(lambda d: ext(d)["channels"][1].__setitem__("factor", True)), f"{DT}.channels[1].factor",
                     "true"),
@@ -187,7 +187,7 @@ def test_a_damaged_model_field_is_named(tmp_path, originals, case):
 DISPLACED_CASES = {
     "infinite scale": (lambda d: ext(d, DISPLACEMENT).__setitem__("scale", math.inf), f"{DISP}.scale", "Infinity"),
     "negative scale": (lambda d: ext(d, DISPLACEMENT).__setitem__("scale", -0.1), f"{DISP}.scale", "-0.1"),
-    "scale a string": (lambda d: ext(d, DISPLACEMENT).__setitem__("scale", "0.2"), f"{DISP}.scale", "a string"),
+    "scale a string": (lambda d: ext(d, DISPLACEMENT).__setitem__("scale", "0.2"), f"{DISP}.scale", "got '0.2'"),
     "face count": (lambda d: ext(d, DISPLACEMENT)["faceRange"].__setitem__("count", 3), f"{DISP}.faceRange.count", "3"),
     "face range view": (lambda d: ext(d, DISPLACEMENT)["faceRange"].__setitem__("bufferView", 0), f"{DISP}.faceRange",
                         "bytes"),
@@ -236,8 +236,9 @@ def test_a_damaged_container_is_named(tmp_path, originals):
 
 
 def test_the_readers_import_no_private_names():
-    folder = Path(__file__).resolve().parents[2] / "strata" / "exchange"
-    for name in ("gltf_container", "dynamic_texture_ext", "displacement_ext", "model_file", "json_node"):
+    folder = Path(__file__).resolve().parents[2] / "strata"
+    for name in ("exchange/gltf_container", "exchange/dynamic_texture_ext", "exchange/displacement_ext",
+                 "exchange/model_file", "core/json_node"):
         tree = ast.parse((folder / f"{name}.py").read_text())
         for node in ast.walk(tree):
             if isinstance(node, ast.ImportFrom):

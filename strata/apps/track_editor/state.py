@@ -22,7 +22,8 @@ COLOURS = {"point": (0.2, 1.0, 0.2), "selected": (1.0, 0.1, 1.0), "clicked": (0.
 
 def frame_number(path: Path) -> tuple:
     """Sort key ordering frame files by the numbers in their names (``seq2`` before ``seq10``)."""
-    return tuple((0, int(t), "") if t.isdigit() else (1, 0, t) for t in re.split(r"(\d+)", path.name) if t)
+    # isdecimal, not isdigit: a superscript "²" is a digit that int() refuses (and \d does not split off)
+    return tuple((0, int(t), "") if t.isdecimal() else (1, 0, t) for t in re.split(r"(\d+)", path.name) if t)
 
 
 @dataclass
