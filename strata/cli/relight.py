@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -36,6 +37,7 @@ from strata.core.outputs import atomic_path
 from strata.eval.plots import plot_psnr_vs_size
 from strata.eval.relight import (
     DEFAULT_BASES,
+    auto_dynamic_texture_method,
     baseline_methods,
     dynamic_texture_method,
     evaluate_relighting,
@@ -162,7 +164,7 @@ def run_build(args: argparse.Namespace) -> int:
     config = DynamicTextureConfig() if auto else DynamicTextureConfig(basis=args.basis)
     model, report = fit_relightable_report(linear, to_surface_frame(lights), config, basis="auto" if auto else None,
                                            budget=args.budget)
-    write_model_glb(args.output, model.stored())
+    write_model_glb(args.output, replace(model.stored(), fit=report.record()))
     print(f"relightable model {args.output}: {len(photos)} images, basis {'/'.join(map(str, model.basis_counts))}, "
           f"{args.output.stat().st_size} bytes ({model.nbytes() / photos[0][..., 0].size:.2f} B/px in planes)")
     print(f"  {report.summary()}")
@@ -206,7 +208,8 @@ def run_eval(args: argparse.Namespace) -> int:
     if not 1 <= args.holdout < len(capture):
         raise InputError("--holdout", "holdout", f"must be between 1 and {len(capture) - 1}")
     mask = capture.mask(0) if capture.masks is not None else np.ones(photos[0].shape[:2], dtype=bool)
-    methods = [*(dynamic_texture_method(b) for b in DEFAULT_BASES), *baseline_methods()]
+    methods = [auto_dynamic_texture_method(), *(dynamic_texture_method(b) for b in DEFAULT_BASES),
+               *baseline_methods()]
     with tqdm(total=len(folds(len(photos), args.holdout)) * len(methods), desc="fitting folds", unit="fit",
               leave=False, disable=None) as bar:
         rows = evaluate_relighting(photos, lights, mask, args.holdout, methods, bar.update)

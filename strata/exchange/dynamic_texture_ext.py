@@ -72,6 +72,8 @@ def build_dynamic_texture(b: GlbBuilder, model: DynamicModel) -> tuple[int, dict
                          "scale": q.scale.tolist(), "bias": q.bias.tolist()})
     extension = {"width": w, "height": h, "parameter": model.parameter, "colorSpace": COLOR_SPACE,
                  "channels": channels, "frame": FRAME}
+    if model.fit is not None:
+        extension["fit"] = model.fit
     if model.lut is not None:
         table = model.lut.table.astype("<f2")
         extension["lut"] = {"bufferView": b.view(table.tobytes()), "resolution": int(table.shape[0]),
@@ -120,7 +122,8 @@ def read_dynamic_texture(glb: GlbFile) -> DynamicModel:
         values = QuantizedBasis((codes.astype(np.int16) - 128).astype(np.int8), scale, bias).unpack()
         channels.append(ChannelBasis(values[0], values[1:], np.zeros((0, planes - 1), np.float32),
                                      np.zeros(planes - 1, np.float32), factor))
-    return DynamicModel(glb.mesh(), DynamicTexture(tuple(channels), size), lut, parameter)
+    fit = ext.member("fit").object() if ext.has("fit") else None  # informational: kept as written
+    return DynamicModel(glb.mesh(), DynamicTexture(tuple(channels), size), lut, parameter, fit)
 
 
 def _read_lut(glb: GlbFile, spec, k: int) -> DirectionLUT:

@@ -36,6 +36,7 @@ class DynamicModel:
     texture: DynamicTexture
     lut: DirectionLUT | None  # None when every channel has zero basis images
     parameter: Parameter = "light"
+    fit: dict | None = None  # how the fit chose its basis and coefficient functions (JSON values), kept in the file
 
     @property
     def basis_counts(self) -> tuple[int, int, int]:

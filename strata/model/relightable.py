@@ -101,6 +101,14 @@ class RelightFitReport:
     def validated(self) -> bool:
         return bool(self.loo_psnr)
 
+    def record(self) -> dict:
+        """The choice as JSON values, for the model file (``DynamicModel.fit``)."""
+        finite = [float(v) if np.isfinite(v) else None for v in self.smoothing]  # None: λ = ∞, terms only
+        return {"basis": list(self.basis), "autoBasis": self.auto_basis, "budget": self.budget,
+                "bytesPerPixel": round(float(self.bytes_per_pixel), 4), "coefficients": self.coefficients,
+                "smoothing": finite[:1], "heldOutPsnr": {k: round(float(v), 3) for k, v in self.loo_psnr.items()},
+                "heldOutLights": self.held_out}
+
     def summary(self) -> str:
         counts = "/".join(map(str, self.basis))
         head = f"basis auto: {counts}" if self.auto_basis else f"basis {counts}"

@@ -189,9 +189,9 @@ def test_a_view_that_sees_none_of_the_mesh(capture_dir, model_file, tmp_path, ru
 
 
 @pytest.mark.parametrize(("options", "expect"), [
-    (["--holdout", "6", "--folds", "0"], "--folds: folds: must be ≥ 1, got 0"),
-    (["--holdout", "6", "--folds", "-2"], "--folds: folds: must be ≥ 1, got -2"),
-    (["--holdout", "6", "--folds", "99"], "--folds: folds: must be ≤ 8, got 99"),
+    (["--holdout", "6", "--folds", "0"], "--folds: folds: must be in 1..8, got 0"),
+    (["--holdout", "6", "--folds", "-2"], "--folds: folds: must be in 1..8, got -2"),
+    (["--holdout", "6", "--folds", "99"], "--folds: folds: must be in 1..8, got 99"),
 ])
 def test_eval_folds_is_checked(capture_dir, tmp_path, run_bad, options, expect):
     out = tmp_path / "eval"

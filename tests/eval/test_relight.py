@@ -11,7 +11,14 @@ from fixtures.lit_captures import relief_capture, write_lit_capture
 from strata.capture.formats import load_capture
 from strata.cli import main
 from strata.core.images import write_png
-from strata.eval.relight import DEFAULT_BASES, baseline_methods, dynamic_texture_method, evaluate_relighting, folds
+from strata.eval.relight import (
+    DEFAULT_BASES,
+    auto_dynamic_texture_method,
+    baseline_methods,
+    dynamic_texture_method,
+    evaluate_relighting,
+    folds,
+)
 
 
 def test_dynamic_texture_relights_held_out_lights_as_well_as_ptm():
@@ -23,6 +30,18 @@ def test_dynamic_texture_relights_held_out_lights_as_well_as_ptm():
     assert rows["DT 4/3/3"]["psnr"] > 40 and rows["PTM (LRGB)"]["psnr"] > 40
     assert rows["DT 4/3/3"]["psnr"] >= rows["PTM (LRGB)"]["psnr"]
     assert all(r["held_out"] == 16 for r in rows.values())
+
+
+def test_the_automatic_basis_stays_within_its_budget_and_reports_its_choice():
+    photos, lights = relief_capture(count=16, size=48)
+    mask = np.ones(photos[0].shape[:2], dtype=bool)
+    reports = []
+    methods = [auto_dynamic_texture_method(9.0, reports=reports), dynamic_texture_method((3, 1, 1), "rbf")]
+    auto, old = evaluate_relighting(photos, lights, mask, holdout=4, methods=methods)
+    assert auto["method"] == "DT auto ≤9" and old["method"] == "DT 3/1/1 rbf"
+    assert auto["bytes_per_pixel"] <= 9.0 and len(reports) == 4
+    assert all(r.auto_basis and r.validated and r.bytes_per_pixel <= 9.0 for r in reports)
+    assert auto["psnr"] > 30  # measured 31.7 (3/1/0; 3/1/1 gives 34.1 but takes 9.5 B/px, 2/1/1 28.2)
 
 
 def test_folds_hold_out_every_image_once():
@@ -55,16 +74,14 @@ def test_cli_rejects_a_capture_without_lights_and_a_bad_holdout(tmp_path, capsys
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["buddha", "gray"])
-def test_uw_leave_one_out_dynamic_texture_matches_ptm_at_fewer_bytes(uw_dir, name):
+def test_uw_leave_one_out_dynamic_texture_beats_ptm_at_fewer_bytes(uw_dir, name):
     capture = load_capture(uw_dir / name)
     photos = [capture.image(i)[..., :3] for i in range(len(capture))]
     lights = np.array([light.direction for light in capture.lights])
-    methods = [dynamic_texture_method((3, 2, 2)), dynamic_texture_method((6, 2, 2)), baseline_methods()[1]]
-    rows = {r["method"]: r for r in evaluate_relighting(photos, lights, capture.mask(0), 1, methods)}
-    ptm = rows["PTM (LRGB)"]
-    best = max((r for r in rows.values() if r["method"].startswith("DT") and
-                r["bytes_per_pixel"] <= ptm["bytes_per_pixel"]), key=lambda r: r["psnr"])
-    assert best["psnr"] >= ptm["psnr"]
+    methods = [auto_dynamic_texture_method(9.0), baseline_methods()[1]]
+    auto, ptm = evaluate_relighting(photos, lights, capture.mask(0), 1, methods)
+    # measured: buddha 29.72 against 28.90, gray 32.80 against 31.03 (issue 13's target: PTM + 0.5 dB)
+    assert auto["bytes_per_pixel"] <= ptm["bytes_per_pixel"] and auto["psnr"] >= ptm["psnr"] + 0.5
 
 
 def test_build_then_render_one_light_and_a_lights_file(tmp_path, capsys):

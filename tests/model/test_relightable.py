@@ -157,6 +157,8 @@ def test_basis_auto_respects_the_budget(tmp_path, capsys, budget):
     assert sum(model.basis_counts) >= 1
     text = capsys.readouterr().out
     assert f"basis auto: {'/'.join(map(str, model.basis_counts))}" in text and "coefficients" in text
+    assert model.fit["basis"] == list(model.basis_counts) and model.fit["autoBasis"] is True  # kept in the file
+    assert model.fit["budget"] == budget and model.fit["coefficients"] in text
 
 
 def test_cli_rejects_a_bad_budget(tmp_path, capsys):

@@ -1,0 +1,82 @@
+"""Photo-consistency refinement of the visual hull (strata/model/photo_consistency.py) against the exact shape.
+
+On the demo's synthetic turntable (strata/synthetic/turntable.py: the shape is a signed distance field, so the
+distance of any surface point to the truth is |sdf|), it builds the hull the way ``strata capture`` does
+(marching intersections, decimation), refines it, and prints for both the mean and 90th-percentile distance
+to the true surface over area-weighted surface samples (as a fraction of the bounding-box diagonal too),
+and the volume.
+
+    .venv/bin/python bench/photo_consistency.py [--views 48 --size 320x240 --resolution 128 --faces 20000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from strata.core.profile import StageLog
+from strata.model.capture_model import CaptureConfig, capture_mesh
+from strata.model.photo_consistency import RefineConfig, refine_by_photo_consistency
+from strata.synthetic.turntable import object_sdf, render_view, turntable_cameras
+
+
+def surface_samples(positions: np.ndarray, faces: np.ndarray, count: int, seed: int = 0) -> np.ndarray:
+    p = positions.astype(np.float64)
+    a, b, c = p[faces[:, 0]], p[faces[:, 1]], p[faces[:, 2]]
+    area = 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
+    rng = np.random.default_rng(seed)
+    pick = rng.choice(len(faces), count, p=area / area.sum())
+    r1, r2 = rng.random(count), rng.random(count)
+    s = np.sqrt(r1)
+    return (1 - s)[:, None] * a[pick] + (s * (1 - r2))[:, None] * b[pick] + (s * r2)[:, None] * c[pick]
+
+
+def volume(positions: np.ndarray, faces: np.ndarray) -> float:
+    p = positions.astype(np.float64)
+    return float(np.einsum("ij,ij->i", p[faces[:, 0]], np.cross(p[faces[:, 1]], p[faces[:, 2]])).sum() / 6)
+
+
+def report(name: str, positions: np.ndarray, faces: np.ndarray, diagonal: float) -> dict:
+    d = np.abs(object_sdf(surface_samples(positions, faces, 200_000)))
+    row = {"mean": float(d.mean()), "p90": float(np.percentile(d, 90)), "volume": volume(positions, faces)}
+    print(f"| {name} | {row['mean']:.4f} ({100 * row['mean'] / diagonal:.2f} %) | {row['p90']:.4f} | "
+          f"{row['volume']:.4f} |")
+    return row
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--views", type=int, default=48)
+    parser.add_argument("--size", default="320x240")
+    parser.add_argument("--resolution", type=int, default=128)
+    parser.add_argument("--faces", type=int, default=20000)
+    parser.add_argument("--rounds", type=int, default=RefineConfig.rounds)
+    parser.add_argument("--smoothness", type=float, default=RefineConfig.smoothness)
+    parser.add_argument("--depth", type=float, default=RefineConfig.depth)
+    args = parser.parse_args()
+    width, height = (int(v) for v in args.size.split("x"))
+    cameras = turntable_cameras(args.views, (width, height))
+    start = time.time()
+    shots = [render_view(c) for c in cameras]
+    print(f"rendered {len(cameras)} views {width}×{height} in {time.time() - start:.1f} s")
+    masks = [s[..., 3] > 0 for s in shots]
+    mesh = capture_mesh(cameras, masks, CaptureConfig(resolution=args.resolution, faces=args.faces), StageLog())
+    lo, hi = mesh.bounds()
+    diagonal = float(np.linalg.norm(hi - lo))
+    start = time.time()
+    config = RefineConfig(rounds=args.rounds, smoothness=args.smoothness, depth=args.depth)
+    refined = refine_by_photo_consistency(mesh, lambda i: shots[i][..., :3], cameras, config)
+    seconds = time.time() - start
+    print(f"refined {len(mesh.positions)} vertices in {seconds:.1f} s ({args.rounds} rounds); "
+          f"{100 * refined.scored:.0f} % scored in the last round, mean offset {refined.offset.mean():.4f}, "
+          f"max {refined.offset.max():.4f}")
+    print("| surface | mean distance to the truth (of the diagonal) | 90th percentile | volume |")
+    print("|---|---|---|---|")
+    report("visual hull", mesh.positions, mesh.faces, diagonal)
+    report("refined", refined.mesh.positions, refined.mesh.faces, diagonal)
+
+
+if __name__ == "__main__":
+    main()
