@@ -55,6 +55,8 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=RefineConfig.rounds)
     parser.add_argument("--smoothness", type=float, default=RefineConfig.smoothness)
     parser.add_argument("--depth", type=float, default=RefineConfig.depth)
+    parser.add_argument("--no-masks", action="store_true", help="without the silhouettes' constraints (rims, "
+                        "the hull's middle)")
     args = parser.parse_args()
     width, height = (int(v) for v in args.size.split("x"))
     cameras = turntable_cameras(args.views, (width, height))
@@ -67,7 +69,8 @@ def main() -> None:
     diagonal = float(np.linalg.norm(hi - lo))
     start = time.time()
     config = RefineConfig(rounds=args.rounds, smoothness=args.smoothness, depth=args.depth)
-    refined = refine_by_photo_consistency(mesh, lambda i: shots[i][..., :3], cameras, config)
+    refined = refine_by_photo_consistency(mesh, lambda i: shots[i][..., :3], cameras, config,
+                                          None if args.no_masks else masks)
     seconds = time.time() - start
     print(f"refined {len(mesh.positions)} vertices in {seconds:.1f} s ({args.rounds} rounds); "
           f"{100 * refined.scored:.0f} % scored in the last round, mean offset {refined.offset.mean():.4f}, "

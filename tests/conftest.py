@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 from fixtures.data import data_dir
 
-DATA_FIXTURES = ("lego_dir", "dino_dir", "dino47_dir", "chessboard_dir", "uw_dir", "hotel_dir", "bunny_dir")
+DATA_FIXTURES = ("lego_dir", "dino_dir", "dino47_dir", "chessboard_dir", "uw_dir", "hotel_dir", "bunny_dir",
+                 "synthrti_dir")
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
@@ -74,3 +75,9 @@ def hotel_dir() -> Path:
 @pytest.fixture(scope="session")
 def bunny_dir() -> Path:
     return data_dir("stanford_bunny")
+
+
+@pytest.fixture(scope="session")
+def synthrti_dir() -> Path:
+    """SynthRTI's Single/Object1: eight materials, each a ``Dome`` (49 lights) and a ``Test`` (20) RTI folder."""
+    return data_dir("synthrti_single_object1", "material1/Dome/dirs.lp")

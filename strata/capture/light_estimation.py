@@ -27,6 +27,13 @@ cannot set the peak): its pixels inside the circle brighter than ``t = peak - 0.
 blobs, the largest is kept (the sphere's dim reflections of the room and stray glints are dropped), and its
 centroid, weighted by the unfiltered intensity above ``t``, locates the highlight to a fraction of a pixel.
 
+**Accuracy on real data** (the UW set's chrome sphere, ``tests/capture/test_light_estimation.py``): 2.12° median
+(8.5° max) from the set's ``lights.txt``, which is itself an estimate from the same sphere, not ground truth.
+Most of the gap is one common rotation of 2.9° between the two sets (their circle would be centred 2.8 px off
+the mask's); without it the median is 1.6°, and our directions fit the buddha's shading (ρ n·l, least squares)
+slightly better than the file's. No variant of the highlight (threshold, weighting, colour space), the circle
+or a perspective model moved the median below 2.1° (the variants and their numbers are in that test's comment).
+
 **Matte sphere** (thesis §6.2). A Lambertian sphere with ambient light shows ``c = ρ (n·l) + a`` at its lit
 pixels: linear in ``b = ρ l`` and ``a``, ``[nᵀ 1] [b; a] = c`` over many pixels is solved by least squares,
 then ``l = b/|b|``, ``ρ = |b|``. Shadowed pixels (``n·l ≤ 0``) obey ``c = a`` instead and saturated ones

@@ -1,18 +1,20 @@
 """``strata relight build|render|eval``: textures that vary with the light, from a fixed camera (thesis ch. 4).
 
-``build CAPTURE -o MODEL.glb [--basis auto|Y,U,V] [--budget B]`` fits the relightable dynamic texture (by
-default the basis counts and coefficient functions chosen on held-out training lights, within B bytes per
-pixel) and writes the model file; ``render MODEL --light x,y,z -o OUT.png`` (or ``--lights lights.json -o
-DIR``) relights it; ``eval`` measures relighting quality on held-out lights. Light directions are in the
-brief's camera frame (x right, y down, z forward, pointing toward the light), as in ``lights.json``.
+``build CAPTURE -o MODEL.glb [--basis auto|Y,U,V] [--budget B] [--sphere KIND:cx,cy,r | --lights FILE]`` fits
+the relightable dynamic texture (by default the basis counts and coefficient functions chosen on held-out
+training lights, within B bytes per pixel) and writes the model file; ``--lights`` takes the directions from a
+``.lp`` or ``lights.json`` (a calibrated dome's, for a capture without a sphere). ``render MODEL --light x,y,z
+-o OUT.png`` (or ``--lights lights.json -o DIR``) relights it; ``eval`` measures relighting quality on held-out
+lights. Light directions are in the brief's camera frame (x right, y down, z forward, pointing toward the
+light), as in ``lights.json``.
 
 ``strata relight eval CAPTURE --holdout K``: relighting quality on held-out lights (thesis ch. 4, §6.2).
 
-CAPTURE is a fixed-camera capture with light directions: a native folder with ``lights.json``, or a UW
-photometric-stereo folder (``lights.txt``). Images are held out in rotating folds of K; the dynamic texture
-at several basis counts, PTM (RGB, LRGB) and hemispherical harmonics (order 2, 3) are fitted on the rest
-and render the held-out lights. Prints PSNR, SSIM and bytes per pixel for each, and writes a JSON table and
-a quality-vs-storage plot.
+CAPTURE is a fixed-camera capture with light directions: a native folder with ``lights.json``, a UW
+photometric-stereo folder (``lights.txt``) or an RTI folder (photos + one ``.lp``). Images are held out in
+rotating folds of K; the dynamic texture at several basis counts, PTM (RGB, LRGB) and hemispherical harmonics
+(order 2, 3) are fitted on the rest and render the held-out lights. Prints PSNR, SSIM and bytes per pixel for
+each, and writes a JSON table and a quality-vs-storage plot.
 """
 
 from __future__ import annotations
@@ -26,7 +28,8 @@ import numpy as np
 from tqdm import tqdm
 
 from strata.capture.formats import load_capture
-from strata.capture.formats.native import read_lights
+from strata.capture.formats.native import HORIZON, check_horizon, read_lights
+from strata.capture.formats.rti import match_lights, read_light_file, read_photo_folder
 from strata.capture.light_estimation import Circle, chrome_light, luminance, matte_light
 from strata.cli.outputs import FILE, FOLDER, Output, add_overwrite_option, capture_inputs, plan
 from strata.cli.render import parse_vector
@@ -77,8 +80,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     build.add_argument("--budget", type=float, default=DEFAULT_BUDGET, metavar="B",
                        help=f"bytes per pixel the model may take with --basis auto (default {DEFAULT_BUDGET:g}, "
                             "PTM-LRGB's nine 8-bit planes)")
-    build.add_argument("--sphere", type=parse_sphere, default=None, metavar="KIND:cx,cy,r",
-                       help="estimate the lights from a chrome or matte sphere in view instead of reading them")
+    source = build.add_mutually_exclusive_group()
+    source.add_argument("--sphere", type=parse_sphere, default=None, metavar="KIND:cx,cy,r",
+                        help="estimate the lights from a chrome or matte sphere in view instead of reading them")
+    source.add_argument("--lights", type=Path, default=None, metavar="FILE.lp|lights.json",
+                        help="take the light directions from this file (e.g. a dome's calibrated .lp) instead of the "
+                             "capture's own: matched to the photos by file name, or in order when it names none of "
+                             "them")
     build.set_defaults(func=run_build)
     render = actions.add_parser("render", help="relight MODEL.glb for one light or a lights.json",
                                 description="Render a relightable model under new light directions.")
@@ -118,9 +126,16 @@ def parse_sphere(text: str) -> tuple[str, Circle]:
     return kind, Circle(cx, cy, r)
 
 
-def _lit_capture(path: Path, sphere: tuple[str, Circle] | None = None):
-    """Photos and camera-frame light directions: from the capture's lights, or estimated from a sphere."""
-    capture = load_capture(path)
+def _lit_capture(path: Path, sphere: tuple[str, Circle] | None = None, lights_file: Path | None = None):
+    """Photos and camera-frame light directions: from the capture's lights, a light file, or a sphere.
+
+    With a light file, CAPTURE may also be a plain folder of photos (the lights come from the file)."""
+    try:
+        capture = load_capture(path)
+    except InputError as exc:
+        if lights_file is None or exc.field != "layout" or not Path(path).is_dir():
+            raise
+        capture = read_photo_folder(path)
     photos = []
     for i in range(len(capture)):
         photos.append(capture.image(i)[..., :3])
@@ -138,15 +153,21 @@ def _lit_capture(path: Path, sphere: tuple[str, Circle] | None = None):
                 return matte_light(c, circ, source=source).direction
         lights = np.array([estimate(luminance(p), circle, source=str(f)) for p, f in zip(photos, capture.images,
                                                                                           strict=True)])
+        check_horizon(-lights[:, 2], [p.name for p in capture.images], "--sphere",
+                      lambda i: f"{capture.images[i].name} (estimated light)", lambda z: f"{-z + 0.0:g}",
+                      "camera coordinates, z forward")
+    elif lights_file is not None:
+        matched = match_lights(capture.images, read_light_file(lights_file), lights_file)
+        lights = np.array([light.direction for light in matched])
     elif capture.lights is None:
         raise InputError(capture.source or path, "lights", "the capture has no light directions: give lights.json "
                          "or --sphere chrome:cx,cy,r")
     else:
         lights = np.array([light.direction for light in capture.lights])
-    behind = np.flatnonzero(~(lights[:, 2] < 0))
+    behind = np.flatnonzero(~(lights[:, 2] <= HORIZON))  # the readers apply the horizon rule; this is its bound
     if behind.size:
-        raise InputError(capture.source or path, f"light {behind[0]}", "below the horizon: the light must be on "
-                         "the camera's side of the surface (z < 0 in camera coordinates)")
+        raise InputError(capture.source or path, f"light {behind[0]}", f"more than {HORIZON:g} below the horizon: "
+                         "the light must be on the camera's side of the surface (z ≤ 0.1 in camera coordinates)")
     return capture, photos, lights
 
 
@@ -155,8 +176,8 @@ def run_build(args: argparse.Namespace) -> int:
         raise InputError(args.output, "-o", "the model file must end in .glb")
     if not (args.budget > 0 and np.isfinite(args.budget)):
         raise InputError("--budget", "budget", f"expected a positive number of bytes per pixel, got {args.budget}")
-    plan(args, [Output(args.output, FILE)], capture_inputs(args.capture))
-    _, photos, lights = _lit_capture(args.capture, args.sphere)
+    plan(args, [Output(args.output, FILE)], [*capture_inputs(args.capture), args.lights])
+    _, photos, lights = _lit_capture(args.capture, args.sphere, args.lights)
     auto = args.basis == "auto"
     if not auto and max(args.basis) >= len(photos):
         raise InputError("--basis", "basis", f"at most {len(photos) - 1} basis images from {len(photos)} images")

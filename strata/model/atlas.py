@@ -89,12 +89,22 @@ def build_atlas(mesh: TriangleMesh, max_side: int, texels_per_unit: float | None
         side = int(min(max_side, max(MIN_SIDE, math.ceil(math.sqrt(area / 0.7) * texels_per_unit))))
     # xatlas, given a side and no density, picks the density that packs every chart onto one page of about that
     # side; padding makes it overshoot, so the side asked for shrinks until the page fits
-    for _ in range(6):
+    # side, shrinking by the overshoot; padding makes the page's size affine rather than proportional in the side
+    # asked for (lego's 9 000 charts: 1024 → 1787, 500 → 1191), so from the second try on the side is aimed
+    # through the last two tries (a secant) at 0.98 of the maximum
+    tries: list[tuple[int, int]] = []
+    for _ in range(8):
         result = _run_guarded(mesh.positions.astype(np.float32), faces, side, 0.0)
         mapping, indices, uvs, charts, width, height, utilization, pages = result
         if max(width, height) <= max_side and pages == 1:
             break
+        tries.append((side, max(width, height)))
         side = int(side * min(max_side / max(width, height), 1.0) * 0.98)
+        if len(tries) >= 2 and pages == 1 and tries[-1][0] != tries[-2][0]:
+            (s0, g0), (s1, g1) = tries[-2], tries[-1]
+            slope = (g1 - g0) / (s1 - s0)
+            if slope > 0:
+                side = min(side, int(s1 + (0.98 * max_side - g1) / slope))
         if side < MIN_SIDE:
             break
     if max(width, height) > max_side or pages != 1:

@@ -30,6 +30,7 @@ from strata.model.dynamic_model import DynamicModel
 from strata.model.dynamic_texture import DynamicTextureConfig
 from strata.model.exposure import Exposure, corrected, estimate_exposure
 from strata.model.orientation import Orientation, capture_orientation, welded_vertex_normals
+from strata.model.photo_consistency import RefineConfig, refine_by_photo_consistency
 from strata.model.simplify import decimate
 from strata.model.texture_warp import WarpConfig, texels_per_unit_of, warp_views
 from strata.model.view_dependent import fit_view_dependent
@@ -60,6 +61,7 @@ class CaptureConfig:
     missing: str = "mean"
     warp: WarpConfig = field(default_factory=WarpConfig)
     exposure: bool = True
+    refine: RefineConfig | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -83,6 +85,19 @@ def capture_mesh(cameras: Sequence[Camera], masks: Sequence[np.ndarray], config:
         vertices, faces = decimate(hull.mesh.positions, hull.mesh.faces, min(config.faces, len(hull.mesh.faces)))
         entry["faces"] = len(faces)
     return TriangleMesh(vertices, faces).validated(source)
+
+
+def refine_mesh(mesh: TriangleMesh, photos: Callable[[int], np.ndarray], masks: Sequence[np.ndarray],
+                cameras: Sequence[Camera], config: CaptureConfig, log: StageLog) -> TriangleMesh:
+    """The mesh moved inward to where the photos agree (:mod:`strata.model.photo_consistency`), when
+    ``config.refine`` asks for it; else the mesh as it is."""
+    if config.refine is None:
+        return mesh
+    with log.stage("refine") as entry:
+        refined = refine_by_photo_consistency(mesh, photos, cameras, config.refine, masks)
+        entry["scored"] = round(refined.scored, 3)
+        entry["mean_offset"] = float(refined.offset.mean())
+    return refined.mesh
 
 
 def texture_views(mesh: TriangleMesh, photos: Callable[[int], np.ndarray], masks: Sequence[np.ndarray],
@@ -114,7 +129,8 @@ def build_capture_model(photos: Callable[[int], np.ndarray], masks: Sequence[np.
                         source: str = "capture") -> CaptureResult:
     """Every stage, from sRGB photos (``photos(i)``), silhouettes and cameras to the stored model."""
     log = StageLog()
-    mesh = capture_mesh(cameras, masks, config, log, progress, source)
+    mesh = refine_mesh(capture_mesh(cameras, masks, config, log, progress, source), photos, masks, cameras, config,
+                       log)
     atlas, views, exposure = texture_views(mesh, photos, masks, cameras, config, log, progress)
     with log.stage("texture") as entry:
         basis = config.basis if config.basis is not None else basis_for(len(cameras))

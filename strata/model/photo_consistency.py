@@ -23,29 +23,41 @@ definite system (the ε term pulls vertices with no data, and no neighbours with
 The result is clipped to [0, S] and the vertices moved. ``rounds`` repeats with the moved mesh's normals and
 visibility, searching around the current surface.
 
+**What the silhouettes still say** (when the masks are given). The hull's rim vertices, those within a pixel
+or two of a silhouette's edge in a view they are tangent to, lie on the object: they are pinned (offset 0 at
+weight :data:`PIN`), so the refined model keeps the silhouettes. And no vertex goes deeper than the middle of
+the hull: the hull's interior (grid points inside every mask they project into) has a distance transform D;
+along X(s), s stops where D stops growing (the medial surface), so thin parts (lego's arm, the dino's tail)
+are not pushed through themselves.
+
 Numba kernels on the CPU; no GPU needed.
 """
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from numba import njit, prange
-from scipy import sparse
+from scipy import ndimage, sparse
 from scipy.sparse.linalg import spsolve
 
 from strata.core.camera import Camera
 from strata.core.mesh import TriangleMesh
 from strata.core.rasterize import rasterize
 
+PIN = 10.0
+
 
 @dataclass(frozen=True)
 class RefineConfig:
     """Search depth (fraction of the bounding-box diagonal), candidates, views per vertex, patch size and scale,
     least frontal view, depth tolerance (fraction of the diagonal), smoothness λ, pull to the hull ε, rounds,
-    least peak above the median NCC."""
+    least peak above the median NCC; with masks: the interior grid's cells along the longest side, and what
+    makes a rim vertex (within ``rim_pixels`` of a silhouette's edge in a view it is tangent to, |cos| <
+    ``rim_cos``)."""
 
     depth: float = 0.06
     steps: int = 48
@@ -54,10 +66,13 @@ class RefineConfig:
     patch_scale: float = 1.5
     min_cos: float = 0.3
     depth_tolerance: float = 0.005
-    smoothness: float = 4.0
-    pull: float = 1e-3
+    smoothness: float = 16.0
+    pull: float = 0.05
     rounds: int = 2
     min_peak: float = 0.15
+    grid: int = 96
+    rim_pixels: float = 1.5
+    rim_cos: float = 0.35
 
 
 @dataclass(frozen=True, eq=False)
@@ -82,8 +97,8 @@ def _vertex_normals(mesh: TriangleMesh) -> np.ndarray:
 
 
 def _visible_views(mesh: TriangleMesh, normals: np.ndarray, cameras: Sequence[Camera], config: RefineConfig
-                   ) -> tuple[np.ndarray, np.ndarray]:
-    """(views (n, J) int32, −1 padded, most frontal first; cos (n, J))."""
+                   ) -> np.ndarray:
+    """Per vertex the views (n, J) int32 that see it, −1 padded, most frontal first."""
     p = mesh.positions.astype(np.float64)
     lo, hi = mesh.bounds()
     tol = config.depth_tolerance * float(np.linalg.norm(hi - lo))
@@ -102,7 +117,7 @@ def _visible_views(mesh: TriangleMesh, normals: np.ndarray, cameras: Sequence[Ca
         cosines[seen, j] = cos[seen]
     order = np.argsort(-cosines, axis=1)[:, :config.views]
     best = np.take_along_axis(cosines, order, axis=1)
-    return np.where(best > config.min_cos, order, -1).astype(np.int32), best
+    return np.where(best > config.min_cos, order, -1).astype(np.int32)
 
 
 @njit(cache=True, inline="always")
@@ -196,7 +211,8 @@ def _best_offsets(scores: np.ndarray, offsets: np.ndarray, min_peak: float) -> t
     rows = np.arange(len(scores))
     best = filled[rows, k]
     valid = np.isfinite(scores).sum(axis=1) >= max(3, scores.shape[1] // 2)
-    with np.errstate(all="ignore"):
+    with warnings.catch_warnings():  # a vertex with no finite score has no median: it gets no confidence
+        warnings.simplefilter("ignore", RuntimeWarning)
         median = np.nanmedian(np.where(np.isfinite(scores), scores, np.nan), axis=1) if scores.size else best
     median = np.where(np.isfinite(median), median, 1.0)
     step = offsets[1] - offsets[0] if len(offsets) > 1 else 0.0
@@ -221,10 +237,62 @@ def _smooth(mesh: TriangleMesh, target: np.ndarray, confidence: np.ndarray, conf
     return spsolve(system.tocsc(), confidence * target)
 
 
+def _interior(mesh: TriangleMesh, cameras: Sequence[Camera], masks: Sequence[np.ndarray], cells: int
+              ) -> tuple[np.ndarray, float, np.ndarray]:
+    """(origin, cell size, D): the distance (world units) of each grid point inside the hull (inside every mask
+    it projects into; off the image constrains nothing) to the nearest point outside."""
+    lo, hi = mesh.bounds()
+    size = float((hi - lo).max()) / cells
+    origin = lo - 2 * size
+    shape = np.ceil((hi - lo) / size).astype(int) + 5
+    axes = [origin[k] + size * np.arange(shape[k]) for k in range(3)]
+    points = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    inside = np.ones(len(points), bool)
+    for camera, mask in zip(cameras, masks, strict=True):
+        uv, z = camera.project(points[inside])
+        u, v = np.rint(np.nan_to_num(uv[:, 0], nan=-1)).astype(np.int64), np.rint(np.nan_to_num(uv[:, 1], nan=-1))
+        v = v.astype(np.int64)
+        on = (z > 0) & (u >= 0) & (v >= 0) & (u < camera.width) & (v < camera.height)
+        keep = np.ones(on.shape, bool)
+        keep[on] = mask[v[on], u[on]]
+        inside[np.flatnonzero(inside)[~keep]] = False
+    distance = ndimage.distance_transform_edt(inside.reshape(shape)) * size
+    return origin, size, distance
+
+
+def _reach(points: np.ndarray, normals: np.ndarray, offsets: np.ndarray, interior) -> np.ndarray:
+    """Per vertex, the largest of ``offsets`` (≥ 0) before the interior distance stops growing along −n."""
+    origin, size, distance = interior
+    ahead = offsets[offsets >= 0]
+    samples = points[:, None, :] - ahead[None, :, None] * normals[:, None, :]
+    index = np.clip(np.rint((samples - origin) / size).astype(np.int64), 0, np.array(distance.shape) - 1)
+    d = distance[index[..., 0], index[..., 1], index[..., 2]]
+    falling = np.diff(d, axis=1) < -0.5 * size  # past the middle (half a cell of slack for the grid)
+    first = np.where(falling.any(axis=1), np.argmax(falling, axis=1), len(ahead) - 1)
+    return ahead[first]
+
+
+def _rims(points: np.ndarray, normals: np.ndarray, cameras: Sequence[Camera], masks: Sequence[np.ndarray],
+          config: RefineConfig) -> np.ndarray:
+    """Vertices on a silhouette's rim generator: near the mask's edge in a view that sees them edge-on."""
+    rim = np.zeros(len(points), bool)
+    for camera, mask in zip(cameras, masks, strict=True):
+        edge = np.minimum(ndimage.distance_transform_edt(mask), ndimage.distance_transform_edt(~mask))
+        uv, z = camera.project(points)
+        to_cam = camera.centre - points
+        cos = np.abs(np.einsum("ij,ij->i", normals, to_cam)) / np.linalg.norm(to_cam, axis=1)
+        u, v = np.nan_to_num(uv[:, 0], nan=-1), np.nan_to_num(uv[:, 1], nan=-1)
+        on = (z > 0) & (u >= 0) & (v >= 0) & (u <= camera.width - 1) & (v <= camera.height - 1)
+        iu, iv = np.rint(u[on]).astype(np.int64), np.rint(v[on]).astype(np.int64)
+        rim[np.flatnonzero(on)] |= (edge[iv, iu] <= config.rim_pixels) & (cos[on] < config.rim_cos)
+    return rim
+
+
 def refine_by_photo_consistency(mesh: TriangleMesh, photos: Callable[[int], np.ndarray], cameras: Sequence[Camera],
-                                config: RefineConfig = RefineConfig(),
+                                config: RefineConfig = RefineConfig(), masks: Sequence[np.ndarray] | None = None,
                                 progress: Callable[[int], object] | None = None) -> Refinement:
-    """Move ``mesh``'s vertices (a closed visual hull, shared vertices) inward to where the photos agree."""
+    """Move ``mesh``'s vertices (a closed visual hull, shared vertices) inward to where the photos agree; with
+    the silhouettes ``masks``, rim vertices stay and none goes past the middle of the hull."""
     images = np.stack([(photos(i)[..., :3].astype(np.float32) @ np.float32([0.2126, 0.7152, 0.0722])) / 255.0
                        for i in range(len(cameras))]) if len({(c.height, c.width) for c in cameras}) == 1 else None
     if images is None:
@@ -237,10 +305,11 @@ def refine_by_photo_consistency(mesh: TriangleMesh, photos: Callable[[int], np.n
     total = np.zeros(len(current))
     confidence = np.zeros(len(current))
     scored = 0.0
+    interior = _interior(mesh, cameras, masks, config.grid) if masks is not None else None
     for r in range(config.rounds):
         moved = TriangleMesh(current.astype(np.float32), mesh.faces)
         normals = _vertex_normals(moved)
-        views, cos = _visible_views(moved, normals, cameras, config)
+        views = _visible_views(moved, normals, cameras, config)
         # the patch spacing: one pixel of the most frontal view, at the vertex's depth in it
         first = np.maximum(views[:, 0], 0)
         z = np.einsum("nij,nj->ni", np.stack([cameras[j].R for j in range(len(cameras))])[first], current)[:, 2] + \
@@ -255,10 +324,18 @@ def refine_by_photo_consistency(mesh: TriangleMesh, photos: Callable[[int], np.n
             offsets = np.linspace(-reach, reach, max(config.steps // 2, 3))
         t1, t2 = _tangents(normals)
         scores = _scores(current, normals, t1, t2, spacing, views, images, P, t, offsets, config.patch)
+        reach = np.full(len(current), np.inf)
+        if interior is not None:
+            reach = _reach(current, normals, offsets, interior)
+            scores[offsets[None, :] > reach[:, None]] = np.nan
         found, confidence = _best_offsets(scores, offsets, config.min_peak)
+        if masks is not None:
+            rim = _rims(current, normals, cameras, masks, config)
+            found[rim], confidence[rim] = 0.0, PIN
         scored = float((confidence > 0).mean())
         step = _smooth(moved, found, confidence, config)
-        step = np.clip(total + step, 0.0, depth) - total  # never outside the hull, never deeper than the band
+        # never outside the hull, never deeper than the band or past the middle of the hull
+        step = np.minimum(np.clip(total + step, 0.0, depth) - total, reach)
         current = current - step[:, None] * normals
         total += step
         if progress is not None:

@@ -38,6 +38,7 @@ from math import factorial, pi, sqrt
 import numpy as np
 from scipy.special import lpmv
 
+from strata.capture.formats.native import HORIZON
 from strata.core.errors import InputError
 from strata.model.direction_lut import check_directions
 
@@ -90,12 +91,13 @@ class HSH:
 
 
 def check_lights(lights: np.ndarray) -> np.ndarray:
-    """Light directions as float64 (m, 3), unit and above the horizon, or :class:`InputError` naming the light."""
+    """Light directions as float64 (m, 3), unit and at most :data:`~strata.capture.formats.native.HORIZON` below
+    the horizon (the readers' rule: domes put their lowest ring there), or :class:`InputError` naming the light."""
     lights = check_directions(np.atleast_2d(np.asarray(lights, dtype=np.float64)), "lights", "light")
-    below = np.flatnonzero(~(lights[:, 2] > 0.0))
+    below = np.flatnonzero(~(lights[:, 2] >= -HORIZON))
     if below.size:
-        raise InputError("lights", f"light {below[0]}",
-                         f"z = {lights[below[0], 2]:.6g}: the light is at or below the horizon (need z > 0)")
+        raise InputError("lights", f"light {below[0]}", f"z = {lights[below[0], 2]:.6g}: the light is more than "
+                         f"{HORIZON:g} below the horizon (need z ≥ -{HORIZON:g})")
     return lights
 
 

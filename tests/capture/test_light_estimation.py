@@ -164,10 +164,53 @@ def test_lights_txt_axes_are_the_ones_the_chrome_sphere_shows(chrome_estimates, 
     assert scores[ranked[0]] < 3.0 and scores[ranked[1]] > 10.0
 
 
+# Measured with (prints the numbers):
+#   OPENBLAS_NUM_THREADS=1 .venv/bin/python -m pytest tests/capture/test_light_estimation.py -k "chrome and txt" -q -rP
+# lights.txt is not ground truth: the set's own estimate from this chrome sphere, by a method not published. Ours
+# differs from it by 2.12° median (8.5° max), and that did not move with any estimator change tried (issue 13
+# asked for < 2°): the highlight's centroid thresholded at 10–90 % of the peak, weighted or not, in sRGB or
+# linear light, of the saturated pixels or per channel, the mean reflected direction over the blob: 2.11–2.21°;
+# the circle from the mask's grey levels: 0.03 px from the fit, the mask's edge matches the photos' rim to
+# ~0.5 px; perspective with f = width about the image centre: 4.64°, about the sphere: 2.52°. What separates the
+# two sets is mostly one common rotation of 2.9° (about y): the circle that would explain lights.txt from our
+# highlights is centred 2.8 px right of the mask's, with a radius of 134 px against the mask's 119.5. Remove that
+# rotation and the median is 1.6°. The tests below hold both, and check independently (on the buddha, which no
+# estimate saw) that our directions are not the worse of the two.
+
+
+def _aligned(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, float]:
+    """Angles between directions ``a`` and ``b`` after the rotation that best maps ``a`` onto ``b``, and its angle."""
+    from scipy.spatial.transform import Rotation
+
+    rotation, _ = Rotation.align_vectors(b, a)
+    return angle_deg(rotation.apply(a), b), np.degrees(rotation.magnitude())
+
+
 def test_chrome_estimates_match_lights_txt(chrome_estimates, file_lights):
     errors = angle_deg(chrome_estimates, file_lights @ UW_TO_CAMERA.T)
-    assert np.median(errors) < 3.0 and errors.max() < 10.0  # measured: 2.1° median, 8.5° max
+    aligned, rotation = _aligned(chrome_estimates, file_lights @ UW_TO_CAMERA.T)
+    print(f"chrome vs lights.txt: median {np.median(errors):.2f}°, max {errors.max():.2f}°; after a common rotation "
+          f"of {rotation:.2f}°: median {np.median(aligned):.2f}°, max {aligned.max():.2f}°")
+    assert np.median(errors) < 2.5 and errors.max() < 10.0  # measured: 2.12° median, 8.51° max
+    assert np.median(aligned) < 2.0 and rotation < 4.0  # measured: 1.62° median (5.7° max) after 2.94°
     assert np.all(chrome_estimates[:, 2] < 0)  # every light is on the camera's side
+
+
+def test_chrome_estimates_explain_a_lambertian_object_at_least_as_well_as_lights_txt(uw_dir, chrome_estimates,
+                                                                                      file_lights):
+    """Buddha's lit, unsaturated pixels, fitted as ρ n·l by least squares for each set of lights: the residual
+    measures how well the lights' relative directions fit real shading (a common rotation does not change it)."""
+    mask = read_mask(uw_dir / "buddha" / "buddha.mask.tga")
+    photos = np.stack([image[mask] for image in _sphere_images(uw_dir, "buddha")], 1)
+    photos = photos[(photos.min(1) > 0.02) & (photos.max(1) < 0.95)]
+
+    def residual(lights: np.ndarray) -> float:
+        b, *_ = np.linalg.lstsq(lights, photos.T, rcond=None)
+        return float(np.sqrt(np.mean((lights @ b - photos.T) ** 2)))
+
+    ours, theirs = residual(chrome_estimates), residual(file_lights @ UW_TO_CAMERA.T)
+    print(f"buddha's Lambertian residual: chrome estimates {ours:.5f}, lights.txt {theirs:.5f}")
+    assert ours <= theirs  # measured: 0.01136 against 0.01158
 
 
 def test_gray_sphere_matte_estimates_match_lights_txt(uw_dir, chrome_estimates, file_lights):

@@ -141,6 +141,21 @@ def test_every_capture_checks_its_silhouettes_and_names_the_views_that_disagree(
     assert bad["view_005.png"] < 0.9 and min(v for k, v in bad.items() if k != "view_005.png") > 0.9
 
 
+def test_refine_moves_the_hull_inward_and_is_off_by_default(capture_dir, model_file, tmp_path):
+    assert "refine" not in json.loads(model_file.with_suffix(".json").read_text())["stages"]
+    out = tmp_path / "refined.glb"
+    assert main(["capture", str(capture_dir), "-o", str(out), "--basis", "4,1,1", *SMALL, "--refine"]) == 0
+    stages = json.loads(out.with_suffix(".json").read_text())["stages"]
+    assert list(stages)[:3] == ["hull", "simplify", "refine"] and stages["refine"]["mean_offset"] > 0
+
+    def volume(mesh):
+        p = mesh.positions.astype(np.float64)[mesh.faces]
+        return np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2])).sum() / 6
+
+    # inside the hull: the refined model's volume is smaller, and never grows past the hull's
+    assert volume(read_model_glb(out).mesh) < volume(read_model_glb(model_file).mesh)
+
+
 def test_held_out_views_dt_beats_flat_on_a_glossy_object(capture_dir, tmp_path):
     out = tmp_path / "eval"
     # 42 views build, 6 are held out; measured: DT 16/4/4 +0.95 dB over flat, VDTM +1.4 dB at 25× DT's bytes

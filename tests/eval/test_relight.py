@@ -56,7 +56,7 @@ def test_cli_writes_table_and_plot(tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["relight", "eval", str(capture), "--holdout", "3", "-o", str(out)]) == 0
     rows = json.loads((out / "relight_eval.json").read_text())
-    assert len(rows) == len(DEFAULT_BASES) + 4
+    assert len(rows) == len(DEFAULT_BASES) + 5  # DT auto, the fixed bases, 2 PTMs, 2 HSHs
     assert (out / "relight_eval.png").stat().st_size > 1000
     assert "PSNR" in capsys.readouterr().out
 
@@ -126,8 +126,8 @@ def test_bad_relighting_input_gives_one_line_and_no_model(tmp_path, capsys, case
     assert main(["relight", "build", str(capture), "-o", str(out), "--basis", "2,1,1", *extra]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and not out.exists()
-    expected = {"non-unit": "img02.png.direction", "below": "light 3", "size": "img04.png", "black": "all black",
-                "sphere": "circle.cx"}[case]
+    expected = {"non-unit": "img02.png.direction", "below": "img03.png.direction", "size": "img04.png",
+                "black": "all black", "sphere": "circle.cx"}[case]
     assert expected in err[0]
 
 

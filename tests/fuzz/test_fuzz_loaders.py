@@ -7,9 +7,9 @@ reads it back after hypothesis mutates it:
   structure-aware mutations at any node of the parsed document: replaced by another type, NaN, ±Infinity,
   a huge, negative or fractional number, a 400-digit integer, an empty or wrong-length list, or a 100 000-deep
   nested list; keys deleted or added; list items deleted, duplicated or wrapped in a list;
-* text files (Middlebury ``_par.txt``, COLMAP ``cameras.txt`` / ``images.txt``, ASCII PLY): tokens replaced by
-  ``nan``, ``inf``, ``1e999``, ``-1``, huge counts, non-ASCII digits and garbage; lines deleted, duplicated,
-  swapped or blanked; bytes flipped;
+* text files (Middlebury ``_par.txt``, COLMAP ``cameras.txt`` / ``images.txt``, RTI ``.lp``, ASCII PLY): tokens
+  replaced by ``nan``, ``inf``, ``1e999``, ``-1``, huge counts, non-ASCII digits and garbage; lines deleted,
+  duplicated, swapped or blanked; bytes flipped;
 * binary files (PNG images and masks, binary PLY): bytes flipped, set, inserted, deleted and truncated, and a
   PNG's header size rewritten (with a valid CRC, so it reaches the size checks: 0, 1, 50 000, 2³¹ - 1, …).
 
@@ -43,6 +43,7 @@ from strata.capture.formats.colmap import read_colmap
 from strata.capture.formats.middlebury import read_middlebury
 from strata.capture.formats.native import read_native, write_native
 from strata.capture.formats.nerf import read_nerf
+from strata.capture.formats.rti import read_rti
 from strata.capture.tracks import Tracks, read_tracks, write_tracks
 from strata.core.camera import intrinsics, look_at
 from strata.core.errors import InputError
@@ -221,7 +222,7 @@ def base(tmp_path_factory) -> dict[str, Path]:
     for m in masks:
         m[2:7, 3:10] = True
     capture = Capture(images, _cameras([p.name for p in images]), source="fuzz",
-                      lights=[Light(p.name, np.array([0.0, 0.6, 0.8]), 1.0) for p in images])
+                      lights=[Light(p.name, np.array([0.0, 0.6, -0.8]), 1.0) for p in images])
     out = {"native": write_native(capture, root / "native", masks=masks)}
 
     mb = root / "middlebury"
@@ -232,6 +233,14 @@ def base(tmp_path_factory) -> dict[str, Path]:
         rows.append(" ".join([p.name, *(repr(float(v)) for v in (*cam.K.ravel(), *cam.R.ravel(), *cam.t))]))
     (mb / "fz_par.txt").write_text(f"{len(rows)}\n" + "\n".join(rows) + "\n")
     out["middlebury"] = mb
+
+    rti = root / "rti"
+    rti.mkdir()
+    for p in images:
+        shutil.copy(p, rti / p.name)
+    (rti / "dirs.lp").write_text(f"{len(images)}\n{images[0].name} 0.3368 0.9254 0.1736\n"
+                                 f"{images[1].name} 0.9987 0 -0.05\n")  # the second just below the horizon
+    out["rti"] = rti
 
     nerf = root / "nerf"
     (nerf / "images").mkdir(parents=True)
@@ -322,9 +331,10 @@ def _run_in(folder: Path, relative: str, data: bytes, read: Callable[[Path], Cap
 # ------------------------------------------------------------------------------------------ the loaders
 
 
+@pytest.mark.filterwarnings("ignore:.*at or below the horizon")
 def test_the_base_inputs_load(base):
     for name, read in (("native", read_native), ("middlebury", read_middlebury), ("nerf", read_nerf),
-                       ("colmap", read_colmap)):
+                       ("colmap", read_colmap), ("rti", read_rti)):
         assert len(_load_capture(read, base[name])) == 2, name
     assert read_tracks(base["tracks"]).frames == 5
     for name in ("ply_ascii", "ply_binary"):
@@ -354,6 +364,13 @@ def test_native_png(base, name, mutations, size):
 def test_middlebury_par(base, mutations):
     _run_in(base["middlebury"], "fz_par.txt", mutate_text((base["middlebury"] / "fz_par.txt").read_text(), mutations),
             read_middlebury)
+
+
+@pytest.mark.filterwarnings("ignore:.*at or below the horizon")
+@fuzz
+@given(mutations=text_mutations)
+def test_rti_lp(base, mutations):
+    _run_in(base["rti"], "dirs.lp", mutate_text((base["rti"] / "dirs.lp").read_text(), mutations), read_rti)
 
 
 @fuzz

@@ -110,9 +110,8 @@ def test_bad_lights_raise_input_error_naming_the_light():
         rf.fit_ptm(images, below)
     assert err.value.source == "lights" and "horizon" in err.value.message
     grazing = train.copy()
-    grazing[4] = [1.0, 0.0, 0.0]
-    with pytest.raises(InputError, match="light 4"):
-        rf.fit_hsh(images, grazing, 2)
+    grazing[4] = [0.995, 0.0, -0.0999]  # on a dome's lowest ring, just below the horizon: kept (issue 13)
+    assert np.isfinite(rf.fit_hsh(images, grazing / np.linalg.norm(grazing, axis=1, keepdims=True), 2).coeffs).all()
     longer = train.copy()
     longer[11] *= 2.0
     with pytest.raises(InputError, match="light 11") as err:

@@ -8,10 +8,11 @@ holds both a ``transforms.json`` and its COLMAP model, reads as NeRF):
 * NeRF / nerfstudio: a ``transforms*.json``;
 * COLMAP: ``cameras.txt`` + ``images.txt`` in the folder, ``sparse/0/`` or ``sparse/``;
 * Middlebury: a ``*_par.txt``;
-* UW photometric stereo (a fixed camera, lights from ``lights.txt``): ``<name>.<i>.tga`` + ``<name>.mask.tga``.
+* UW photometric stereo (a fixed camera, lights from ``lights.txt``): ``<name>.<i>.tga`` + ``<name>.mask.tga``;
+* RTI (a fixed camera, lights from an RTIBuilder / relight ``.lp``): photos + one ``.lp``.
 
 A file may be given instead of a folder where the folder could hold several camera files: a
-``transforms*.json`` (e.g. ``transforms_test.json``) or a ``*_par.txt``. Each reader converts its cameras
+``transforms*.json`` (e.g. ``transforms_test.json``), a ``*_par.txt`` or a ``.lp``. Each reader converts its cameras
 into Strata's OpenCV convention; its module docstring states how.
 """
 
@@ -26,6 +27,7 @@ from strata.capture.formats.colmap import find_model, has_binary_model, read_col
 from strata.capture.formats.middlebury import PAR_SUFFIX, par_files, read_middlebury
 from strata.capture.formats.native import is_native, read_native
 from strata.capture.formats.nerf import read_nerf, transforms_files
+from strata.capture.formats.rti import LP_SUFFIX, is_rti, read_rti
 from strata.capture.formats.uw_psm import is_uw_psm, read_uw_psm
 from strata.core.errors import InputError
 
@@ -35,13 +37,16 @@ READERS: dict[str, Callable[[str | os.PathLike], Capture]] = {
     "colmap": read_colmap,
     "middlebury": read_middlebury,
     "uw_psm": read_uw_psm,
+    "rti": read_rti,
 }
 LOOKED_FOR = ("cameras.json + images/ (native), transforms*.json (NeRF), cameras.txt + images.txt in ., sparse/0 "
-              "or sparse (COLMAP), *_par.txt (Middlebury), <name>.<i>.tga + <name>.mask.tga + lights.txt (UW)")
+              "or sparse (COLMAP), *_par.txt (Middlebury), <name>.<i>.tga + <name>.mask.tga + lights.txt (UW), "
+              "photos + one .lp (RTI)")
 
 
 def detect_layout(path: str | os.PathLike) -> str:
-    """The layout of a capture folder (or camera file): "native", "nerf", "colmap", "middlebury" or "uw_psm"."""
+    """The layout of a capture folder (or camera file): "native", "nerf", "colmap", "middlebury", "uw_psm" or
+    "rti"."""
     path = Path(path)
     if not path.exists():
         raise InputError(path, "path", "no such file or folder")
@@ -50,7 +55,9 @@ def detect_layout(path: str | os.PathLike) -> str:
             return "nerf"
         if path.name.endswith(PAR_SUFFIX):
             return "middlebury"
-        raise InputError(path, "layout", "expected a capture folder, a transforms*.json or a *_par.txt file")
+        if path.suffix.lower() == LP_SUFFIX:
+            return "rti"
+        raise InputError(path, "layout", "expected a capture folder, a transforms*.json, a *_par.txt or a .lp file")
     if is_native(path):
         return "native"
     if transforms_files(path):
@@ -61,6 +68,8 @@ def detect_layout(path: str | os.PathLike) -> str:
         return "middlebury"
     if is_uw_psm(path):
         return "uw_psm"
+    if is_rti(path):
+        return "rti"
     if has_binary_model(path):
         raise InputError(path, "layout", "a binary COLMAP model (cameras.bin) is not read: convert it with "
                          "`colmap model_converter --input_path sparse/0 --output_path sparse/0 --output_type TXT`")

@@ -6,6 +6,12 @@ Layout: ``images/`` (PNG/JPEG), optional ``masks/`` (same stems, 255 = object), 
 directions in camera coordinates). Nothing is converted here: the native folder *is* the convention, and
 numbers are written with Python's shortest round-tripping float repr, so write → read is exact.
 
+**The horizon rule** (every light file: ``lights.json`` here, RTI ``.lp``): a light must shine on the side
+of the surface the camera sees. One on or just below the horizon, at most :data:`HORIZON` below it (camera
+``0 ≤ l_z ≤ 0.1``; in the surface frame, x right, y up, z toward the camera, ``-0.1 ≤ z ≤ 0``), is kept with
+one warning for the file: domes put their lowest ring there and round the directions. One further below is
+refused, naming it (:func:`check_horizon`).
+
 Every image in ``images/`` must have exactly one camera and every camera one image; the importers apply the
 same rule to their image folders (:func:`check_one_to_one`).
 """
@@ -15,7 +21,9 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import warnings
 from collections import Counter
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -30,6 +38,7 @@ from strata.core.outputs import atomic_path
 
 CAMERAS_FILE = "cameras.json"
 UNIT_TOLERANCE = 1e-3  # how far from 1 a light direction's length may be (files round their floats)
+HORIZON = 0.1  # how far below the horizon (the surface frame's z) a light may be and be kept, with a warning
 LIGHTS_FILE = "lights.json"
 COPIED_SUFFIXES = (".png", ".jpg", ".jpeg")  # written byte for byte; anything else is re-encoded as PNG
 
@@ -87,8 +96,39 @@ def read_native(folder: str | os.PathLike) -> Capture:
     return Capture(images, cameras, masks, lights, str(cam_path))
 
 
+class HorizonWarning(UserWarning):
+    """Some lights are on or just below the horizon (within :data:`HORIZON`); they were kept."""
+
+
+def check_horizon(up: Sequence[float], names: Sequence[str], source: str | os.PathLike,
+                  field: Callable[[int], str], spelled: Callable[[float], str], frame: str) -> None:
+    """The horizon rule (module docstring) for lights at heights ``up`` above the horizon (the surface frame's z).
+
+    Refuses the first light more than :data:`HORIZON` below it, naming ``field(i)``; warns once for the file
+    about those on or just below it. ``spelled(z)`` writes a height as the file's own z, and ``frame`` names the
+    file's axes, for the messages.
+    """
+    up = np.asarray(up, dtype=np.float64)
+    below = np.flatnonzero(up < -HORIZON)
+    if below.size:
+        i = int(below[0])
+        raise InputError(source, field(i), f"z = {spelled(up[i])} ({frame}): more than {HORIZON:g} below the horizon "
+                         f"({len(below)} light{'s are' if len(below) > 1 else ' is'}), so it cannot light the side of "
+                         "the surface the camera sees")
+    low = np.flatnonzero(up <= 0.0)
+    if low.size:
+        shown = ", ".join(names[i] for i in low[:3]) + (", …" if low.size > 3 else "")
+        lo, hi = sorted((spelled(-HORIZON), spelled(0.0)), key=float)
+        warnings.warn(f"{source}: {low.size} light{'s' if low.size > 1 else ''} at or below the horizon "
+                      f"({lo} ≤ z ≤ {hi}, {frame}) kept: {shown}", HorizonWarning, stacklevel=3)
+
+
 def read_lights(path: Path, files: list[str] | None = None) -> list[Light]:
-    """The lights of ``lights.json``: one per name in ``files`` (in that order), or every entry if None."""
+    """The lights of ``lights.json``: one per name in ``files`` (in that order), or every entry if None.
+
+    Directions are in camera coordinates (z forward), so a light's height above the horizon is ``-l_z``; the
+    horizon rule (module docstring) applies to the lights returned.
+    """
     entries = fields.json_list(read_json(path), path, "lights")
     by_file = {}
     for i, e in enumerate(entries):
@@ -101,12 +141,14 @@ def read_lights(path: Path, files: list[str] | None = None) -> list[Light]:
         if file in by_file:
             raise InputError(path, f"lights[{i}].file", f"{file} has two lights")
         by_file[file] = Light(file, d / np.linalg.norm(d), intensity)
-    if files is None:
-        return list(by_file.values())
-    missing = [f for f in files if f not in by_file]
-    if missing:
-        raise InputError(path, "lights", f"no light for {missing[0]} ({len(missing)} images lack one)")
-    return [by_file[f] for f in files]
+    if files is not None:
+        missing = [f for f in files if f not in by_file]
+        if missing:
+            raise InputError(path, "lights", f"no light for {missing[0]} ({len(missing)} images lack one)")
+    lights = list(by_file.values()) if files is None else [by_file[f] for f in files]
+    check_horizon([-light.direction[2] for light in lights], [light.file for light in lights], path,
+                  lambda i: f"{lights[i].file}.direction", lambda z: f"{-z + 0.0:g}", "camera coordinates, z forward")
+    return lights
 
 
 def write_native(capture: Capture, dest: str | os.PathLike, masks: list[np.ndarray] | None = None) -> Path:

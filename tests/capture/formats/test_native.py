@@ -33,7 +33,7 @@ def make_capture(folder: Path, n: int = 3, suffix: str = ".png", alpha: bool = T
 
 def test_round_trip_is_exact(tmp_path: Path) -> None:
     src = make_capture(tmp_path / "src")
-    src.lights = [Light(p.name, np.array([0.0, 0.6, 0.8]), 0.5 + i) for i, p in enumerate(src.images)]
+    src.lights = [Light(p.name, np.array([0.0, 0.6, -0.8]), 0.5 + i) for i, p in enumerate(src.images)]
     out = write_native(src, tmp_path / "out")
     back = read_native(out)
     assert_same_cameras(src.cameras, back.cameras, atol=0.0, names=False)
@@ -43,7 +43,7 @@ def test_round_trip_is_exact(tmp_path: Path) -> None:
     assert back.masks is not None  # written from the alpha channels
     for i in range(len(src)):
         np.testing.assert_array_equal(back.mask(i), src.mask(i))
-    np.testing.assert_allclose([light.direction for light in back.lights], [[0.0, 0.6, 0.8]] * 3)
+    np.testing.assert_allclose([light.direction for light in back.lights], [[0.0, 0.6, -0.8]] * 3)
     assert [light.intensity for light in back.lights] == [0.5, 1.5, 2.5]
     assert not list(tmp_path.glob(".out*")), "no temporary folder is left behind"
 
