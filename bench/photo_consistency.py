@@ -7,6 +7,10 @@ to the true surface over area-weighted surface samples (as a fraction of the bou
 and the volume.
 
     .venv/bin/python bench/photo_consistency.py [--views 48 --size 320x240 --resolution 128 --faces 20000]
+
+``--lego`` instead scores held-out views of ``nerf_synthetic_lego_train`` (80 views build, every 5th of the
+100 held out, ``strata capture``'s defaults): masked PSNR / SSIM of the dynamic texture (default basis) and the
+flat texture on the hull and on the refined hull (about 5 min).
 """
 
 from __future__ import annotations
@@ -46,6 +50,41 @@ def report(name: str, positions: np.ndarray, faces: np.ndarray, diagonal: float)
     return row
 
 
+def lego(args) -> None:
+    import warnings
+    from pathlib import Path
+
+    from strata.capture.formats import load_capture
+    from strata.eval.views import methods_for, score_views
+    from strata.model.capture_model import basis_for, refine_mesh, texture_views
+
+    warnings.simplefilter("ignore")
+    cap = load_capture(Path(__file__).resolve().parents[2] / "shared" / "data" / "nerf_synthetic_lego_train")
+    held = np.arange(0, len(cap), 5)
+    train = np.setdiff1d(np.arange(len(cap)), held)
+    cams = [cap.cameras[i] for i in train]
+    masks = [cap.mask(int(i)) for i in train]
+
+    def photo(j: int) -> np.ndarray:
+        return cap.image(int(train[j]))[..., :3]
+
+    hull = capture_mesh(cams, masks, CaptureConfig(), StageLog())
+    print("| geometry | method | PSNR dB | SSIM | bytes |")
+    print("|---|---|---|---|---|")
+    for name, refine in (("visual hull", None), ("refined", RefineConfig(rounds=args.rounds))):
+        start = time.time()
+        config = CaptureConfig(refine=refine)
+        mesh = refine_mesh(hull, photo, masks, cams, config, StageLog())
+        atlas, views, _ = texture_views(mesh, photo, masks, cams, config, StageLog())
+        methods = [m for m in methods_for(views, atlas.mesh, [basis_for(len(train))]) if m.name != "VDTM"]
+        scores, _ = score_views(methods, [cap.cameras[i] for i in held], [cap.image(int(i)) for i in held],
+                                [cap.mask(int(i)) for i in held])
+        for method, sc in scores.items():
+            print(f"| {name} | {method} | {np.mean(sc['psnr']):.2f} | {np.mean(sc['ssim']):.4f} | "
+                  f"{sc['bytes'][0]} |", flush=True)
+        print(f"({name}: {time.time() - start:.0f} s, {atlas.summary()})")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--views", type=int, default=48)
@@ -57,7 +96,11 @@ def main() -> None:
     parser.add_argument("--depth", type=float, default=RefineConfig.depth)
     parser.add_argument("--no-masks", action="store_true", help="without the silhouettes' constraints (rims, "
                         "the hull's middle)")
+    parser.add_argument("--lego", action="store_true", help="held-out views of lego instead (80/20)")
     args = parser.parse_args()
+    if args.lego:
+        lego(args)
+        return
     width, height = (int(v) for v in args.size.split("x"))
     cameras = turntable_cameras(args.views, (width, height))
     start = time.time()

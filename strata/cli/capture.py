@@ -29,7 +29,6 @@ from strata.core.profile import StageLog
 from strata.eval.silhouette import reprojection_iou
 from strata.exchange.model_file import write_model_glb
 from strata.model.capture_model import LARGEST_BASIS, CaptureConfig, build_capture_model
-from strata.model.photo_consistency import RefineConfig
 
 
 def add_capture_options(parser: argparse.ArgumentParser) -> None:
@@ -46,9 +45,6 @@ def add_capture_options(parser: argparse.ArgumentParser) -> None:
                         help="texels a view does not see: mean fill or EM (weighted) PCA")
     parser.add_argument("--no-exposure", dest="exposure", action="store_false",
                         help="fit the photos as they are, without equalizing their exposure and white balance")
-    parser.add_argument("--refine", action="store_true",
-                        help="experimental: move the decimated hull inward to where the photos agree (multi-view "
-                             "NCC along the normals, smoothed; photos of one size)")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -83,8 +79,7 @@ def config_of(args: argparse.Namespace, basis: tuple[int, int, int] | None = Non
     if args.faces < 4 or args.texture < 16:
         raise InputError("--faces" if args.faces < 4 else "--texture", "value", "need --faces ≥ 4, --texture ≥ 16")
     return CaptureConfig(resolution=args.resolution, faces=args.faces, texture=args.texture, basis=basis,
-                         missing=args.missing, exposure=args.exposure,
-                         refine=RefineConfig() if args.refine else None)
+                         missing=args.missing, exposure=args.exposure)
 
 
 # A view whose mask the model's silhouette matches worse than this is named (its mask or camera disagrees with

@@ -33,7 +33,7 @@ from strata.eval.plots import plot_psnr_vs_size
 from strata.eval.relight import folds
 from strata.eval.views import DEFAULT_BASES, merge, methods_for, score_views, summarize
 from strata.exchange.model_file import read_model_glb
-from strata.model.capture_model import capture_mesh, refine_mesh, texture_views
+from strata.model.capture_model import capture_mesh, texture_views
 from strata.model.exposure import corrected, estimate_exposure
 from strata.model.texture_warp import WarpConfig, warp_views
 from strata.render.preview import contact_sheet
@@ -112,8 +112,7 @@ def run_views(args: argparse.Namespace) -> int:
         bars = StageBars()
         try:
             if model is None:
-                mesh = refine_mesh(capture_mesh(cams, train_masks, config, log, bars, capture.source), photo,
-                                   train_masks, cams, config, log)
+                mesh = capture_mesh(cams, train_masks, config, log, bars, capture.source)
                 atlas, views, _ = texture_views(mesh, photo, train_masks, cams, config, log, bars)
                 mesh = atlas.mesh
             else:

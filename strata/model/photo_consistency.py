@@ -48,7 +48,7 @@ from strata.core.camera import Camera
 from strata.core.mesh import TriangleMesh
 from strata.core.rasterize import rasterize
 
-PIN = 10.0
+PIN = 1.0
 
 
 @dataclass(frozen=True)
@@ -71,8 +71,8 @@ class RefineConfig:
     rounds: int = 2
     min_peak: float = 0.15
     grid: int = 96
-    rim_pixels: float = 1.5
-    rim_cos: float = 0.35
+    rim_pixels: float = 1.0
+    rim_cos: float = 0.1
 
 
 @dataclass(frozen=True, eq=False)
@@ -277,7 +277,7 @@ def _rims(points: np.ndarray, normals: np.ndarray, cameras: Sequence[Camera], ma
     """Vertices on a silhouette's rim generator: near the mask's edge in a view that sees them edge-on."""
     rim = np.zeros(len(points), bool)
     for camera, mask in zip(cameras, masks, strict=True):
-        edge = np.minimum(ndimage.distance_transform_edt(mask), ndimage.distance_transform_edt(~mask))
+        edge = np.where(mask, ndimage.distance_transform_edt(mask), ndimage.distance_transform_edt(~mask))
         uv, z = camera.project(points)
         to_cam = camera.centre - points
         cos = np.abs(np.einsum("ij,ij->i", normals, to_cam)) / np.linalg.norm(to_cam, axis=1)

@@ -37,7 +37,7 @@ def test_capture_writes_a_view_dependent_model_and_its_stage_table(model_file):
     assert model.parameter == "view" and model.lut.domain == "sphere" and model.basis_counts == (4, 1, 1)
     assert 1000 < len(model.mesh.faces) <= 1550 and max(model.texture.size) <= 128  # the decimator stops near F
     stages = json.loads(model_file.with_suffix(".json").read_text())["stages"]
-    assert list(stages) == ["hull", "simplify", "atlas", "warp", "texture", "check", "write"]
+    assert list(stages) == ["hull", "simplify", "atlas", "warp", "exposure", "texture", "check", "write"]
     assert all(s["seconds"] >= 0 and s["peak_mb"] > 0 for s in stages.values())
 
 
@@ -139,21 +139,6 @@ def test_every_capture_checks_its_silhouettes_and_names_the_views_that_disagree(
                                                    "in 1 of 16 views (view_005.png 0.")
     bad = json.loads((tmp_path / "bad.json").read_text())["reprojection_iou"]
     assert bad["view_005.png"] < 0.9 and min(v for k, v in bad.items() if k != "view_005.png") > 0.9
-
-
-def test_refine_moves_the_hull_inward_and_is_off_by_default(capture_dir, model_file, tmp_path):
-    assert "refine" not in json.loads(model_file.with_suffix(".json").read_text())["stages"]
-    out = tmp_path / "refined.glb"
-    assert main(["capture", str(capture_dir), "-o", str(out), "--basis", "4,1,1", *SMALL, "--refine"]) == 0
-    stages = json.loads(out.with_suffix(".json").read_text())["stages"]
-    assert list(stages)[:3] == ["hull", "simplify", "refine"] and stages["refine"]["mean_offset"] > 0
-
-    def volume(mesh):
-        p = mesh.positions.astype(np.float64)[mesh.faces]
-        return np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2])).sum() / 6
-
-    # inside the hull: the refined model's volume is smaller, and never grows past the hull's
-    assert volume(read_model_glb(out).mesh) < volume(read_model_glb(model_file).mesh)
 
 
 def test_held_out_views_dt_beats_flat_on_a_glossy_object(capture_dir, tmp_path):

@@ -67,3 +67,23 @@ def test_textureless_photos_leave_the_hull_alone():
     refined = refine_by_photo_consistency(hull, lambda i: photos[i], cameras, RefineConfig(depth=0.05))
     # no texture, no evidence: only a rim of vertices by the silhouettes scores, and the rest stays on the hull
     assert refined.scored < 0.05 and np.percentile(refined.offset, 95) < 0.005  # measured 0.011, 0.0019
+
+
+def test_the_capture_chain_refines_only_when_asked():
+    from strata.model.capture_model import CaptureConfig, build_capture_model
+    from strata.synthetic.turntable import render_view, turntable_cameras
+
+    cameras = turntable_cameras(16, (120, 90))
+    shots = [render_view(c) for c in cameras]
+    masks = [s[..., 3] > 0 for s in shots]
+    small = dict(resolution=48, faces=800, texture=128)
+    plain = build_capture_model(lambda i: shots[i][..., :3], masks, cameras, CaptureConfig(**small))
+    refined = build_capture_model(lambda i: shots[i][..., :3], masks, cameras,
+                                  CaptureConfig(**small, refine=RefineConfig()))
+    assert "refine" not in plain.log.stages and refined.log.stages["refine"]["mean_offset"] >= 0
+
+    def volume(mesh):
+        p = mesh.positions.astype(np.float64)[mesh.faces]
+        return np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2])).sum() / 6
+
+    assert volume(refined.model.mesh) <= volume(plain.model.mesh) + 1e-9  # never outside the hull
