@@ -119,7 +119,7 @@ def texture_views(mesh: TriangleMesh, photos: Callable[[int], np.ndarray], masks
         with log.stage("exposure") as entry:
             exposure = estimate_exposure(views)
             views = corrected(views, exposure)
-            entry["texels"] = exposure.texels
+            entry["pairs"] = exposure.pairs
     return atlas, views, exposure
 
 

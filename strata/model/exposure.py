@@ -6,22 +6,20 @@ and neighbouring charts differ (a patchwork). In linear light a photo's exposure
 gain per channel, so view i sees texel t as c_it = g_i · a_t (a_t the texel's radiance toward the views,
 taken as the same for all of them).
 
-**Estimate.** Per channel, in logs: l_it = G_i + A_t + ε_it, G = log g, A = log a, over the texels t that at
-least two views see (a texel one view sees says nothing about gains), with the warp's weights w_it (cos θ)
-times robust weights. Eliminating A_t = Σ_i w_it (l_it − G_i) / W_t (W_t = Σ_i w_it) leaves m equations,
+**Estimate.** In logs, l_it = G_i + A_t + ε_it (G = log g, A = log a), so two views that see the same texels
+differ by d_ij = G_i − G_j on each of them. Each view is paired with its :data:`NEIGHBOURS` nearest views by
+direction, and d_ij is the median of l_it − l_jt over the texels both see (at least :data:`MIN_SHARED` of
+them, from a random sample of at most :data:`SAMPLES` texels seen twice or more; observations darker than
+:data:`DARK` in linear light are left out, their logs are noise). The gains solve the pairs in least squares
+weighted by √(shared texels), with Σ_i G_i = 0 (the gains are relative: the geometric mean is 1, the model
+keeps the views' average exposure), per channel; they are clipped to [1/4, 4].
 
-    Σ_j (δ_ij W_i − Σ_t w_it w_jt / W_t) G_j = Σ_t w_it l_it − Σ_t (w_it / W_t) Σ_j w_jt l_jt,
-
-a weighted graph Laplacian of the views (two views linked by the texels both see), singular along G = const:
-the gains are relative, so Σ_i G_i = 0 is added (the geometric mean gain is 1, the model keeps the views'
-average exposure). Views in a part of the graph no texel links to the rest keep that part's own mean 0.
-
-**Robustness.** The hull is not the surface, so a texel is not quite the same point in every view, highlights
-move, and the silhouette's edge can bring dark background in: those residuals are not exposure. Each of
-:data:`ROUNDS` rounds reweights the residuals r_it = l_it − G_i − A_t by Cauchy weights 1 / (1 + (r/σ)²),
-σ = 2.5 · 1.4826 · median |r| (their robust spread), and observations darker than :data:`DARK` (linear) are
-left out (their logs are dominated by noise). A random sample of at most :data:`SAMPLES` linked texels
-keeps the m × m solve cheap; the gains are clipped to [1/4, 4].
+**Why neighbours and medians.** The hull is not the surface: a texel shows different points of the object in
+two views, more so the wider apart they are, and highlights move. A first version eliminated A_t over all the
+views that see a texel (a weighted Laplacian of the views with Cauchy reweighting): on lego, rendered at one
+exposure, it found gains of 0.84–1.17 and cost the dynamic texture 0.14 dB on held-out views. Nearby views
+see nearly the same points, and a median ignores the texels where they still disagree: on lego the gains
+come out 0.93–1.04.
 
 The photos are divided by their gains before fitting, so the fit sees one exposure.
 """
@@ -35,36 +33,25 @@ import numpy as np
 from strata.model.view_textures import ViewTextures
 
 SAMPLES = 100_000
-ROUNDS = 4
+NEIGHBOURS = 4
+MIN_SHARED = 200
 DARK = 2e-3
-CAUCHY = 2.5
 MAX_GAIN = 4.0
 
 
 @dataclass(frozen=True, eq=False)
 class Exposure:
-    """``gains`` (m, 3) per view and linear RGB channel (geometric mean 1 per channel); ``texels`` how many
-    linked texels the estimate used; ``spread`` the robust spread (log units) of the residuals after it."""
+    """``gains`` (m, 3) per view and linear RGB channel (geometric mean 1 per channel); ``pairs`` how many view
+    pairs the estimate used; ``spread`` the median absolute misfit (log units) of the pairs' differences."""
 
     gains: np.ndarray
-    texels: int
+    pairs: int
     spread: float
 
     def summary(self) -> str:
         luma = self.gains @ np.array([0.2126, 0.7152, 0.0722])
-        return (f"exposure: gains {luma.min():.3f}–{luma.max():.3f} (luma) from {self.texels} texels seen "
-                f"twice or more, residual spread {self.spread:.3f}")
-
-
-def _solve(logs: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """G (m,) minimizing Σ w (l − G_i − A_t)² with Σ G = 0, for logs and weights (m, n)."""
-    total = w.sum(axis=0)
-    share = w / np.maximum(total, 1e-30)
-    laplacian = np.diag(w.sum(axis=1)) - share @ w.T
-    rhs = (w * logs).sum(axis=1) - share @ (w * logs).sum(axis=0)
-    m = len(logs)
-    gauge = np.ones((m, m)) / m
-    return np.linalg.lstsq(laplacian + gauge, rhs, rcond=None)[0]
+        return (f"exposure: gains {luma.min():.3f}–{luma.max():.3f} (luma) from {self.pairs} pairs of neighbouring "
+                f"views, misfit {self.spread:.3f}")
 
 
 def estimate_exposure(views: ViewTextures, samples: int = SAMPLES, seed: int = 0) -> Exposure:
@@ -78,22 +65,32 @@ def estimate_exposure(views: ViewTextures, samples: int = SAMPLES, seed: int = 0
         return Exposure(np.ones((m, 3), np.float32), 0, 0.0)
     if len(linked) > samples:
         linked = np.sort(np.random.default_rng(seed).choice(linked, samples, replace=False))
-    w0 = np.where(usable[:, linked], flat_w[:, linked], 0).astype(np.float64)
-    logs = np.log(np.maximum(flat_c[:, linked].astype(np.float64), DARK))  # (m, n, 3)
-    gains = np.zeros((m, 3))
-    spread = 0.0
-    for c in range(3):
-        robust = np.ones_like(w0)
-        for _ in range(ROUNDS):
-            w = w0 * robust
-            g = _solve(logs[..., c], w)
-            a = (w * (logs[..., c] - g[:, None])).sum(axis=0) / np.maximum(w.sum(axis=0), 1e-30)
-            r = logs[..., c] - g[:, None] - a[None]
-            sigma = CAUCHY * 1.4826 * max(float(np.median(np.abs(r[w0 > 0]))), 1e-6)
-            robust = 1.0 / (1.0 + (r / sigma) ** 2)
-        gains[:, c] = g
-        spread = max(spread, sigma / CAUCHY)
-    return Exposure(np.clip(np.exp(gains), 1 / MAX_GAIN, MAX_GAIN).astype(np.float32), len(linked), spread)
+    seen = usable[:, linked]
+    logs = np.log(np.maximum(flat_c[:, linked], DARK))
+    angle = np.arccos(np.clip(views.directions @ views.directions.T, -1, 1))
+    np.fill_diagonal(angle, np.inf)
+    nearest = np.argsort(angle, axis=1)[:, :NEIGHBOURS]
+    rows, differences, weights = [], [], []
+    pairs = sorted({(min(a, int(b)), max(a, int(b))) for a in range(m) for b in nearest[a]})
+    for i, j in pairs:
+        both = seen[i] & seen[j]
+        count = int(both.sum())
+        if count >= MIN_SHARED:
+            rows.append((i, j))
+            differences.append(np.median(logs[i, both] - logs[j, both], axis=0))
+            weights.append(np.sqrt(count))
+    if not rows:
+        return Exposure(np.ones((m, 3), np.float32), 0, 0.0)
+    w = np.array(weights)
+    system = np.zeros((len(rows) + 1, m))
+    for r, (i, j) in enumerate(rows):
+        system[r, i], system[r, j] = w[r], -w[r]
+    system[-1] = 1.0  # the gauge: Σ G = 0
+    rhs = np.vstack([np.array(differences) * w[:, None], np.zeros((1, 3))])
+    logs_g = np.linalg.lstsq(system, rhs, rcond=None)[0]
+    misfit = (system[:-1] @ logs_g - rhs[:-1]) / w[:, None]
+    return Exposure(np.clip(np.exp(logs_g), 1 / MAX_GAIN, MAX_GAIN).astype(np.float32), len(rows),
+                    float(np.median(np.abs(misfit))))
 
 
 def corrected(views: ViewTextures, exposure: Exposure) -> ViewTextures:

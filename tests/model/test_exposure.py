@@ -45,7 +45,7 @@ def test_known_gains_come_back_up_to_their_common_scale(shots):
     relative = truth / np.exp(np.log(truth).mean(axis=0))  # the estimate's gauge: geometric mean 1 per channel
     np.testing.assert_allclose(np.exp(np.log(exposure.gains).mean(axis=0)), 1, atol=1e-5)
     np.testing.assert_allclose(exposure.gains, relative, rtol=0.02)
-    assert exposure.texels > 1000 and exposure.spread < 0.05
+    assert exposure.pairs >= VIEWS and exposure.spread < 0.02  # every view linked to its neighbours
 
 
 def test_equal_photos_get_unit_gains(shots):
