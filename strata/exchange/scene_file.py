@@ -45,7 +45,7 @@ from strata.core.images import check_image_size, read_image
 from strata.core.jsonio import read_json
 from strata.core.mesh import TriangleMesh
 from strata.exchange.mesh_file import load_trimesh, texture_coordinates
-from strata.exchange.model_file import read_any_glb
+from strata.exchange.model_file import read_any_glb, read_model_rotation
 from strata.model.displacement_bake import DisplacementMap
 from strata.render.scene import DirectionalLight, Material, Scene, SceneObject
 
@@ -63,7 +63,9 @@ def load_scene(path: str | os.PathLike, light: np.ndarray | None = None) -> Scen
     if path.suffix.lower() == ".json":
         scene = _read_scene_json(path)
     elif path.suffix.lower() == ".glb":
-        scene = Scene((model_object(path),), (DirectionalLight(DEFAULT_LIGHT),))
+        # the world's up is the capture's (the file's root rotation turns it to +Y), so views orbit it upright
+        up = read_model_rotation(path).T @ np.array([0.0, 1.0, 0.0])
+        scene = Scene((model_object(path),), (DirectionalLight(DEFAULT_LIGHT),), up=tuple(float(v) for v in up))
     elif path.suffix.lower() in MESH_FILES:
         mesh, texture = _read_mesh(path, path, "file")
         scene = Scene((SceneObject(mesh, material=Material(texture=texture), name=path.name),),

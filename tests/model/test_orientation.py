@@ -73,3 +73,18 @@ def test_smooth_normals_agree_across_seams_and_follow_the_surface():
     assert np.einsum("ij,ij->i", normals, radial)[used].min() > 0.99  # a sphere's smooth normal is its radius
     _, first, inverse = np.unique(sphere.positions, axis=0, return_index=True, return_inverse=True)
     np.testing.assert_array_equal(normals, normals[first][inverse.reshape(-1)])  # copies of a point agree
+
+
+def test_a_captured_model_opens_with_the_captures_up(tmp_path):
+    """strata view / render (without cameras) orbit a captured model about its capture's up (issue 12)."""
+    from strata.exchange.model_file import write_model_glb
+    from strata.exchange.scene_file import load_scene
+    from strata.synthetic.glossy import GlossyModel
+
+    path = tmp_path / "m.glb"
+    orientation = capture_orientation(turntable_cameras(24), np.zeros(3))  # a z-up turntable
+    write_model_glb(path, GlossyModel(size=(16, 32), views=24, basis=(2, 1, 1)).build().stored(), orientation)
+    np.testing.assert_allclose(load_scene(path).up, orientation.up, atol=1e-9)
+    plain = tmp_path / "plain.glb"
+    write_model_glb(plain, GlossyModel(size=(16, 32), views=24, basis=(2, 1, 1)).build().stored())
+    assert load_scene(plain).up == (0.0, 1.0, 0.0)  # files without a rotation: as before
