@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from strata.capture.capture import Capture
-from strata.capture.formats.native import check_one_to_one
+from strata.capture.formats.native import check_one_to_one, the_one_file
 from strata.core.camera import Camera
 from strata.core.errors import InputError
 from strata.core.images import image_size
@@ -50,15 +50,7 @@ def par_files(folder: Path) -> list[Path]:
 
 def find_par_file(path: Path) -> Path:
     """``path`` itself if it is a file, else the one ``*_par.txt`` in the folder ``path``."""
-    if path.is_file():
-        return path
-    found = par_files(path)
-    if not found:
-        raise InputError(path, "*" + PAR_SUFFIX, "no Middlebury camera file in this folder")
-    if len(found) > 1:
-        raise InputError(path, "*" + PAR_SUFFIX, f"{len(found)} camera files ({', '.join(p.name for p in found)}): "
-                         "pass the one to use")
-    return found[0]
+    return the_one_file(path, par_files(path), "*" + PAR_SUFFIX, "Middlebury camera file")
 
 
 def read_middlebury(path: str | os.PathLike) -> Capture:

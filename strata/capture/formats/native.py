@@ -61,6 +61,20 @@ def check_one_to_one(folder: Path, images: list[Path], source: str | os.PathLike
                          f"{extra[0].name} has no camera")
 
 
+def the_one_file(path: Path, found: list[Path], pattern: str, what: str) -> Path:
+    """``path`` itself if it is a file, else the one of ``found`` (the ``pattern`` files in the folder
+    ``path``), or InputError when there is none or more than one; ``what`` names one such file."""
+    if path.is_file():
+        return path
+    if not found:
+        raise InputError(path, pattern, f"no {what} in this folder")
+    if len(found) > 1:
+        plural = what.split(" ", 1)[-1] + "s"  # "RTI light file" → "light files", as the messages said
+        raise InputError(path, pattern, f"{len(found)} {plural} ({', '.join(p.name for p in found)}): "
+                         "pass the one to use")
+    return found[0]
+
+
 def _find_mask(folder: Path, stem: str) -> Path | None:
     for suffix in (".png", *IMAGE_SUFFIXES):
         p = folder / (stem + suffix)

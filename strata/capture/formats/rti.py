@@ -41,7 +41,7 @@ from pathlib import Path, PureWindowsPath
 import numpy as np
 
 from strata.capture.capture import Capture, Light
-from strata.capture.formats.native import check_horizon, read_lights
+from strata.capture.formats.native import check_horizon, read_lights, the_one_file
 from strata.core.camera import Camera
 from strata.core.errors import InputError
 from strata.core.images import IMAGE_SUFFIXES, image_size
@@ -69,15 +69,7 @@ def is_rti(folder: Path) -> bool:
 
 def find_lp_file(path: Path) -> Path:
     """``path`` itself if it is a file, else the one ``.lp`` in the folder ``path``."""
-    if path.is_file():
-        return path
-    found = lp_files(path)
-    if not found:
-        raise InputError(path, "*" + LP_SUFFIX, "no RTI light file in this folder")
-    if len(found) > 1:
-        raise InputError(path, "*" + LP_SUFFIX, f"{len(found)} light files ({', '.join(p.name for p in found)}): "
-                         "pass the one to use")
-    return found[0]
+    return the_one_file(path, lp_files(path), "*" + LP_SUFFIX, "RTI light file")
 
 
 def read_lp(path: str | os.PathLike) -> list[tuple[int, str, np.ndarray]]:
