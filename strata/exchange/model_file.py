@@ -30,7 +30,7 @@ import numpy as np
 from strata.core.errors import InputError
 from strata.exchange.displacement_ext import DISPLACEMENT, build_displacement, read_displacement
 from strata.exchange.dynamic_texture_ext import EXTENSION, build_dynamic_texture, read_dynamic_texture
-from strata.exchange.gltf_container import GlbBuilder, mesh_primitive, read_glb, write_glb
+from strata.exchange.gltf_container import GlbBuilder, GlbFile, mesh_primitive, read_glb, write_glb
 from strata.model.displacement_bake import DisplacementMap, vertex_tangents
 from strata.model.dynamic_model import DynamicModel
 from strata.model.orientation import Orientation
@@ -73,9 +73,13 @@ def read_model_glb(path: str | os.PathLike) -> DynamicModel:
 
 
 def read_model_rotation(path: str | os.PathLike) -> np.ndarray:
-    """The rotation (3, 3) a model's root node applies, mesh frame → glTF +Y up: from ``nodes[0].rotation``, a
-    unit quaternion (x, y, z, w); the identity when the node has none (files from before it was written)."""
-    glb = read_glb(path)
+    """The rotation (3, 3) a model's root node applies, mesh frame → glTF +Y up (:func:`root_rotation`)."""
+    return root_rotation(read_glb(path))
+
+
+def root_rotation(glb: GlbFile) -> np.ndarray:
+    """The rotation (3, 3) of ``nodes[0].rotation``, a unit quaternion (x, y, z, w); the identity when the node
+    has none (files from before it was written)."""
     node = glb.root.member("nodes").items(min_length=1)[0]
     if not node.has("rotation"):
         return np.eye(3)
@@ -125,12 +129,13 @@ def read_displaced_glb(path: str | os.PathLike) -> DisplacementMap:
     return read_displacement(read_glb(path))
 
 
-def read_any_glb(path: str | os.PathLike) -> DynamicModel | DisplacementMap:
-    """The model of any Strata .glb: its displacement map when its material carries ``STRATA_displacement``
-    (an appearance beside it is not drawn yet), else its dynamic texture; InputError naming the bad field."""
+def read_any_glb(path: str | os.PathLike) -> tuple[DynamicModel | DisplacementMap, np.ndarray]:
+    """The model of any Strata .glb — its displacement map when its material carries ``STRATA_displacement``
+    (an appearance beside it is not drawn yet), else its dynamic texture — and its :func:`root_rotation`, from
+    one read of the file; InputError naming the bad field."""
     glb = read_glb(path)
     materials = glb.root.object().get("materials")
     first = materials[0] if isinstance(materials, list) and materials else None
     extensions = first.get("extensions") if isinstance(first, dict) else None
     displaced = isinstance(extensions, dict) and DISPLACEMENT in extensions
-    return read_displacement(glb) if displaced else read_dynamic_texture(glb)
+    return (read_displacement(glb) if displaced else read_dynamic_texture(glb)), root_rotation(glb)

@@ -45,7 +45,7 @@ from strata.core.images import check_image_size, read_image
 from strata.core.jsonio import read_json
 from strata.core.mesh import TriangleMesh
 from strata.exchange.mesh_file import load_trimesh, texture_coordinates
-from strata.exchange.model_file import read_any_glb, read_model_rotation
+from strata.exchange.model_file import read_any_glb
 from strata.model.displacement_bake import DisplacementMap
 from strata.render.scene import DirectionalLight, Material, Scene, SceneObject
 
@@ -63,9 +63,10 @@ def load_scene(path: str | os.PathLike, light: np.ndarray | None = None) -> Scen
     if path.suffix.lower() == ".json":
         scene = _read_scene_json(path)
     elif path.suffix.lower() == ".glb":
+        obj, rotation = model_object(path)
         # the world's up is the capture's (the file's root rotation turns it to +Y), so views orbit it upright
-        up = read_model_rotation(path).T @ np.array([0.0, 1.0, 0.0])
-        scene = Scene((model_object(path),), (DirectionalLight(DEFAULT_LIGHT),), up=tuple(float(v) for v in up))
+        up = rotation.T @ np.array([0.0, 1.0, 0.0])
+        scene = Scene((obj,), (DirectionalLight(DEFAULT_LIGHT),), up=tuple(float(v) for v in up))
     elif path.suffix.lower() in MESH_FILES:
         mesh, texture = _read_mesh(path, path, "file")
         scene = Scene((SceneObject(mesh, material=Material(texture=texture), name=path.name),),
@@ -77,12 +78,13 @@ def load_scene(path: str | os.PathLike, light: np.ndarray | None = None) -> Scen
     return scene.validated(path)
 
 
-def model_object(path: Path, transform: np.ndarray | None = None) -> SceneObject:
-    """The scene object of a Strata ``.glb``: displaced (``STRATA_displacement``) or dynamic-textured."""
-    model = read_any_glb(path)
+def model_object(path: Path, transform: np.ndarray | None = None) -> tuple[SceneObject, np.ndarray]:
+    """The scene object of a Strata ``.glb`` — displaced (``STRATA_displacement``) or dynamic-textured — and
+    the rotation its root node applies (mesh frame → +Y up)."""
+    model, rotation = read_any_glb(path)
     if isinstance(model, DisplacementMap):
-        return SceneObject.displaced(model, transform, name=path.name)
-    return SceneObject.dynamic(model, transform, name=path.name)
+        return SceneObject.displaced(model, transform, name=path.name), rotation
+    return SceneObject.dynamic(model, transform, name=path.name), rotation
 
 
 def scene_files(path: str | os.PathLike) -> list[Path]:
@@ -164,7 +166,7 @@ def _read_scene_json(path: Path) -> Scene:
             file = path.parent / fields.string(entry["model"], path, f"{where}.model")
             if not file.is_file():
                 raise InputError(path, f"{where}.model", f"{file} not found")
-            objects.append(model_object(file, transform))
+            objects.append(model_object(file, transform)[0])
         else:
             file = path.parent / fields.string(entry["mesh"], path, f"{where}.mesh")
             mesh, file_texture = _read_mesh(file, path, f"{where}.mesh")
