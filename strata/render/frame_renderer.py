@@ -16,6 +16,8 @@ context (a window's, when one is given). ``raster`` draws displaced objects as t
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import moderngl
 import numpy as np
 
@@ -105,16 +107,14 @@ class FrameRenderer:
 
     def _surface_scene(self, scene: Scene) -> Scene | None:
         """The scene of the objects the surface technique draws (``scene`` itself when that is all), or None."""
-        if self.displacement is None:
-            objects = tuple(SceneObject(o.mesh, o.transform, o.material, None, o.name) if o.displacement is not None
-                            else o for o in scene.objects)
-            return scene if objects == scene.objects else Scene(objects, scene.lights, scene.ambient,
-                                                                scene.background, scene.up)
-        objects = tuple(o for o in scene.objects if o.displacement is None)
+        if self.displacement is None:  # raster: displaced objects as their plain base meshes
+            objects = tuple(replace(o, displacement=None) if o.displacement is not None else o for o in scene.objects)
+        else:
+            objects = tuple(o for o in scene.objects if o.displacement is None)
         if not objects:
             return None
-        return scene if len(objects) == len(scene.objects) else Scene(objects, scene.lights, scene.ambient,
-                                                                      scene.background, scene.up)
+        # SceneObject compares by identity (eq=False): equal tuples hold the very same objects
+        return scene if objects == scene.objects else replace(scene, objects=objects)
 
     def _render_surface(self, scene: Scene, camera: Camera) -> Frame:
         if not self.surface.gpu:
