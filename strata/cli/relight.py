@@ -2,11 +2,13 @@
 
 ``build CAPTURE -o MODEL.glb [--basis auto|Y,U,V] [--budget B] [--sphere KIND:cx,cy,r | --lights FILE]`` fits
 the relightable dynamic texture (by default the basis counts and coefficient functions chosen on held-out
-training lights, within B bytes per pixel) and writes the model file; ``--lights`` takes the directions from a
-``.lp`` or ``lights.json`` (a calibrated dome's, for a capture without a sphere). ``render MODEL --light x,y,z
--o OUT.png`` (or ``--lights lights.json -o DIR``) relights it; ``eval`` measures relighting quality on held-out
-lights. Light directions are in the brief's camera frame (x right, y down, z forward, pointing toward the
-light), as in ``lights.json``.
+training lights, within B bytes per pixel) and writes the model file, its quad standing where the photographed
+surface was in the capture's world with the capture's camera beside it (:mod:`strata.model.image_plane`);
+``--lights`` takes the directions from a ``.lp`` or ``lights.json`` (a calibrated dome's, for a capture without a
+sphere). ``render MODEL --light x,y,z -o OUT.png`` (or ``--lights lights.json|FILE.lp -o DIR``) relights it
+through the capture's camera; ``eval`` measures relighting quality on held-out lights. Light directions are in
+the capture camera's frame (x right, y down, z forward, pointing toward the light), as in ``lights.json``; the
+same light in the world, as ``strata render --light`` takes it, is l_w = Rᵀ l_c (docs/conventions.md).
 
 ``strata relight eval CAPTURE --holdout K``: relighting quality on held-out lights (thesis ch. 4, §6.2).
 
@@ -28,11 +30,12 @@ import numpy as np
 from tqdm import tqdm
 
 from strata.capture.formats import load_capture
-from strata.capture.formats.native import HORIZON, check_horizon, read_lights
+from strata.capture.formats.native import HORIZON, check_horizon
 from strata.capture.formats.rti import match_lights, read_light_file, read_photo_folder
 from strata.capture.light_estimation import Circle, chrome_light, luminance, matte_light
 from strata.cli.outputs import FILE, FOLDER, Output, add_overwrite_option, capture_inputs, plan
 from strata.cli.render import parse_vector
+from strata.core.camera import Camera
 from strata.core.colour import linear_to_srgb8, srgb_to_linear
 from strata.core.errors import InputError
 from strata.core.images import write_png
@@ -47,11 +50,13 @@ from strata.eval.relight import (
     folds,
     to_surface_frame,
 )
-from strata.exchange.model_file import read_model_glb, write_model_glb
+from strata.exchange.model_file import read_any_glb, write_model_glb
 from strata.model.dynamic_texture import DynamicTextureConfig
+from strata.model.image_plane import image_plane
+from strata.model.orientation import capture_orientation
 from strata.model.relightable import DEFAULT_BUDGET, fit_relightable_report
 from strata.render.frame_renderer import FrameRenderer
-from strata.render.scene import front_camera, single_model_scene
+from strata.render.scene import DirectionalLight, Scene, SceneObject
 from strata.render.techniques import names
 
 
@@ -92,14 +97,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                                 description="Render a relightable model under new light directions.")
     render.add_argument("model", metavar="MODEL.glb", type=Path)
     group = render.add_mutually_exclusive_group(required=True)
-    group.add_argument("--light", type=parse_vector, metavar="x,y,z", help="one light direction (camera frame)")
-    group.add_argument("--lights", type=Path, metavar="lights.json", help="one PNG per entry, named by its file")
+    group.add_argument("--light", type=parse_vector, metavar="x,y,z",
+                       help="one light direction in the capture camera's frame (x right, y down, z forward, toward "
+                            "the light), as lights.json has it; strata render takes the same light in the world")
+    group.add_argument("--lights", type=Path, metavar="lights.json|FILE.lp",
+                       help="one PNG per entry, named by its photo")
     render.add_argument("-o", "--output", type=Path, required=True, metavar="OUT.png|DIR",
                         help="a PNG file with --light, a new (or empty) folder with --lights")
     add_overwrite_option(render)
     render.add_argument("--technique", choices=names("surface"), default="software",
-                        help="the CPU reference (default) or a GPU technique; all draw the model's quad from its "
-                             "own camera, pixel for pixel")
+                        help="the CPU reference (default) or a GPU technique; all draw the model from its "
+                             "capture's camera, pixel for pixel")
     render.set_defaults(func=run_render)
 
 
@@ -177,7 +185,7 @@ def run_build(args: argparse.Namespace) -> int:
     if not (args.budget > 0 and np.isfinite(args.budget)):
         raise InputError("--budget", "budget", f"expected a positive number of bytes per pixel, got {args.budget}")
     plan(args, [Output(args.output, FILE)], [*capture_inputs(args.capture), args.lights])
-    _, photos, lights = _lit_capture(args.capture, args.sphere, args.lights)
+    capture, photos, lights = _lit_capture(args.capture, args.sphere, args.lights)
     auto = args.basis == "auto"
     if not auto and max(args.basis) >= len(photos):
         raise InputError("--basis", "basis", f"at most {len(photos) - 1} basis images from {len(photos)} images")
@@ -185,37 +193,59 @@ def run_build(args: argparse.Namespace) -> int:
     config = DynamicTextureConfig() if auto else DynamicTextureConfig(basis=args.basis)
     model, report = fit_relightable_report(linear, to_surface_frame(lights), config, basis="auto" if auto else None,
                                            budget=args.budget)
-    write_model_glb(args.output, replace(model.stored(), fit=report.record()))
+    plane = image_plane(_fixed_camera(capture))
+    stored = replace(model.stored(), mesh=plane.quad(), fit=report.record())
+    write_model_glb(args.output, stored, capture_orientation([plane.camera], plane.translation), plane)
     print(f"relightable model {args.output}: {len(photos)} images, basis {'/'.join(map(str, model.basis_counts))}, "
           f"{args.output.stat().st_size} bytes ({model.nbytes() / photos[0][..., 0].size:.2f} B/px in planes)")
     print(f"  {report.summary()}")
+    depth = "the world origin's depth" if plane.depth_source == "capture" else "default depth: longer side 1 unit"
+    print(f"  placed in the capture's world: the image plane at depth {plane.depth:.4g} ({depth}), the capture's "
+          "camera beside it")
     return 0
+
+
+def _fixed_camera(capture) -> Camera:
+    """The capture's one camera (every image's, as a fixed-camera capture has), or InputError."""
+    first = capture.cameras[0]
+    for i, camera in enumerate(capture.cameras[1:], start=1):
+        if not (np.allclose(camera.K, first.K, rtol=1e-6, atol=1e-9) and np.allclose(camera.R, first.R, atol=1e-9)
+                and np.allclose(camera.t, first.t, rtol=1e-6, atol=1e-9)):
+            raise InputError(capture.source, f"{camera.name or f'camera {i}'}", "differs from the first image's "
+                             "camera: a relightable model needs one fixed camera for every photo")
+    return first
 
 
 def run_render(args: argparse.Namespace) -> int:
     plan(args, [Output(args.output, FILE if args.light is not None else FOLDER)], [args.model, args.lights])
-    model = read_model_glb(args.model)
+    stored = read_any_glb(args.model)
+    if stored.plane is None:
+        raise InputError(args.model, "model", "not a relightable model (a texture that varies with the light, "
+                         "from strata relight build): render it with strata render")
     if args.light is not None:
         jobs = [(args.light, args.output, "--light")]
     else:
-        entries = read_lights(args.lights)
         jobs = [(light.direction, args.output / Path(light.file).with_suffix(".png").name, f"{light.file}.direction")
-                for light in entries]
+                for light in read_light_file(args.lights)]
     for direction, _, field in jobs:
         if not direction[2] < 0:
             raise InputError(args.lights or "--light", field, "the light is behind the surface (need z < 0: toward "
                              "the camera side)")
-    camera = front_camera(model.texture.size)
+    plane = stored.plane
+    obj = SceneObject.dynamic(stored.model, plane.transform, name=args.model.name)
+
+    def scene(direction: np.ndarray) -> Scene:
+        return Scene((obj,), (DirectionalLight(plane.world_light(direction)),))
+
     renderer = FrameRenderer(args.technique, "object")
     try:
-        renderer.check(single_model_scene(model, to_surface_frame(jobs[0][0][None])[0]))
+        renderer.check(scene(jobs[0][0]))
         with atomic_path(args.output) as tmp:
             if args.lights is not None:
                 tmp.mkdir()
             for direction, out, _ in jobs:
                 target = tmp if args.light is not None else tmp / out.name
-                frame = renderer.render(single_model_scene(model, to_surface_frame(direction[None])[0]), camera)
-                write_png(target, linear_to_srgb8(frame.colour))
+                write_png(target, linear_to_srgb8(renderer.render(scene(direction), plane.camera).colour))
     finally:
         renderer.release()
     print(f"rendered {len(jobs)} image{'s' if len(jobs) != 1 else ''} -> {args.output}")

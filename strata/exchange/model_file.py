@@ -9,7 +9,9 @@
   viewers show it standing; the mesh and the texture's directions stay in the capture's frame, and
   :func:`read_model_glb` reads them there (the node's rotation un-applied), so the capture's own cameras still
   see the model as the photos did. :func:`read_model_rotation` gives the rotation (identity for files
-  without one).
+  without one). A relightable model's quad is placed in its capture's world, with the capture's camera
+  beside it (:mod:`strata.exchange.capture_camera`); :func:`read_any_glb` returns that
+  :class:`~strata.model.image_plane.ImagePlane` (inferred for files written before it).
 * :func:`write_displaced_glb` / :func:`read_displaced_glb`: a displacement-mapped model (thesis §5). The base
   mesh with ``NORMAL`` (the displacement directions) and ``TANGENT``, ``materials[0].extensions.
   STRATA_displacement`` (:mod:`strata.exchange.displacement_ext`) and the tangent-space normal map as the
@@ -24,39 +26,55 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
 from strata.core.errors import InputError
+from strata.exchange.capture_camera import image_plane_gltf, node_rotation, quaternion, read_image_plane
 from strata.exchange.displacement_ext import DISPLACEMENT, build_displacement, read_displacement
 from strata.exchange.dynamic_texture_ext import EXTENSION, build_dynamic_texture, read_dynamic_texture
 from strata.exchange.gltf_container import GlbBuilder, GlbFile, mesh_primitive, read_glb, write_glb
 from strata.model.displacement_bake import DisplacementMap, vertex_tangents
 from strata.model.dynamic_model import DynamicModel
+from strata.model.image_plane import ImagePlane, legacy_image_plane
 from strata.model.orientation import Orientation
 
-__all__ = ["DISPLACEMENT", "EXTENSION", "read_any_glb", "read_displaced_glb", "read_model_glb",
+__all__ = ["DISPLACEMENT", "EXTENSION", "StoredModel", "read_any_glb", "read_displaced_glb", "read_model_glb",
            "read_model_rotation", "write_displaced_glb", "write_model_glb"]
 
 SAMPLERS = [{"magFilter": 9729, "minFilter": 9729}]  # LINEAR
 
 
-def write_model_glb(path: str | os.PathLike, model: DynamicModel, orientation: Orientation | None = None) -> Path:
-    """Write ``model`` as a .glb (atomically); with ``orientation`` (a capture's up), its node turns the
-    capture's frame to glTF's +Y up."""
+def write_model_glb(path: str | os.PathLike, model: DynamicModel, orientation: Orientation | None = None,
+                    plane: ImagePlane | None = None) -> Path:
+    """Write ``model`` as a .glb (atomically); with ``orientation`` (a capture's up), its root node turns the
+    capture's frame to glTF's +Y up; with ``plane`` (a relightable model's), the mesh stands in the capture's
+    world and the capture's camera is written beside it."""
+    if plane is not None and model.parameter != "light":
+        raise ValueError("only a relightable (fixed-camera) model has an image plane")
     b = GlbBuilder()
     primitive = mesh_primitive(b, model.mesh)
     base, extension = build_dynamic_texture(b, model)
     node = {"mesh": 0, "name": f"dynamic texture ({model.parameter})"}
     if orientation is not None and orientation.up is not None:
-        node["rotation"] = orientation.quaternion
+        node["rotation"] = quaternion(orientation.rotation)
         node["extras"] = {"captureUp": [float(v) for v in orientation.up],
                           "frame": "rotation: the capture's frame (POSITION, NORMAL, the dynamic texture's "
                                    "directions) to +Y up"}
+    cameras = {}
+    if plane is None:
+        nodes = [node]
+    else:
+        del node["mesh"]
+        node["name"] = "capture world"
+        node.setdefault("extras", {})["frame"] = ("rotation: the capture's world to +Y up; the mesh's node places "
+                                                  "the quad (the surface frame of the texture's light directions)")
+        nodes, cameras["cameras"] = image_plane_gltf(plane, node)
     gltf = {
         "asset": {"version": "2.0", "generator": "strata"},
         "extensionsUsed": [EXTENSION],
-        "scene": 0, "scenes": [{"nodes": [0]}], "nodes": [node],
+        "scene": 0, "scenes": [{"nodes": [0]}], "nodes": nodes, **cameras,
         "meshes": [{"primitives": [primitive]}],
         "materials": [{"pbrMetallicRoughness": {"baseColorTexture": {"index": 0}, "metallicFactor": 0.0,
                                                 "roughnessFactor": 1.0},
@@ -80,17 +98,7 @@ def read_model_rotation(path: str | os.PathLike) -> np.ndarray:
 def root_rotation(glb: GlbFile) -> np.ndarray:
     """The rotation (3, 3) of ``nodes[0].rotation``, a unit quaternion (x, y, z, w); the identity when the node
     has none (files from before it was written)."""
-    node = glb.root.member("nodes").items(min_length=1)[0]
-    if not node.has("rotation"):
-        return np.eye(3)
-    field = node.member("rotation")
-    q = np.array([v.number(-1.0, 1.0) for v in field.items(length=4)])
-    if abs(np.linalg.norm(q) - 1) > 1e-3:
-        raise field.error(f"expected a unit quaternion, got length {np.linalg.norm(q):.6g}")
-    x, y, z, w = q / np.linalg.norm(q)
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+    return node_rotation(glb.root.member("nodes").items(min_length=1)[0])
 
 
 def write_displaced_glb(path: str | os.PathLike, dmap: DisplacementMap, appearance: DynamicModel | None = None) -> Path:
@@ -129,13 +137,29 @@ def read_displaced_glb(path: str | os.PathLike) -> DisplacementMap:
     return read_displacement(read_glb(path))
 
 
-def read_any_glb(path: str | os.PathLike) -> tuple[DynamicModel | DisplacementMap, np.ndarray]:
+class StoredModel(NamedTuple):
+    """What a Strata .glb holds: the ``model``, its root node's ``rotation`` (mesh or capture frame → +Y up),
+    and for a relightable model its ``plane`` (recorded, or inferred for older files; None otherwise)."""
+
+    model: DynamicModel | DisplacementMap
+    rotation: np.ndarray
+    plane: ImagePlane | None
+
+
+def read_any_glb(path: str | os.PathLike) -> StoredModel:
     """The model of any Strata .glb — its displacement map when its material carries ``STRATA_displacement``
-    (an appearance beside it is not drawn yet), else its dynamic texture — and its :func:`root_rotation`, from
-    one read of the file; InputError naming the bad field."""
+    (an appearance beside it is not drawn yet), else its dynamic texture — with its :func:`root_rotation` and
+    image plane, from one read of the file; InputError naming the bad field."""
     glb = read_glb(path)
     materials = glb.root.object().get("materials")
     first = materials[0] if isinstance(materials, list) and materials else None
     extensions = first.get("extensions") if isinstance(first, dict) else None
-    displaced = isinstance(extensions, dict) and DISPLACEMENT in extensions
-    return (read_displacement(glb) if displaced else read_dynamic_texture(glb)), root_rotation(glb)
+    if isinstance(extensions, dict) and DISPLACEMENT in extensions:
+        return StoredModel(read_displacement(glb), root_rotation(glb), None)
+    model = read_dynamic_texture(glb)
+    plane = read_image_plane(glb.root.member("nodes").items(min_length=1))
+    if plane is None and model.parameter == "light":
+        plane = legacy_image_plane(model.texture.size)
+    elif plane is not None and model.parameter != "light":
+        raise glb.error("nodes[0].children", "only a relightable model is placed by a capture camera")
+    return StoredModel(model, root_rotation(glb), plane)

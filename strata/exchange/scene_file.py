@@ -1,7 +1,9 @@
 """Scene files: several models and ordinary meshes placed with transforms, and the lights (JSON).
 
 Accepted wherever a MODEL is (``strata render``, ``strata view``): a ``.glb`` model file is a scene of that
-one model at the origin (dynamic-textured, or displaced when it carries ``STRATA_displacement``), a mesh file
+one model where its file puts it (dynamic-textured, or displaced when it carries ``STRATA_displacement``; a
+relightable model on its image plane in the capture's world, lit from its camera unless a light is given,
+:mod:`strata.model.image_plane`), a mesh file
 (PLY, OBJ, STL, OFF) one ordinary mesh; a ``.json`` file is read as
 below. Paths are relative to the scene file. Colours are linear RGB; directions are world-frame unit vectors
 pointing toward the light.
@@ -45,12 +47,13 @@ from strata.core.images import check_image_size, read_image
 from strata.core.jsonio import read_json
 from strata.core.mesh import TriangleMesh
 from strata.exchange.mesh_file import load_trimesh, texture_coordinates
-from strata.exchange.model_file import read_any_glb
+from strata.exchange.model_file import StoredModel, read_any_glb
 from strata.model.displacement_bake import DisplacementMap
 from strata.render.scene import DirectionalLight, Material, Scene, SceneObject
 
 MESH_FILES = (".ply", ".obj", ".stl", ".off")
 DEFAULT_LIGHT = np.array([0.3, 0.5, 0.81]) / np.linalg.norm([0.3, 0.5, 0.81])
+FRONT_LIGHT = np.array([0.0, 0.0, -1.0])  # camera frame: the light at the camera
 _MATERIAL_KEYS = {"colour", "texture", "ambient", "diffuse", "specular", "shininess"}
 
 
@@ -63,10 +66,12 @@ def load_scene(path: str | os.PathLike, light: np.ndarray | None = None) -> Scen
     if path.suffix.lower() == ".json":
         scene = _read_scene_json(path)
     elif path.suffix.lower() == ".glb":
-        obj, rotation = model_object(path)
+        obj, stored = model_object(path)
         # the world's up is the capture's (the file's root rotation turns it to +Y), so views orbit it upright
-        up = rotation.T @ np.array([0.0, 1.0, 0.0])
-        scene = Scene((obj,), (DirectionalLight(DEFAULT_LIGHT),), up=tuple(float(v) for v in up))
+        up = stored.rotation.T @ np.array([0.0, 1.0, 0.0])
+        # a relightable model is lit from its camera by default: a world light behind its surface means nothing
+        default = DEFAULT_LIGHT if stored.plane is None else stored.plane.world_light(FRONT_LIGHT)
+        scene = Scene((obj,), (DirectionalLight(default),), up=tuple(float(v) for v in up))
     elif path.suffix.lower() in MESH_FILES:
         mesh, texture = _read_mesh(path, path, "file")
         scene = Scene((SceneObject(mesh, material=Material(texture=texture), name=path.name),),
@@ -78,13 +83,16 @@ def load_scene(path: str | os.PathLike, light: np.ndarray | None = None) -> Scen
     return scene.validated(path)
 
 
-def model_object(path: Path, transform: np.ndarray | None = None) -> tuple[SceneObject, np.ndarray]:
-    """The scene object of a Strata ``.glb`` — displaced (``STRATA_displacement``) or dynamic-textured — and
-    the rotation its root node applies (mesh frame → +Y up)."""
-    model, rotation = read_any_glb(path)
-    if isinstance(model, DisplacementMap):
-        return SceneObject.displaced(model, transform, name=path.name), rotation
-    return SceneObject.dynamic(model, transform, name=path.name), rotation
+def model_object(path: Path, transform: np.ndarray | None = None) -> tuple[SceneObject, StoredModel]:
+    """The scene object of a Strata ``.glb`` — displaced (``STRATA_displacement``) or dynamic-textured; a
+    relightable model placed on its image plane in the capture's world, then by ``transform`` — and what the
+    file holds (its root node's rotation, mesh frame → +Y up; the plane)."""
+    stored = read_any_glb(path)
+    if isinstance(stored.model, DisplacementMap):
+        return SceneObject.displaced(stored.model, transform, name=path.name), stored
+    if stored.plane is not None:
+        transform = stored.plane.transform if transform is None else np.asarray(transform) @ stored.plane.transform
+    return SceneObject.dynamic(stored.model, transform, name=path.name), stored
 
 
 def scene_files(path: str | os.PathLike) -> list[Path]:

@@ -30,7 +30,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from strata.core.camera import Camera
 
@@ -51,12 +50,6 @@ class Orientation:
     estimate: np.ndarray
     image_axis: str
     rotation: np.ndarray
-
-    @property
-    def quaternion(self) -> list[float]:
-        """The rotation as glTF's node ``rotation``: a unit quaternion (x, y, z, w)."""
-        q = Rotation.from_matrix(self.rotation).as_quat()
-        return [float(v) for v in (q if q[3] >= 0 else -q)]
 
     def summary(self) -> str:
         if self.up is None:

@@ -21,13 +21,16 @@ import os
 import struct
 import warnings
 import zlib
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, seed, settings
 from hypothesis import strategies as st
+from scipy.spatial.transform import Rotation
 
+from strata.core.camera import Camera
 from strata.core.errors import InputError
 
 EXAMPLES = int(os.environ.get("STRATA_FUZZ_EXAMPLES", "200"))
@@ -51,8 +54,9 @@ SPECIAL = [None, True, False, "", "7", "abc", [], {}, [0], [[]], {"a": 1}, 0, 1,
 
 
 def small_files(folder: Path) -> dict[str, Path]:
-    """A relightable dynamic-texture model (8×8 texels, basis 3/1/1, a 4×4 LUT) and a displacement map over
-    a quad (8×8), written by the real writers."""
+    """A relightable dynamic-texture model (8×8 texels, basis 3/1/1, a 4×4 LUT), the same model placed in a
+    capture's world by a turned camera (with the +Y-up root), and a displacement map over a quad (8×8), written
+    by the real writers."""
     from fixtures.lit_captures import relief_capture
 
     from strata.core.colour import srgb_to_linear
@@ -61,6 +65,8 @@ def small_files(folder: Path) -> dict[str, Path]:
     from strata.exchange.model_file import write_displaced_glb, write_model_glb
     from strata.model.displacement_bake import DisplacementMap
     from strata.model.dynamic_texture import DynamicTextureConfig
+    from strata.model.image_plane import image_plane
+    from strata.model.orientation import capture_orientation
     from strata.model.relightable import fit_relightable
 
     photos, lights = relief_capture(count=8, size=8)
@@ -71,7 +77,13 @@ def small_files(folder: Path) -> dict[str, Path]:
     normals = np.zeros((8, 8, 3), np.float32)
     normals[..., 2] = 1
     dmap = DisplacementMap(quad(2.0, 1.5), height, normals, np.float32([[0, 0.2], [0, 0.2]]), 0.9)
-    return {"model": write_model_glb(folder / "model.glb", model),
+    camera = Camera(np.array([[9.0, 0.2, 3.4], [0.0, 8.0, 3.6], [0.0, 0.0, 1.0]]),
+                    Rotation.from_euler("xyz", [20, -30, 10], degrees=True).as_matrix(), np.array([0.1, 0.2, 2.5]),
+                    8, 8)
+    plane = image_plane(camera)
+    placed = write_model_glb(folder / "placed.glb", replace(model, mesh=plane.quad()),
+                             capture_orientation([camera], plane.translation), plane)
+    return {"model": write_model_glb(folder / "model.glb", model), "placed": placed,
             "displaced": write_displaced_glb(folder / "displaced.glb", dmap)}
 
 
@@ -254,7 +266,19 @@ def render_displaced(dmap) -> np.ndarray:
                                                                            0.8).reshape(-1)])
 
 
-LOADERS = {"model": ("read_model_glb", render_model), "displaced": ("read_displaced_glb", render_displaced)}
+def render_placed(stored) -> np.ndarray:
+    """A 8×8 software frame of a placed relightable model through its capture camera, lit from the front."""
+    from strata.render import software
+    from strata.render.scene import DirectionalLight, Scene, SceneObject
+
+    scene = Scene((SceneObject.dynamic(stored.model, stored.plane.transform),),
+                  (DirectionalLight(stored.plane.world_light(np.array([0.2, -0.3, -0.93]) / np.linalg.norm(
+                      [0.2, -0.3, -0.93]))),))
+    return software.render(scene, stored.plane.camera).colour
+
+
+LOADERS = {"model": ("read_model_glb", render_model), "placed": ("read_any_glb", render_placed),
+           "displaced": ("read_displaced_glb", render_displaced)}
 
 
 @pytest.fixture(scope="module")
@@ -287,6 +311,7 @@ def fuzz_test(name: str):
 
 
 test_fuzz_read_model_glb = fuzz_test("model")
+test_fuzz_read_placed_model_glb = fuzz_test("placed")
 test_fuzz_read_displaced_glb = fuzz_test("displaced")
 
 

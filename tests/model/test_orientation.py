@@ -29,9 +29,6 @@ def test_a_z_up_turntable_stands_up_along_y():
     front = cameras[0].centre / np.linalg.norm(cameras[0].centre)
     front[2] = 0
     np.testing.assert_allclose(o.rotation @ (front / np.linalg.norm(front)), [0, 0, 1], atol=1e-12)  # first photo → +Z
-    q = np.array(o.quaternion)
-    assert q[3] >= 0
-    np.testing.assert_allclose(Rotation.from_quat(q).as_matrix(), o.rotation, atol=1e-12)
 
 
 def test_up_follows_the_world_and_is_exact_off_the_axes():
