@@ -1,7 +1,8 @@
-"""A synthetic light stage: one fixed camera, many distant lights, a relief with a matte and a chrome sphere.
+"""A synthetic light stage: one fixed camera, many distant (or point) lights, a relief, a matte and a chrome sphere.
 
-Made from nothing, for relighting benchmarks and tests (held-out lights against basis count, thesis §4.7.1)
-and for checking light estimation (:mod:`strata.capture.light_estimation`) against the true directions.
+Made from nothing, for relighting benchmarks and tests (held-out lights against basis count, thesis §4.7.1),
+for checking light estimation (:mod:`strata.capture.light_estimation`) against the true directions, and,
+with point lights, for near-light rectification (:mod:`strata.model.near_lights`).
 
 **Frame and camera.** The surface frame has x right, y up, z toward the camera; the camera is orthographic,
 looking down −z, image column = x, image row = −y (one pixel = one unit of length), so the view direction
@@ -15,6 +16,17 @@ elevation ≥ 15°: ``z_k = z₀ + (1 − z₀)(k + ½)/n`` (``z₀ = sin 15°``
 ``φ_k = k·γ + φ₀`` with the golden angle ``γ = π(3 − √5)`` and ``φ₀`` drawn from ``seed``. The ``test`` held-out
 lights are the spiral indices ``round(linspace)`` spread over the whole range (so over all elevations);
 the rest are the training lights. Every light has irradiance ``E`` and angular radius ``θ_s`` (3°).
+
+**Near (point) lights** (``render_light_stage(p, point_light=True)``; ``write_light_stage_capture(...,
+dome_radius=R)`` puts them at ``p = R·l``, a dome centred on the relief). Positions are in the *relief
+frame*: the surface frame with its origin at the centre of the relief's rectangle on the plane h = 0 and
+its unit the rectangle's longer side, ``L = max(W, H)`` for a W×H px relief: the frame of
+:func:`strata.model.relightable.image_quad` for an image cropped to the relief. Relief texel (row r, col c)
+is the point ``x = ((c + ½ − W/2)/L, (H/2 − r − ½)/L, h(c, r)/L)`` (:func:`relief_points`), so the relief's
+height counts too. It sees the light from ``l(x) = (p − x)/|p − x|`` (in the shading, the half vector and
+the soft shadow, whose march follows each texel's own direction) with irradiance ``E |p|²/|p − x|²``:
+``E`` at the centre. Each sphere is lit as a whole from its centre (on the plane h = 0), with that point's
+direction and irradiance. Distant lights render exactly as before.
 
 **Relief.** A height field ``h(col, row)`` (pixels) on a rectangle: Gaussian bumps ``A exp(−|p − c|²/2σ²)``,
 grooves ``−A exp(−d²/2w²)`` (``d`` the distance to a segment), a ripple, all windowed to zero at the
@@ -45,7 +57,9 @@ with ``u = (x − cx)/r``, ``w = (y − cy)/r``), each supersampled 4×4 per pix
 
 Values are clipped to [0, 1] (the sensor) and written sRGB-encoded 8-bit. ``masks/`` holds the relief's
 rectangle for every image, and ``light_stage.json`` the split, the true directions (both frames), the
-spheres' circles (pixel centres at integers) and the rendering constants.
+spheres' circles (pixel centres at integers) and the rendering constants; with a dome radius also
+``dome_radius``, ``relief_unit_px`` (L) and the relief-frame ``surface_positions``, while ``lights.json``
+holds the nominal directions l (the directions from the relief's centre).
 """
 
 from __future__ import annotations
@@ -203,19 +217,87 @@ def _sphere_samples(circle: dict, supersample: int) -> tuple[tuple[slice, slice]
     return (slice(r0, r1), slice(c0, c1)), n.reshape(*shape, 3), inside.reshape(shape)
 
 
-def render_light_stage(light: np.ndarray, size: tuple[int, int] = (256, 192)) -> np.ndarray:
-    """Linear RGB image (H×W×3, clipped to [0, 1]) of the scene under one surface-frame light direction."""
+def relief_points(width: int, height: int, relief: np.ndarray | None = None) -> np.ndarray:
+    """Surface points (H×W×3) of a W×H px relief in the relief frame (see the module docstring): texel (row r,
+    col c) at ``((c + ½ − W/2)/L, (H/2 − r − ½)/L, h(c, r)/L)``, ``L = max(W, H)``; ``relief`` (H×W, pixels)
+    gives the heights h, none puts every point on the plate's plane z = 0."""
+    scale = float(max(width, height))
+    rows, cols = np.mgrid[:height, :width].astype(np.float64)
+    z = np.zeros((height, width)) if relief is None else np.asarray(relief, dtype=np.float64)
+    return np.stack([(cols + 0.5 - width / 2.0) / scale, (height / 2.0 - rows - 0.5) / scale, z / scale], -1)
+
+
+def relief_frame_point(layout: dict, col: float, row: float) -> np.ndarray:
+    """The relief-frame point (on the plate's plane z = 0) of the full image's pixel coordinate (col, row)."""
+    c0, r0, c1, r1 = layout["relief"]
+    scale = float(max(c1 - c0, r1 - r0))
+    return np.array([(col - c0 + 0.5 - (c1 - c0) / 2.0) / scale, ((r1 - r0) / 2.0 - (row - r0) - 0.5) / scale, 0.0])
+
+
+def check_position(position: np.ndarray, field: str = "position") -> np.ndarray:
+    """A point light's relief-frame position as float64 (3,): finite and above the plate (z > 0)."""
+    p = np.asarray(position, dtype=np.float64)
+    if p.shape != (3,):
+        raise InputError("light stage", field, f"expected a 3-vector, got shape {p.shape}")
+    if not np.isfinite(p).all():
+        raise InputError("light stage", field, f"contains a non-finite number: {p.tolist()}")
+    if not p[2] > 0.0:
+        raise InputError("light stage", field, f"z = {p[2]:.6g}: a point light must be above the plate (z > 0)")
+    return p
+
+
+def point_shadow_visibility(height: np.ndarray, lights: np.ndarray) -> np.ndarray:
+    """:func:`shadow_visibility` with a light direction per texel (h×w×3, surface frame): each texel marches
+    along its own direction, as far as its own rise needs."""
+    lx, ly, lz = lights[..., 0], lights[..., 1], lights[..., 2]
+    sigma = np.hypot(lx, ly)
+    overhead = sigma < 1e-6
+    sig = np.where(overhead, 1.0, sigma)
+    rise = lz / sig
+    dc, dr = lx / sig, -ly / sig
+    rows, cols = np.mgrid[:height.shape[0], :height.shape[1]].astype(np.float64)
+    theta = math.radians(LIGHT_RADIUS_DEG)
+    span = height.max() - height.min()
+    limit = np.where(overhead, 0.0,
+                     np.ceil(np.minimum(span / np.maximum(rise, 1e-12), float(sum(height.shape)))))
+    vis = np.ones_like(height)
+    for t in range(1, int(limit.max()) + 1 if limit.size else 1):
+        excess = _bilinear(height, cols + t * dc, rows + t * dr) - height - t * rise
+        seen = np.clip(0.5 - excess * sig * sig / (t * 2.0 * theta), 0.0, 1.0)
+        vis = np.where(t <= limit, np.minimum(vis, seen), vis)
+    return vis
+
+
+def _unit_and_falloff(position: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit directions from ``points`` (..., 3) toward a point light, and its irradiance relative to the
+    relief centre's, ``|p|²/|p − x|²``."""
+    to = position - points
+    dist2 = (to * to).sum(-1)
+    return to / np.sqrt(dist2)[..., None], float(position @ position) / dist2
+
+
+def _relief_surface(w: int, h: int) -> tuple[np.ndarray, ...]:
+    """The relief's height field, unit normals (h×w×3, surface frame) and materials (see :func:`_materials`)."""
+    relief = relief_height(w, h)
+    dh_drow, dh_dcol = np.gradient(relief)
+    n = np.stack([-dh_dcol, dh_drow, np.ones_like(relief)], -1)
+    n /= np.linalg.norm(n, axis=-1, keepdims=True)
+    return (relief, n, *_materials(w, h))
+
+
+def render_light_stage(light: np.ndarray, size: tuple[int, int] = (256, 192), *,
+                       point_light: bool = False) -> np.ndarray:
+    """Linear RGB image (H×W×3, clipped to [0, 1]) of the scene under one surface-frame light direction, or,
+    with ``point_light``, under a point light at the relief-frame position ``light`` (module docstring)."""
+    if point_light:
+        return _render_point_light(check_position(light), size)
     width, height = size
     layout = scene_layout(width, height)
     light = np.asarray(light, dtype=np.float64)
     light = light / np.linalg.norm(light)
     image = np.zeros((height, width, 3))
     c0, r0, c1, r1 = layout["relief"]
-    relief = relief_height(c1 - c0, r1 - r0)
-    dh_drow, dh_dcol = np.gradient(relief)
-    n = np.stack([-dh_dcol, dh_drow, np.ones_like(relief)], -1)
-    n /= np.linalg.norm(n, axis=-1, keepdims=True)
-    albedo, ks, shininess = _materials(c1 - c0, r1 - r0)
+    relief, n, albedo, ks, shininess = _relief_surface(c1 - c0, r1 - r0)
     half = light + np.array([0.0, 0.0, 1.0])
     half /= np.linalg.norm(half)
     ndl = np.clip(n @ light, 0.0, None)
@@ -236,6 +318,38 @@ def render_light_stage(light: np.ndarray, size: tuple[int, int] = (256, 192)) ->
     return np.clip(image, 0.0, 1.0)
 
 
+def _render_point_light(position: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """:func:`render_light_stage` under a point light at a relief-frame ``position`` (z > 0)."""
+    width, height = size
+    layout = scene_layout(width, height)
+    image = np.zeros((height, width, 3))
+    c0, r0, c1, r1 = layout["relief"]
+    relief, n, albedo, ks, shininess = _relief_surface(c1 - c0, r1 - r0)
+    light, falloff = _unit_and_falloff(position, relief_points(c1 - c0, r1 - r0, relief))
+    half = light + np.array([0.0, 0.0, 1.0])
+    half /= np.linalg.norm(half, axis=-1, keepdims=True)
+    ndl = np.clip((n * light).sum(-1), 0.0, None)
+    spec = ks * np.clip((n * half).sum(-1), 0.0, None) ** shininess * (ndl > 0)
+    vis = point_shadow_visibility(relief, light)
+    direct = IRRADIANCE * (falloff * vis)[..., None] * (albedo * ndl[..., None] + spec[..., None])
+    image[r0:r1, c0:c1] = direct + AMBIENT * albedo
+
+    theta = math.radians(LIGHT_RADIUS_DEG)
+    for name in ("matte", "chrome"):
+        circle = layout[name]
+        d, scale = _unit_and_falloff(position, relief_frame_point(layout, circle["cx"], circle["cy"]))
+        box, n, inside = _sphere_samples(circle, SUPERSAMPLE)
+        if name == "matte":
+            shade = MATTE_ALBEDO * (IRRADIANCE * scale * np.clip(n @ d, 0.0, None) + AMBIENT)
+        else:
+            mirror = 2.0 * n[..., 2:3] * n - np.array([0.0, 0.0, 1.0])
+            source = scale * math.pi * IRRADIANCE / (2.0 * math.pi * (1.0 - math.cos(theta)))
+            sky = 0.03 + 0.05 * np.clip(mirror[..., 1], 0.0, None)
+            shade = CHROME_REFLECTANCE * np.where(mirror @ d > math.cos(theta), source, sky)
+        image[box] = (shade * inside).mean(-1)[..., None]
+    return np.clip(image, 0.0, 1.0)
+
+
 def relief_mask(size: tuple[int, int] = (256, 192)) -> np.ndarray:
     """Boolean H×W image of the relief's rectangle."""
     width, height = size
@@ -247,22 +361,29 @@ def relief_mask(size: tuple[int, int] = (256, 192)) -> np.ndarray:
 
 def write_light_stage_capture(dest: str | os.PathLike, train: int = 64, test: int = 16,
                               size: tuple[int, int] = (256, 192), seed: int = 0,
-                              progress: Callable[[], None] | None = None) -> Path:
+                              progress: Callable[[], None] | None = None, *,
+                              dome_radius: float | None = None) -> Path:
     """Render the light stage and write it as a native capture folder at ``dest`` (atomically).
 
     Images ``train_###.png`` then ``test_###.png``; ``masks/`` (the relief, same stems), ``cameras.json``,
-    ``lights.json`` (camera frame) and ``light_stage.json`` (split, true directions, circles).
+    ``lights.json`` (camera frame) and ``light_stage.json`` (split, true directions, circles). With
+    ``dome_radius`` R (relief frame units, see the module docstring) every light is a point at ``R·l`` on a
+    dome centred on the relief; ``lights.json`` keeps the nominal directions l and ``light_stage.json``
+    adds the positions.
     """
     if train < MIN_TRAIN:
         raise InputError("light stage", "train", f"{train} training lights: need at least {MIN_TRAIN}")
     if test < 1:
         raise InputError("light stage", "test", f"{test} held-out lights: need at least 1")
+    if dome_radius is not None and not (math.isfinite(dome_radius) and dome_radius > 0):
+        raise InputError("light stage", "dome_radius", f"expected a positive finite radius, got {dome_radius}")
     width, height = (int(s) for s in size)
     layout = scene_layout(width, height)
     train_dirs, test_dirs = light_directions(train, test, seed)
     names = [f"train_{i:03d}.png" for i in range(train)] + [f"test_{i:03d}.png" for i in range(test)]
     dirs = np.concatenate([train_dirs, test_dirs])
     camera_dirs = dirs * np.array([1.0, -1.0, -1.0])
+    positions = None if dome_radius is None else float(dome_radius) * dirs
     K = intrinsics(float(width), width, height)
     mask = relief_mask((width, height))
     dest = Path(dest)
@@ -270,8 +391,10 @@ def write_light_stage_capture(dest: str | os.PathLike, train: int = 64, test: in
         (tmp / "images").mkdir(parents=True)
         (tmp / "masks").mkdir()
         cameras, lights = [], []
-        for name, d, cd in zip(names, dirs, camera_dirs, strict=True):
-            write_png(tmp / "images" / name, linear_to_srgb8(render_light_stage(d, (width, height))))
+        for k, (name, d, cd) in enumerate(zip(names, dirs, camera_dirs, strict=True)):
+            image = render_light_stage(d, (width, height)) if positions is None else \
+                render_light_stage(positions[k], (width, height), point_light=True)
+            write_png(tmp / "images" / name, linear_to_srgb8(image))
             write_png(tmp / "masks" / name, mask)
             cameras.append(Camera(K, np.eye(3), np.zeros(3), width, height, name).to_dict())
             lights.append({"file": name, "direction": cd.tolist(), "intensity": 1.0})
@@ -285,5 +408,9 @@ def write_light_stage_capture(dest: str | os.PathLike, train: int = 64, test: in
                 "relief": dict(zip(("col0", "row0", "col1", "row1"), layout["relief"], strict=True)),
                 "light_radius_deg": LIGHT_RADIUS_DEG, "min_elevation_deg": MIN_ELEVATION_DEG,
                 "cast_shadows": True, "projection": "orthographic", "seed": seed}
+        if positions is not None:
+            c0, r0, c1, r1 = layout["relief"]
+            info.update({"dome_radius": float(dome_radius), "relief_unit_px": max(c1 - c0, r1 - r0),
+                         "surface_positions": positions.tolist()})
         (tmp / INFO_FILE).write_text(json.dumps(info, indent=1))
     return dest
