@@ -53,6 +53,7 @@ from strata.eval.relight import (
 from strata.exchange.model_file import read_any_glb, write_model_glb
 from strata.model.dynamic_texture import DynamicTextureConfig
 from strata.model.image_plane import image_plane
+from strata.model.near_lights import dome_positions, rectify_near_lights
 from strata.model.orientation import capture_orientation
 from strata.model.relightable import DEFAULT_BUDGET, fit_relightable_report
 from strata.render.frame_renderer import FrameRenderer
@@ -92,6 +93,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="take the light directions from this file (e.g. a dome's calibrated .lp) instead of the "
                              "capture's own: matched to the photos by file name, or in order when it names none of "
                              "them")
+    build.add_argument("--dome-radius", type=float, default=None, metavar="R",
+                       help="the lights are points on a dome of radius R centred over the photographed area (a near "
+                            "dome): each pixel's own light direction and falloff are corrected before the fit. R is "
+                            "in --image-width's unit, or the model's world units without it")
+    build.add_argument("--image-width", type=float, default=None, metavar="W",
+                       help="the width the photo covers on the object, in --dome-radius's unit (e.g. mm)")
     build.set_defaults(func=run_build)
     render = actions.add_parser("render", help="relight MODEL.glb for one light or a lights.json",
                                 description="Render a relightable model under new light directions.")
@@ -185,16 +192,28 @@ def run_build(args: argparse.Namespace) -> int:
     if not (args.budget > 0 and np.isfinite(args.budget)):
         raise InputError("--budget", "budget", f"expected a positive number of bytes per pixel, got {args.budget}")
     plan(args, [Output(args.output, FILE)], [*capture_inputs(args.capture), args.lights])
+    for name in ("dome_radius", "image_width"):
+        value = getattr(args, name)
+        if value is not None and not (np.isfinite(value) and value > 0):
+            raise InputError(f"--{name.replace('_', '-')}", name, f"expected a positive length, got {value}")
+    if args.image_width is not None and args.dome_radius is None:
+        raise InputError("--image-width", "image_width", "only means something with --dome-radius")
     capture, photos, lights = _lit_capture(args.capture, args.sphere, args.lights)
     auto = args.basis == "auto"
     if not auto and max(args.basis) >= len(photos):
         raise InputError("--basis", "basis", f"at most {len(photos) - 1} basis images from {len(photos)} images")
-    linear = np.stack([srgb_to_linear(p / 255.0) for p in photos]).astype(np.float32)
-    config = DynamicTextureConfig() if auto else DynamicTextureConfig(basis=args.basis)
-    model, report = fit_relightable_report(linear, to_surface_frame(lights), config, basis="auto" if auto else None,
-                                           budget=args.budget)
     plane = image_plane(_fixed_camera(capture))
-    stored = replace(model.stored(), mesh=plane.quad(), fit=report.record())
+    quad = plane.quad()
+    linear = np.stack([srgb_to_linear(p / 255.0) for p in photos]).astype(np.float32)
+    surface_lights = to_surface_frame(lights)
+    near = None
+    if args.dome_radius is not None:
+        linear, surface_lights, near = _rectified(linear, surface_lights, quad, args.dome_radius, args.image_width)
+    config = DynamicTextureConfig() if auto else DynamicTextureConfig(basis=args.basis)
+    model, report = fit_relightable_report(linear, surface_lights, config, basis="auto" if auto else None,
+                                           budget=args.budget)
+    record = report.record() if near is None else {**report.record(), "nearLights": near}
+    stored = replace(model.stored(), mesh=quad, fit=record)
     write_model_glb(args.output, stored, capture_orientation([plane.camera], plane.translation), plane)
     print(f"relightable model {args.output}: {len(photos)} images, basis {'/'.join(map(str, model.basis_counts))}, "
           f"{args.output.stat().st_size} bytes ({model.nbytes() / photos[0][..., 0].size:.2f} B/px in planes)")
@@ -203,6 +222,29 @@ def run_build(args: argparse.Namespace) -> int:
     print(f"  placed in the capture's world: the image plane at depth {plane.depth:.4g} ({depth}), the capture's "
           "camera beside it")
     return 0
+
+
+def _rectified(images: np.ndarray, lights: np.ndarray, quad, radius: float, width: float | None
+               ) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Near-lit images turned into the distant-lit ones the fit expects (:mod:`strata.model.near_lights`): the
+    lights at ``radius`` (in ``width``'s unit, or the quad's) from the centre of the quad."""
+    lo, hi = quad.bounds()
+    centre = (lo + hi) / 2
+    radius_model = radius if width is None else radius * float(hi[0] - lo[0]) / width
+    extent = (lo[0] - centre[0], hi[0] - centre[0], lo[1] - centre[1], hi[1] - centre[1])
+    half_diagonal = float(np.hypot(hi[0] - lo[0], hi[1] - lo[1])) / 2
+    if radius_model <= half_diagonal:
+        scale = 1.0 if width is None else width / float(hi[0] - lo[0])
+        raise InputError("--dome-radius", "dome_radius", f"a dome of radius {radius:g} does not reach over the "
+                         f"photographed area (its half-diagonal is {half_diagonal * scale:.4g} in the same unit)")
+    with tqdm(total=1, desc="near lights: per-pixel directions", leave=False, disable=None):
+        rectified, nominal = rectify_near_lights(images, dome_positions(lights, radius_model), extent=extent)
+    worst = np.degrees(float(np.arctan(half_diagonal / radius_model)))
+    relative = radius_model / max(hi[0] - lo[0], hi[1] - lo[1])
+    print(f"  near lights: a dome of radius {radius:g}{'' if width is None else f' (image width {width:g})'}, "
+          f"{relative:.3g}× the image's longer side; directions corrected per pixel (up to about {worst:.0f}° at "
+          "the corners) and the falloff 1/r²")
+    return rectified, nominal, {"domeRadius": radius_model, "falloff": True, "method": "rbf"}
 
 
 def _fixed_camera(capture) -> Camera:
