@@ -144,18 +144,20 @@ class StoredModel(NamedTuple):
     model: DynamicModel | DisplacementMap
     rotation: np.ndarray
     plane: ImagePlane | None
+    appearance: DynamicModel | None = None  # a displaced model's dynamic texture over its base (three tiers)
 
 
 def read_any_glb(path: str | os.PathLike) -> StoredModel:
     """The model of any Strata .glb — its displacement map when its material carries ``STRATA_displacement``
-    (an appearance beside it is not drawn yet), else its dynamic texture — with its :func:`root_rotation` and
-    image plane, from one read of the file; InputError naming the bad field."""
+    (with the dynamic texture beside it, if any, as ``appearance``), else its dynamic texture — with its
+    :func:`root_rotation` and image plane, from one read of the file; InputError naming the bad field."""
     glb = read_glb(path)
     materials = glb.root.object().get("materials")
     first = materials[0] if isinstance(materials, list) and materials else None
     extensions = first.get("extensions") if isinstance(first, dict) else None
     if isinstance(extensions, dict) and DISPLACEMENT in extensions:
-        return StoredModel(read_displacement(glb), root_rotation(glb), None)
+        appearance = read_dynamic_texture(glb) if EXTENSION in extensions else None
+        return StoredModel(read_displacement(glb), root_rotation(glb), None, appearance)
     model = read_dynamic_texture(glb)
     plane = read_image_plane(glb.root.member("nodes").items(min_length=1))
     if plane is None and model.parameter == "light":

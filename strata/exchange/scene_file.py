@@ -89,7 +89,7 @@ def model_object(path: Path, transform: np.ndarray | None = None) -> tuple[Scene
     file holds (its root node's rotation, mesh frame → +Y up; the plane)."""
     stored = read_any_glb(path)
     if isinstance(stored.model, DisplacementMap):
-        return SceneObject.displaced(stored.model, transform, name=path.name), stored
+        return SceneObject.displaced(stored.model, transform, path.name, stored.appearance), stored
     if stored.plane is not None:
         transform = stored.plane.transform if transform is None else np.asarray(transform) @ stored.plane.transform
     return SceneObject.dynamic(stored.model, transform, name=path.name), stored

@@ -9,6 +9,11 @@ normal map under the scene's first light, Lambert with ambient a (thesis ch. 5 d
 
     c = ρ (a + (1 − a) max(n·l, 0)),   ρ = 0.8, a = 0.15   (c = ρ a without a light).
 
+A displaced object with a dynamic texture over its base (``SceneObject.model`` too: the three tiers of thesis
+§6.2, macro base, meso displacement, micro appearance) is coloured instead by that texture at the hit's uv,
+its coefficients looked up at the light's model-frame direction (a relightable texture) or, per pixel, at the
+direction from the hit point to the camera (a view-dependent one) — whatever caster found the hit.
+
 Frames then meet by depth per pixel (:func:`strata.render.frame.nearest`), so a displaced surface hides and
 is hidden by the other objects where it is nearer or farther. All GPU techniques of one renderer share one GL
 context (a window's, when one is given). ``raster`` draws displaced objects as their plain base meshes.
@@ -23,8 +28,9 @@ import numpy as np
 
 from strata.core.camera import Camera
 from strata.render import software
-from strata.render.displacement_volume import DisplacementCaster, shade
+from strata.render.displacement_volume import DisplacedFrame, DisplacementCaster, shade
 from strata.render.frame import Frame, nearest
+from strata.render.sampling import dynamic_colour
 from strata.render.scene import Granularity, Scene, SceneObject
 from strata.render.techniques import technique
 
@@ -128,8 +134,27 @@ class FrameRenderer:
         model_camera, scale = obj.camera_in_model_frame(camera)
         cast = self._caster.cast(obj.displacement, model_camera)
         colour = np.full((camera.height, camera.width, 3), ALBEDO * AMBIENT, np.float32)
-        if scene.lights:
+        if obj.model is not None:
+            colour[cast.mask] = appearance_at_hits(obj, scene, model_camera, cast)
+        elif scene.lights:
             light = obj.to_model_direction(scene.lights[0].direction)
             colour += (1 - AMBIENT) * shade(cast, light, ALBEDO)
         colour[~cast.mask] = np.asarray(scene.background, np.float32)
         return Frame(colour, (cast.depth * scale).astype(np.float32))
+
+
+def appearance_at_hits(obj: SceneObject, scene: Scene, model_camera: Camera, cast: DisplacedFrame) -> np.ndarray:
+    """A three-tier object's colour (n, 3) at the hit pixels of ``cast`` (seen by ``model_camera`` in the model
+    frame): its dynamic texture at each hit's uv, the coefficients at the scene's first light ("light") or at the
+    direction from the hit point to the camera ("view", per pixel)."""
+    model, mask = obj.model, cast.mask
+    if model.parameter == "light":
+        one = model.coefficient_table(obj.to_model_direction(scene.lights[0].direction))
+        coeff = np.broadcast_to(one, (int(mask.sum()), one.shape[1]))
+    else:
+        rows, cols = np.nonzero(mask)
+        rays = np.stack([cols, rows, np.ones_like(cols)], axis=1) @ np.linalg.inv(model_camera.K).T
+        points = (rays * cast.depth[mask][:, None].astype(np.float64) - model_camera.t) @ model_camera.R
+        towards = model_camera.centre - points
+        coeff = model.coefficient_table(towards / np.linalg.norm(towards, axis=1, keepdims=True))
+    return dynamic_colour(model, cast.uv[mask], coeff)

@@ -5,6 +5,9 @@ position is x = u w − ½, y = v h − ½, clamped to [0, w − 1] × [0, h −
 of the four texels around it. A dynamic-texture channel stored at 1/f of the texture's W×H (w_c = ⌈W/f⌉) is
 sampled at (u W/(f w_c), v H/(f h_c)), which puts its texel centres where the box filter put them.
 
+A dynamic texture at coefficients y is t_c = Σ_p y_p · plane_{c,p}(uv) per channel (the mean with y_0 = 1, then
+the basis), then YUV → RGB (:func:`dynamic_colour`).
+
 Shared by the CPU reference renderer, the displacement ray caster and VDTM (numba kernels, which inline
 :func:`texel_position`), and by the GPU techniques (:func:`channel_uv_scale`).
 """
@@ -16,7 +19,8 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from strata.model.dynamic_model import DynamicModel
+from strata.core.colour import yuv_to_rgb
+from strata.model.dynamic_model import DynamicModel, channel_planes
 
 
 @njit(cache=True, inline="always")
@@ -64,3 +68,17 @@ def channel_uv_scale(model: DynamicModel, channel: int) -> np.ndarray:
     h, w = model.texture.size
     ch = model.texture.channels[channel]
     return np.array([w / (ch.factor * ch.mean.shape[1]), h / (ch.factor * ch.mean.shape[0])], dtype=np.float32)
+
+
+def dynamic_colour(model: DynamicModel, uv: np.ndarray, coeff: np.ndarray) -> np.ndarray:
+    """Linear RGB (n, 3) float32 of ``model``'s dynamic texture at texture coordinates ``uv`` (n, 2), each with
+    its coefficients ``coeff`` (n, k_Y + k_U + k_V)."""
+    uv = np.ascontiguousarray(uv, np.float32)
+    yuv = np.empty((len(uv), 3), dtype=np.float32)
+    start = 0
+    for c, planes in enumerate(channel_planes(model.texture)):
+        k = len(planes) - 1
+        weights = np.concatenate([np.ones((len(uv), 1), np.float32), coeff[:, start:start + k]], axis=1)
+        yuv[:, c] = blend_planes(planes, uv, channel_uv_scale(model, c), np.ascontiguousarray(weights, np.float32))
+        start += k
+    return yuv_to_rgb(yuv).astype(np.float32)

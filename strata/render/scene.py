@@ -68,7 +68,8 @@ class DirectionalLight:
 class SceneObject:
     """A mesh placed in the world, drawn with an ordinary ``material``; when ``model`` is set, with its dynamic
     texture (then ``mesh`` is the model's mesh); when ``displacement`` is set, ray cast as that displacement
-    map's surface (then ``mesh`` is the map's base), Lambert-shaded by its normal map."""
+    map's surface (then ``mesh`` is the map's base), Lambert-shaded by its normal map, or, with ``model`` too,
+    coloured by that dynamic texture at the hit (three tiers)."""
 
     mesh: TriangleMesh
     transform: np.ndarray = field(default_factory=lambda: np.eye(4))
@@ -83,9 +84,12 @@ class SceneObject:
                    name=name)
 
     @classmethod
-    def displaced(cls, dmap: DisplacementMap, transform: np.ndarray | None = None, name: str = "") -> SceneObject:
+    def displaced(cls, dmap: DisplacementMap, transform: np.ndarray | None = None, name: str = "",
+                  appearance: DynamicModel | None = None) -> SceneObject:
+        """A displacement-mapped object; with ``appearance`` (a dynamic texture over the same base mesh), a
+        three-tier one (thesis §6.2): the texture is looked up where the ray hits the displaced surface."""
         return cls(dmap.base, np.eye(4) if transform is None else np.asarray(transform, np.float64), name=name,
-                   displacement=dmap)
+                   displacement=dmap, model=appearance)
 
     def camera_in_model_frame(self, camera: Camera) -> tuple[Camera, float]:
         """The camera that sees the model frame as ``camera`` sees the world, and the scale s that turns its
@@ -137,8 +141,11 @@ class Scene:
             if not s > 0 or np.abs(a.T @ a / s**2 - np.eye(3)).max() > 1e-4 or np.abs(m[3] - [0, 0, 0, 1]).max() > 0:
                 raise InputError(source, f"{where}.transform", "must be a rotation, a uniform positive scale and a "
                                  "translation")
-            if obj.model is not None and obj.displacement is not None:
-                raise InputError(source, where, "an object is dynamic-textured or displaced, not both")
+            if obj.model is not None and obj.displacement is not None and (
+                    obj.model.mesh.faces.shape != obj.mesh.faces.shape or obj.model.mesh.uvs is None
+                    or obj.model.mesh.uvs.shape != obj.mesh.uvs.shape):
+                raise InputError(source, f"{where}.model", "a displaced object's dynamic texture must cover its base "
+                                 "mesh (the same faces and texture coordinates)")
             if obj.model is not None and obj.mesh.uvs is None:
                 raise InputError(source, f"{where}.mesh", "a dynamic-textured mesh needs texture coordinates")
             if obj.model is not None and obj.model.parameter == "light" and not self.lights:

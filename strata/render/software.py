@@ -18,11 +18,9 @@ from __future__ import annotations
 import numpy as np
 
 from strata.core.camera import Camera
-from strata.core.colour import yuv_to_rgb
 from strata.core.rasterize import rasterize
-from strata.model.dynamic_model import channel_planes
 from strata.render.frame import Frame
-from strata.render.sampling import blend_planes, channel_uv_scale, sample_bilinear
+from strata.render.sampling import dynamic_colour, sample_bilinear
 from strata.render.scene import Granularity, Scene, SceneObject, model_direction, object_direction
 
 PIXEL_CHUNK = 1 << 16  # pixels whose per-pixel coefficients are held at once
@@ -46,14 +44,7 @@ def _shade_dynamic(obj: SceneObject, scene: Scene, camera: Camera, granularity: 
     else:
         points = _interpolate(model.mesh.positions.astype(np.float64), corners, bary)
         coeff = model.coefficient_table(model_direction(obj, scene, camera, points))
-    yuv = np.empty((len(uv), 3), dtype=np.float32)
-    start = 0
-    for c, planes in enumerate(channel_planes(model.texture)):
-        k = len(planes) - 1
-        weights = np.concatenate([np.ones((len(uv), 1), np.float32), coeff[:, start:start + k]], axis=1)
-        yuv[:, c] = blend_planes(planes, uv, channel_uv_scale(model, c), np.ascontiguousarray(weights))
-        start += k
-    return yuv_to_rgb(yuv).astype(np.float32)
+    return dynamic_colour(model, uv, coeff)
 
 
 def _shade_material(obj: SceneObject, scene: Scene, camera: Camera, corners: np.ndarray, bary: np.ndarray
