@@ -55,6 +55,7 @@ from strata.core.camera import Camera
 from strata.render.displacement_volume import (
     INTERACTIVE,
     DisplacedFrame,
+    HitAppearance,
     RaycastOptions,
     finish_frame,
     object_frame,
@@ -469,8 +470,8 @@ class SoftwareTetra:
     def __init__(self, ctx: object = None) -> None:  # a CPU technique: any GL context offered is unused
         pass
 
-    def cast(self, dmap: DisplacementMap, camera: Camera) -> DisplacedFrame:
-        return raycast_displaced(dmap, camera, options=INTERACTIVE)
+    def cast(self, dmap: DisplacementMap, camera: Camera, appearance: HitAppearance | None = None) -> DisplacedFrame:
+        return raycast_displaced(dmap, camera, options=INTERACTIVE)  # the caller colours the hits
 
     def release(self) -> None:
         pass

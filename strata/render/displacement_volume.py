@@ -41,6 +41,7 @@ from strata.render.sampling import sample_bilinear
 
 if TYPE_CHECKING:
     from strata.model.displacement_bake import DisplacementMap
+    from strata.model.dynamic_model import DynamicModel
 
 
 # the tetrahedra of a prism as (position of the vertex in the face's index-sorted order, level 0 = d_lo / 1 = d_hi)
@@ -83,11 +84,24 @@ class RaycastOptions:
             raise ValueError("silhouette_threshold must be in [0, 1]")
 
 
+@dataclass(frozen=True, eq=False)
+class HitAppearance:
+    """A three-tier object's dynamic texture, for a caster that colours its hits in the same pass: ``model``
+    (over the map's base) and ``light``, the scene's first light in the model frame (unit; unused by a
+    view-dependent texture, whose direction is per pixel toward the camera)."""
+
+    model: DynamicModel
+    light: np.ndarray
+
+
 class DisplacementCaster(Protocol):
     """What every displacement technique implements (:mod:`strata.render.techniques`): ``cast`` a map's
-    surface (object frame = the camera's world) into a :class:`DisplacedFrame`; ``release`` its resources."""
+    surface (object frame = the camera's world) into a :class:`DisplacedFrame`; ``release`` its resources.
+    A caster that can colour the hits with ``appearance`` in its own pass fills ``DisplacedFrame.colour``;
+    the others leave it None and the caller colours them (the CPU reference)."""
 
-    def cast(self, dmap: DisplacementMap, camera: Camera) -> DisplacedFrame: ...
+    def cast(self, dmap: DisplacementMap, camera: Camera, appearance: HitAppearance | None = None
+             ) -> DisplacedFrame: ...
 
     def release(self) -> None: ...
 
@@ -98,13 +112,15 @@ class DisplacedFrame:
     float32 texture coordinates of the hit, ``normal`` H×W×3 float32 unit world-frame shading normal (the
     normal map at the hit, 0 where empty), ``face`` H×W int32 base triangle (−1 where empty) and ``stats``
     (counts: ``pixels`` pixel–prism pairs visited, ``segments`` ray segments searched, ``samples`` height
-    look-ups, ``hits`` pixels hit)."""
+    look-ups, ``hits`` pixels hit); ``colour`` H×W×3 float32 linear RGB of a three-tier object's dynamic
+    texture at the hits, when the caster computed it (else None)."""
 
     depth: np.ndarray
     uv: np.ndarray
     normal: np.ndarray
     face: np.ndarray
     stats: dict[str, int] = field(default_factory=dict)
+    colour: np.ndarray | None = None
 
     @property
     def mask(self) -> np.ndarray:

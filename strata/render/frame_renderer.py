@@ -12,7 +12,8 @@ normal map under the scene's first light, Lambert with ambient a (thesis ch. 5 d
 A displaced object with a dynamic texture over its base (``SceneObject.model`` too: the three tiers of thesis
 §6.2, macro base, meso displacement, micro appearance) is coloured instead by that texture at the hit's uv,
 its coefficients looked up at the light's model-frame direction (a relightable texture) or, per pixel, at the
-direction from the hit point to the camera (a view-dependent one) — whatever caster found the hit.
+direction from the hit point to the camera (a view-dependent one). ``tetra`` blends it in its ray-casting
+fragment (one pass); for the other casters :func:`appearance_at_hits` does it on the CPU, the reference.
 
 Frames then meet by depth per pixel (:func:`strata.render.frame.nearest`), so a displaced surface hides and
 is hidden by the other objects where it is nearer or farther. All GPU techniques of one renderer share one GL
@@ -28,7 +29,7 @@ import numpy as np
 
 from strata.core.camera import Camera
 from strata.render import software
-from strata.render.displacement_volume import DisplacedFrame, DisplacementCaster, shade
+from strata.render.displacement_volume import DisplacedFrame, DisplacementCaster, HitAppearance, shade
 from strata.render.frame import Frame, nearest
 from strata.render.sampling import dynamic_colour
 from strata.render.scene import Granularity, Scene, SceneObject
@@ -132,9 +133,15 @@ class FrameRenderer:
             entry = self.displacement
             self._caster = getattr(entry.implementation(), entry.caster)(self._context() if entry.gpu else None)
         model_camera, scale = obj.camera_in_model_frame(camera)
-        cast = self._caster.cast(obj.displacement, model_camera)
-        colour = np.full((camera.height, camera.width, 3), ALBEDO * AMBIENT, np.float32)
+        appearance = None
         if obj.model is not None:
+            light = obj.to_model_direction(scene.lights[0].direction) if scene.lights else np.array([0.0, 0.0, 1.0])
+            appearance = HitAppearance(obj.model, light)
+        cast = self._caster.cast(obj.displacement, model_camera, appearance)
+        colour = np.full((camera.height, camera.width, 3), ALBEDO * AMBIENT, np.float32)
+        if cast.colour is not None:  # blended by the caster, in its ray-casting pass
+            colour = cast.colour.copy()
+        elif obj.model is not None:
             colour[cast.mask] = appearance_at_hits(obj, scene, model_camera, cast)
         elif scene.lights:
             light = obj.to_model_direction(scene.lights[0].direction)

@@ -28,11 +28,36 @@ import moderngl
 import numpy as np
 
 from strata.core.camera import Camera
+from strata.core.colour import YUV_TO_RGB
 from strata.core.mesh import TriangleMesh
-from strata.render.gpu.context import FloatTarget, Limits, ResourceCache, column_major, create_context, shader_source
+from strata.model.direction_lut import padded_sphere_table
+from strata.model.dynamic_model import DynamicModel, channel_planes
+from strata.render.gpu.context import (
+    FloatTarget,
+    Limits,
+    ResourceCache,
+    column_major,
+    create_context,
+    set_uniforms,
+    shader_source,
+)
+from strata.render.sampling import channel_uv_scale
 from strata.render.scene import Scene, SceneObject
 
 _ATTRIBUTES = (("in_position", "3f"), ("in_uv", "2f"), ("in_normal", "3f"))  # interleaved, float32
+
+
+def coefficient_layers(model: DynamicModel) -> int:
+    """Layers of 4 coefficients the shaders' table holds (NV ≥ 1)."""
+    return max(1, -(-sum(model.basis_counts) // 4))
+
+
+def dynamic_texture_defines(model: DynamicModel) -> dict[str, int]:
+    """The defines of ``dynamic_texture.glsl`` and ``lut.glsl`` for ``model``."""
+    ky, ku, kv = model.basis_counts
+    sphere = model.lut is not None and model.lut.domain == "sphere"
+    return {"KY": ky, "KU": ku, "KV": kv, "K": ky + ku + kv, "NV": coefficient_layers(model),
+            "VIEW": int(model.parameter == "view"), "SPHERE": int(sphere)}
 
 
 def clip_matrix(camera: Camera, near: float, far: float) -> np.ndarray:
@@ -90,11 +115,35 @@ class GpuBase:
                                                    fragment_shader=shader_source(frag, defines))
         return self._programs[key]
 
-    def float_target(self, components: int = 4) -> FloatTarget:
-        """A new resizable float colour target, released with this object."""
-        target = FloatTarget(self.ctx, components)
+    def float_target(self, components: int = 4, attachments: int = 1) -> FloatTarget:
+        """A new resizable float colour target (``attachments`` textures), released with this object."""
+        target = FloatTarget(self.ctx, components, attachments)
         self._float_targets.append(target)
         return target
+
+    def dynamic_texture(self, model: DynamicModel, program: moderngl.Program, first_unit: int = 0) -> None:
+        """Bind ``model``'s planes (one texture array per channel) and coefficient table (RGBA32F layers) to
+        texture units ``first_unit`` … + 3 and set ``dynamic_texture.glsl``'s and ``lut.glsl``'s uniforms."""
+        planes, lut = self.cache.get(model, "dynamic texture", lambda: self._dynamic_texture_arrays(model))
+        for unit, tex in enumerate([*planes, lut], start=first_unit):
+            tex.use(unit)
+        set_uniforms(program, planes_y=first_unit, planes_u=first_unit + 1, planes_v=first_unit + 2,
+                     lut=first_unit + 3, lut_res=0 if model.lut is None else model.lut.resolution,
+                     scale_y=channel_uv_scale(model, 0), scale_u=channel_uv_scale(model, 1),
+                     scale_v=channel_uv_scale(model, 2), yuv_to_rgb=column_major(YUV_TO_RGB))
+
+    def _dynamic_texture_arrays(self, model: DynamicModel) -> tuple[list[moderngl.TextureArray], moderngl.TextureArray]:
+        planes = [self.cache.texture_array(p[..., None]) for p in channel_planes(model.texture)]
+        nv = coefficient_layers(model)
+        if model.lut is None:
+            table = np.zeros((1, 1, 4 * nv), np.float32)
+        else:
+            t = model.lut.table if model.lut.domain == "hemisphere" else padded_sphere_table(model.lut.table)
+            table = np.zeros((*t.shape[:2], 4 * nv), np.float32)
+            table[..., :t.shape[2]] = t
+        # (i, j, 4·nv) → (layer, row j, column i, 4)
+        lut = self.cache.texture_array(table.reshape(*table.shape[:2], nv, 4).transpose(2, 1, 0, 3))
+        return planes, lut
 
     def make_current(self) -> None:
         """Make this object's context the current one, and leave it so: other contexts of the process may have

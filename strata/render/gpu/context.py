@@ -203,27 +203,30 @@ def float_texture(ctx: moderngl.Context, image: np.ndarray) -> moderngl.Texture:
 
 
 class FloatTarget:
-    """An offscreen framebuffer of one float colour texture (``components`` channels, NEAREST) and a depth
-    buffer, remade only when the size changes."""
+    """An offscreen framebuffer of ``attachments`` float colour textures (``components`` channels each,
+    NEAREST; fragment outputs 0, 1, …) and a depth buffer, remade only when the size changes."""
 
-    def __init__(self, ctx: moderngl.Context, components: int = 4) -> None:
-        self.ctx, self.components = ctx, components
-        self._objects: tuple[moderngl.Texture, moderngl.Renderbuffer, moderngl.Framebuffer] | None = None
+    def __init__(self, ctx: moderngl.Context, components: int = 4, attachments: int = 1) -> None:
+        self.ctx, self.components, self.attachments = ctx, components, attachments
+        self._objects: tuple[list[moderngl.Texture], moderngl.Renderbuffer, moderngl.Framebuffer] | None = None
 
     def of(self, width: int, height: int) -> tuple[moderngl.Texture, moderngl.Framebuffer]:
-        """The colour texture and the framebuffer for a width × height image (bound)."""
-        if self._objects is None or self._objects[0].size != (width, height):
-            colour = self.ctx.texture((width, height), self.components, dtype="f4")
-            colour.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        """The first colour texture and the framebuffer for a width × height image (bound)."""
+        if self._objects is None or self._objects[0][0].size != (width, height):
+            colours = [self.ctx.texture((width, height), self.components, dtype="f4")
+                       for _ in range(self.attachments)]
+            for colour in colours:
+                colour.filter = (moderngl.NEAREST, moderngl.NEAREST)
             depth = self.ctx.depth_renderbuffer((width, height))
-            fbo = self.ctx.framebuffer([colour], depth)
+            fbo = self.ctx.framebuffer(colours, depth)
             fbo.use()  # bind the new one before deleting the old (moderngl re-binds the last used)
             self.release()
-            self._objects = (colour, depth, fbo)
-        return self._objects[0], self._objects[2]
+            self._objects = (colours, depth, fbo)
+        return self._objects[0][0], self._objects[2]
 
     def release(self) -> None:
         if self._objects is not None:
-            for obj in reversed(self._objects):
+            colours, depth, fbo = self._objects
+            for obj in (fbo, depth, *colours):
                 obj.release()
             self._objects = None

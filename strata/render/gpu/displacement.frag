@@ -30,6 +30,13 @@ uniform float occluder_tol;
 flat in int v_tet;
 flat in int v_face;
 layout(location = 0) out vec4 out_hit;  // camera z, u, v, base triangle
+#ifdef APPEARANCE
+// Three tiers (§6.2): the dynamic texture blended at the hit, its coefficients at the model-frame light or at
+// the direction from the hit to the camera (eye_model = the ray origin), in this same fragment.
+#include "lut.glsl"
+#include "dynamic_texture.glsl"
+layout(location = 1) out vec4 out_colour;
+#endif
 
 void main() {
     vec3 d = pixel_to_dir * vec3(gl_FragCoord.xy - 0.5, 1.0);
@@ -86,4 +93,13 @@ void main() {
     vec2 uv = tex_o.xy + hit * tex_d.xy;
     gl_FragDepth = clamp(hit / depth_far, 0.0, 0.999999);
     out_hit = vec4(hit, uv, T.extra.x);
+#ifdef APPEARANCE
+    vec4 c[NV];
+#if K == 0
+    c[0] = vec4(0.0);
+#else
+    lut_lookup(lookup_direction(eye_model + hit * d), c);
+#endif
+    out_colour = vec4(dynamic_colour(uv, c), 1.0);
+#endif
 }

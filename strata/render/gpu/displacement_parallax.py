@@ -20,7 +20,7 @@ import moderngl
 import numpy as np
 
 from strata.core.camera import Camera
-from strata.render.displacement_volume import DisplacedFrame, finish_frame
+from strata.render.displacement_volume import DisplacedFrame, HitAppearance, finish_frame
 from strata.render.gpu.base import GpuBase, clip_matrix
 from strata.render.gpu.context import (
     column_major,
@@ -115,12 +115,12 @@ class GpuParallax(GpuBase):
 class Pom(GpuParallax):
     """The ``pom`` technique: parallax occlusion mapping with 16 steps (a baseline)."""
 
-    def cast(self, dmap: DisplacementMap, camera: Camera) -> DisplacedFrame:
+    def cast(self, dmap: DisplacementMap, camera: Camera, appearance: HitAppearance | None = None) -> DisplacedFrame:
         return self.render(dmap, camera, 16)
 
 
 class Bump(GpuParallax):
     """The ``bump`` technique: normal mapping on the base mesh (a baseline)."""
 
-    def cast(self, dmap: DisplacementMap, camera: Camera) -> DisplacedFrame:
+    def cast(self, dmap: DisplacementMap, camera: Camera, appearance: HitAppearance | None = None) -> DisplacedFrame:
         return self.render(dmap, camera, 0)

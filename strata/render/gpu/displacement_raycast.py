@@ -54,6 +54,7 @@ default):
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import TYPE_CHECKING
 
 import moderngl
@@ -63,6 +64,7 @@ from strata.core.camera import Camera
 from strata.render.displacement_volume import (
     INTERACTIVE,
     DisplacedFrame,
+    HitAppearance,
     RaycastOptions,
     finish_frame,
     object_frame,
@@ -73,7 +75,7 @@ from strata.render.displacement_volume import (
     tetrahedron_maps,
     volume_bounds,
 )
-from strata.render.gpu.base import GpuBase, clip_matrix
+from strata.render.gpu.base import GpuBase, clip_matrix, dynamic_texture_defines
 from strata.render.gpu.context import (
     column_major,
     float_texture,
@@ -96,21 +98,26 @@ class GpuDisplacement(GpuBase):
         super().__init__(ctx)
         self._inner_target = self.float_target(components=1)
         self._parallax: GpuParallax | None = None
-        self._target = self.float_target()
+        self._target = self.float_target(attachments=2)  # the hits, and a three-tier object's colour
 
     @property
     def tetra_program(self) -> moderngl.Program:
         return self.program("displacement.vert", "displacement.frag")
 
     def render(self, dmap: DisplacementMap, camera: Camera, options: RaycastOptions | None = None,
-               transform: np.ndarray | None = None) -> DisplacedFrame:
+               transform: np.ndarray | None = None, appearance: HitAppearance | None = None) -> DisplacedFrame:
         """The displaced surface of ``dmap`` (object frame; ``transform`` 4×4 object → world) seen by
-        ``camera``: depth (camera z, +∞ empty), uv, normal and base triangle per pixel."""
+        ``camera``: depth (camera z, +∞ empty), uv, normal and base triangle per pixel; with ``appearance``
+        also its dynamic texture at the hits, blended in the ray-casting fragment (``colour``)."""
         self.make_current()
-        return self._render(dmap, camera, options or RaycastOptions(), transform)
+        return self._render(dmap, camera, options or RaycastOptions(), transform, appearance)
+
+    def tetra_appearance_program(self, appearance: HitAppearance) -> moderngl.Program:
+        return self.program("displacement.vert", "displacement.frag",
+                            {"APPEARANCE": 1, **dynamic_texture_defines(appearance.model)})
 
     def _render(self, dmap: DisplacementMap, camera: Camera, options: RaycastOptions,
-                transform: np.ndarray | None) -> DisplacedFrame:
+                transform: np.ndarray | None, appearance: HitAppearance | None = None) -> DisplacedFrame:
         if options.exact:
             raise ValueError("the GPU ray caster does the tetrahedral approximation only, not exact mode")
         mesh = dmap.base
@@ -119,7 +126,10 @@ class GpuDisplacement(GpuBase):
         linear, offset = object_frame(transform)
         origin, pixel_to_dir = ray_setup(camera, linear, offset)
         self.cache.collect()
-        vao, _vbo, maps = self.cache.get(dmap, ("tets", options.tight), lambda: self._geometry(dmap, options.tight))
+        program = self.tetra_program if appearance is None else self.tetra_appearance_program(appearance)
+        vbo, maps = self.cache.get(dmap, ("tets", options.tight), lambda: self._geometry(dmap, options.tight))
+        vao = self.cache.get(dmap, ("tets_vao", options.tight, program.glo),  # a vertex array is its program's
+                             lambda: self.ctx.vertex_array(program, [(vbo, "3f", "in_position")]))
         verts, m_inv, g_map, tex0, faces = maps
         height = self.cache.get(dmap, "height", lambda: self._height(dmap))
         ssbo = self.cache.get(dmap, ("ssbo", options.tight), lambda: self.ctx.buffer(reserve=len(faces) * 112))
@@ -163,19 +173,29 @@ class GpuDisplacement(GpuBase):
                         early_z=int(occluder is not None), occluder=1, occluder_tol=1e-5)
         vertices = -1
         if ids is not None:
-            vao, ibo = self.cache.get(dmap, ("tets_indexed", options.tight),
-                                      lambda: self._indexed(_vbo, len(faces)))
+            vao, ibo = self.cache.get(dmap, ("tets_indexed", options.tight, program.glo),
+                                      lambda: self._indexed(program, vbo, len(faces)))
             index = (ids[:, None] * 12 + np.arange(12)).astype(np.int32).ravel()
             if len(index):
                 ibo.write(index.tobytes())
             vertices = len(index)
+        colour = None
+        if appearance is not None:
+            if options.silhouette_only:
+                raise ValueError("silhouette_only bump-maps the base: it does not colour a three-tier object")
+            self.dynamic_texture(appearance.model, program, first_unit=2)
+            set_uniforms(program, eye_model=origin, light_model=np.asarray(appearance.light, np.float64))
         if vertices == 0:
             H, W = camera.height, camera.width
             depth, uv, face = np.full((H, W), np.inf), np.zeros((H, W, 2)), np.full((H, W), -1, np.int32)
+            colour = None if appearance is None else np.zeros((H, W, 3), np.float32)
         else:
-            depth, uv, face = self._draw(self.tetra_program, vao, height, camera, linear, offset, depth_far, uniforms,
-                                         vertices)
+            depth, uv, face = self._draw(program, vao, height, camera, linear, offset, depth_far, uniforms, vertices)
+            if appearance is not None:
+                colour = self._read_colour(camera)
         frame = finish_frame(dmap.normals, depth, uv, face, linear, {})
+        if colour is not None:
+            frame = replace(frame, colour=np.where(frame.mask[..., None], colour, 0.0).astype(np.float32))
         if not options.silhouette_only:
             return frame
         return _composite(frame, self._bump().render(dmap, camera, steps=0), silhouette)
@@ -217,14 +237,13 @@ class GpuDisplacement(GpuBase):
     # -- internals --------------------------------------------------------------------------------
 
     def _geometry(self, dmap: DisplacementMap, tight: bool):
-        """The vertex array of every non-degenerate tetrahedron's faces and its per-tetrahedron maps."""
+        """The vertex buffer of every non-degenerate tetrahedron's faces and its per-tetrahedron maps."""
         X, m_inv, g_map, tex0, ok = tetrahedron_maps(dmap, volume_bounds(dmap, tight))
         faces = np.broadcast_to(np.arange(len(ok))[:, None], ok.shape)[ok]
         verts, m_inv, g_map, tex0 = X[ok], m_inv[ok], g_map[ok], tex0[ok]
         tris = verts[:, _FACES].reshape(-1, 3)  # (T · 12, 3)
         vbo = self.ctx.buffer(tris.astype(np.float32).tobytes())
-        vao = self.ctx.vertex_array(self.tetra_program, [(vbo, "3f", "in_position")])
-        return vao, vbo, (verts, m_inv, g_map, tex0, faces)
+        return vbo, (verts, m_inv, g_map, tex0, faces)
 
     def _draw(self, program: moderngl.Program, vao: moderngl.VertexArray, height: moderngl.Texture,
               camera: Camera, linear: np.ndarray, offset: np.ndarray, depth_far: float, uniforms: dict,
@@ -237,11 +256,17 @@ class GpuDisplacement(GpuBase):
         vao.render(moderngl.TRIANGLES, vertices=vertices)
         return self.read_hits(fbo, camera)
 
-    def _indexed(self, vbo: moderngl.Buffer, n_tets: int):
+    def _read_colour(self, camera: Camera) -> np.ndarray:
+        """The hit pass's second attachment: the dynamic texture's linear RGB per pixel."""
+        _, fbo = self._target.of(camera.width, camera.height)
+        data = fbo.read(attachment=1, components=4, dtype="f4")
+        return np.frombuffer(data, np.float32).reshape(camera.height, camera.width, 4)[..., :3]
+
+    def _indexed(self, program: moderngl.Program, vbo: moderngl.Buffer, n_tets: int):
         """A vertex array over the tetrahedra's face vertices drawn through an index buffer (a subset and / or
         an order; gl_VertexID is then the index, so the SSBO lookup is unchanged)."""
         ibo = self.ctx.buffer(reserve=max(n_tets, 1) * 12 * 4)
-        vao = self.ctx.vertex_array(self.tetra_program, [(vbo, "3f", "in_position")], index_buffer=ibo,
+        vao = self.ctx.vertex_array(program, [(vbo, "3f", "in_position")], index_buffer=ibo,
                                     index_element_size=4)
         return vao, ibo
 
@@ -356,15 +381,16 @@ def _box_faces(scale: float) -> np.ndarray:
 
 
 class Tetra(GpuDisplacement):
-    """The ``tetra`` technique: tetrahedral ray casting with tight volumes and variable sampling."""
+    """The ``tetra`` technique: tetrahedral ray casting with tight volumes and variable sampling; a three-tier
+    object's dynamic texture is blended at the hit in the same fragment."""
 
-    def cast(self, dmap: DisplacementMap, camera: Camera) -> DisplacedFrame:
-        return self.render(dmap, camera, INTERACTIVE)
+    def cast(self, dmap: DisplacementMap, camera: Camera, appearance: HitAppearance | None = None) -> DisplacedFrame:
+        return self.render(dmap, camera, INTERACTIVE, appearance=appearance)
 
 
 class Planar(GpuDisplacement):
     """The ``planar`` technique: the §5.2.1 algorithm on a map whose base is one rectangle."""
 
-    def cast(self, dmap: DisplacementMap, camera: Camera) -> DisplacedFrame:
+    def cast(self, dmap: DisplacementMap, camera: Camera, appearance: HitAppearance | None = None) -> DisplacedFrame:
         rectangle, s = rectangle_of(dmap), max(dmap.scale, 1e-12)  # a flat map still draws its rectangle
         return self.render_planar((dmap.height + s) / (2 * s), 2 * s, rectangle, camera, INTERACTIVE.samples)

@@ -10,27 +10,12 @@ in vec4 v_coeff[NV];
 #endif
 
 #include "lut.glsl"
+#include "dynamic_texture.glsl"
 
-uniform sampler2DArray planes_y;
-uniform sampler2DArray planes_u;
-uniform sampler2DArray planes_v;
-uniform vec2 scale_y;
-uniform vec2 scale_u;
-uniform vec2 scale_v;
 uniform vec3 object_dir;
-uniform mat3 yuv_to_rgb;
 
 layout(location = 0) out vec4 f_colour;
 layout(location = 1) out float f_depth;
-
-float channel(sampler2DArray planes, vec2 uv, int first, int k, vec4 c[NV]) {
-    float t = texture(planes, vec3(uv, 0.0)).r;
-    for (int p = 0; p < k; p++) {
-        int i = first + p;
-        t += c[i >> 2][i & 3] * texture(planes, vec3(uv, float(p + 1))).r;
-    }
-    return t;
-}
 
 void main() {
     vec4 c[NV];
@@ -43,8 +28,6 @@ void main() {
 #else
     lut_lookup(lookup_direction(v_model), c);
 #endif
-    vec3 yuv = vec3(channel(planes_y, v_uv * scale_y, 0, KY, c), channel(planes_u, v_uv * scale_u, KY, KU, c),
-                    channel(planes_v, v_uv * scale_v, KY + KU, KV, c));
-    f_colour = vec4(yuv_to_rgb * yuv, 1.0);
+    f_colour = vec4(dynamic_colour(v_uv, c), 1.0);
     f_depth = v_camz;
 }

@@ -19,28 +19,20 @@ camera centre (view) or the model-frame light (light), per fragment.
 
 from __future__ import annotations
 
-import moderngl
 import numpy as np
 
-from strata.core.colour import YUV_TO_RGB
-from strata.model.direction_lut import padded_sphere_table
-from strata.model.dynamic_model import DynamicModel, channel_planes
-from strata.render.gpu.base import SurfacePasses, View
-from strata.render.gpu.context import Limits, column_major, require, require_texture, set_uniforms
-from strata.render.sampling import channel_uv_scale
+from strata.model.dynamic_model import DynamicModel
+from strata.render.gpu.base import SurfacePasses, View, coefficient_layers, dynamic_texture_defines
+from strata.render.gpu.context import Limits, require, require_texture, set_uniforms
 from strata.render.scene import Granularity, SceneObject, object_direction
 
 SAMPLERS = 4  # three plane arrays and the table
 VERTEX_FIXED_COMPONENTS = 12  # v_uv, v_camz and v_model, each counted as a whole slot
 
 
-def _layers(model: DynamicModel) -> int:
-    return max(1, -(-sum(model.basis_counts) // 4))
-
-
 def vertex_components(model: DynamicModel) -> int:
     """Output components the vertex shader needs at vertex granularity."""
-    return 4 * _layers(model) + VERTEX_FIXED_COMPONENTS
+    return 4 * coefficient_layers(model) + VERTEX_FIXED_COMPONENTS
 
 
 def check(limits: Limits, model: DynamicModel, granularity: Granularity) -> None:
@@ -50,7 +42,7 @@ def check(limits: Limits, model: DynamicModel, granularity: Granularity) -> None
                 f"the {'YUV'[c]} planes")
     if model.lut is not None:
         require_texture("single", limits, (model.lut.resolution + 2,) * 2, "the coefficient table")
-        require("single", "GL_MAX_ARRAY_TEXTURE_LAYERS", _layers(model), limits.max_array_texture_layers,
+        require("single", "GL_MAX_ARRAY_TEXTURE_LAYERS", coefficient_layers(model), limits.max_array_texture_layers,
                 "the coefficient table")
     require("single", "GL_MAX_TEXTURE_IMAGE_UNITS", SAMPLERS, limits.max_texture_image_units, "one pass")
     if granularity == "vertex":
@@ -63,36 +55,14 @@ def check(limits: Limits, model: DynamicModel, granularity: Granularity) -> None
                 f"per-vertex interpolation of {sum(model.basis_counts)} coefficients")
 
 
-def _upload(r: SurfacePasses, model: DynamicModel) -> tuple[list[moderngl.TextureArray], moderngl.TextureArray]:
-    planes = [r.cache.texture_array(p[..., None]) for p in channel_planes(model.texture)]
-    nv = _layers(model)
-    if model.lut is None:
-        table = np.zeros((1, 1, 4 * nv), np.float32)
-    else:
-        t = model.lut.table if model.lut.domain == "hemisphere" else padded_sphere_table(model.lut.table)
-        table = np.zeros((*t.shape[:2], 4 * nv), np.float32)
-        table[..., :t.shape[2]] = t
-    # (i, j, 4·nv) → (layer, row j, column i, 4)
-    lut = r.cache.texture_array(table.reshape(*table.shape[:2], nv, 4).transpose(2, 1, 0, 3))
-    return planes, lut
-
-
 def draw(r: SurfacePasses, view: View, obj: SceneObject, granularity: Granularity) -> None:
     model = obj.model
-    planes, lut = r.cache.get(model, "single", lambda: _upload(r, model))
-    ky, ku, kv = model.basis_counts
-    defines = {"GRANULARITY": ("object", "vertex", "pixel").index(granularity), "KY": ky, "KU": ku, "KV": kv,
-               "K": ky + ku + kv, "NV": _layers(model), "VIEW": int(model.parameter == "view"),
-               "SPHERE": int(model.lut is not None and model.lut.domain == "sphere")}
+    defines = {"GRANULARITY": ("object", "vertex", "pixel").index(granularity), **dynamic_texture_defines(model)}
     prog = r.program("single.vert", "single.frag", defines)
-    for unit, tex in enumerate([*planes, lut]):
-        tex.use(unit)
+    r.dynamic_texture(model, prog)
     scene, camera = view.scene, view.camera
     light = obj.to_model_direction(scene.lights[0].direction) if scene.lights else np.zeros(3)
-    set_uniforms(prog, **view.object_uniforms(obj), planes_y=0, planes_u=1, planes_v=2, lut=3,
-                 lut_res=0 if model.lut is None else model.lut.resolution, scale_y=channel_uv_scale(model, 0),
-                 scale_u=channel_uv_scale(model, 1), scale_v=channel_uv_scale(model, 2),
-                 object_dir=object_direction(obj, scene, camera), eye_model=obj.to_model_point(camera.centre),
-                 light_model=light, yuv_to_rgb=column_major(YUV_TO_RGB))
+    set_uniforms(prog, **view.object_uniforms(obj), object_dir=object_direction(obj, scene, camera),
+                 eye_model=obj.to_model_point(camera.centre), light_model=light)
     r.first_pass()
     r.mesh_vao(prog, obj.mesh).render()
