@@ -2,13 +2,14 @@
 
 MODEL is a ``.glb`` model file or a ``.json`` scene (:mod:`strata.exchange.scene_file`). Cameras come from a
 ``cameras.json`` in the native layout (``--cameras``; ``--index I`` picks one), or one camera framing the
-scene. One PNG per camera is written, named by the camera's ``file``; ``--aov depth,mask`` adds
-``NAME.depth.npy`` (camera z, float32, +inf where empty) and ``NAME.mask.png``. ``--technique`` is any
-technique of :mod:`strata.render.techniques`: the CPU reference (``software``), a GPU dynamic-texture technique
-(``blend``, ``packed``, ``single``), or a displacement technique (``tetra``, ``planar``, ``pom``, ``bump``,
-``software-tetra``); displaced and surface objects in one scene meet by depth. ``raster`` draws displaced
-models as their base meshes and mesh files as they are (the scan itself, for comparison); ``--granularity``
-where the dynamic textures' directions are taken (object, vertex, pixel).
+scene. One PNG per camera is written, named by the camera's ``file``; ``--aov depth,mask,normal`` adds
+``NAME.depth.npy`` (camera z, float32, +inf where empty), ``NAME.mask.png`` and ``NAME.normal.npy`` (H×W×3
+float32 unit normals in the camera's OpenCV axes, turned toward the camera, 0 where empty; every model kind).
+``--technique`` is any technique of :mod:`strata.render.techniques`: the CPU reference (``software``), a GPU
+dynamic-texture technique (``blend``, ``packed``, ``single``), or a displacement technique (``tetra``,
+``planar``, ``pom``, ``bump``, ``software-tetra``); displaced and surface objects in one scene meet by depth.
+``raster`` draws displaced models as their base meshes and mesh files as they are (the scan itself, for
+comparison); ``--granularity`` where the dynamic textures' directions are taken (object, vertex, pixel).
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ from strata.render.frame_renderer import FrameRenderer
 from strata.render.scene import GRANULARITIES, framing_camera
 from strata.render.techniques import REGISTRY
 
-AOVS = ("depth", "mask")
+AOVS = ("depth", "mask", "normal")
 FRAME_BYTES_PER_PIXEL = 192  # peak memory of rendering a frame, per pixel (software, two meshes: about 160)
 
 
@@ -80,7 +81,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "camera framing the scene)")
     parser.add_argument("--index", type=int, metavar="I", help="render only camera I of --cameras")
     add_technique_options(parser)
-    parser.add_argument("--aov", type=parse_aovs, default=(), metavar="depth,mask", help="extra outputs per camera")
+    parser.add_argument("--aov", type=parse_aovs, default=(), metavar="depth,mask,normal",
+                        help="extra outputs per camera: camera z, the object mask, camera-frame normals")
     parser.add_argument("--light", type=parse_vector, metavar="x,y,z",
                         help="one light toward world direction x,y,z, replacing the scene's")
     parser.add_argument("--size", type=parse_size, metavar="WxH",
@@ -136,11 +138,13 @@ def run(args: argparse.Namespace) -> int:
         with atomic_path(args.output) as tmp:
             tmp.mkdir()
             for camera in tqdm(cameras, desc=f"rendering ({args.technique})", unit="view", disable=None):
-                frame = renderer.render(scene, camera)
+                frame = renderer.render(scene, camera, normals="normal" in args.aov)
                 stem = Path(camera.name or "view").stem
                 write_png(tmp / f"{stem}.png", linear_to_srgb8(frame.colour))
                 if "depth" in args.aov:
                     np.save(tmp / f"{stem}.depth.npy", frame.depth)
+                if "normal" in args.aov:
+                    np.save(tmp / f"{stem}.normal.npy", frame.normal)
                 if "mask" in args.aov:
                     write_png(tmp / f"{stem}.mask.png", frame.mask.astype(np.uint8) * 255)
     finally:

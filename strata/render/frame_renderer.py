@@ -63,15 +63,23 @@ class FrameRenderer:
         if surface is not None and self.surface.gpu:
             self._surface_gpu().supports(surface, self._gpu_name(), self.granularity)
 
-    def render(self, scene: Scene, camera: Camera) -> Frame:
-        """The scene as ``camera`` sees it: linear RGB colour and camera z (+∞ where empty)."""
+    def render(self, scene: Scene, camera: Camera, normals: bool = False) -> Frame:
+        """The scene as ``camera`` sees it: linear RGB colour and camera z (+∞ where empty); with ``normals``
+        also the camera-frame normal map (surfaces: their interpolated normals, found by the CPU rasterizer
+        whatever the technique; displaced objects: the normal map at the caster's hits)."""
         scene.validated()
         surface = self._surface_scene(scene)
-        frames = [self._render_surface(surface, camera) if surface is not None else Frame(
-            np.broadcast_to(np.asarray(scene.background, np.float32), (camera.height, camera.width, 3)).copy(),
-            np.full((camera.height, camera.width), np.inf, np.float32))]
+        h, w = camera.height, camera.width
+        if surface is None:
+            first = Frame(np.broadcast_to(np.asarray(scene.background, np.float32), (h, w, 3)).copy(),
+                          np.full((h, w), np.inf, np.float32), np.zeros((h, w, 3), np.float32) if normals else None)
+        else:
+            first = self._render_surface(surface, camera)
+            if normals:
+                first = replace(first, normal=software.surface_normals(surface, camera))
+        frames = [first]
         if self.displacement is not None:
-            frames += [self._render_displaced(obj, scene, camera) for obj in scene.objects
+            frames += [self._render_displaced(obj, scene, camera, normals) for obj in scene.objects
                        if obj.displacement is not None]
         return frames[0] if len(frames) == 1 else nearest(frames)
 
@@ -128,7 +136,7 @@ class FrameRenderer:
             return software.render(scene, camera, self.granularity)
         return self._surface_gpu().render(scene, camera, self._gpu_name(), self.granularity)
 
-    def _render_displaced(self, obj: SceneObject, scene: Scene, camera: Camera) -> Frame:
+    def _render_displaced(self, obj: SceneObject, scene: Scene, camera: Camera, normals: bool = False) -> Frame:
         if self._caster is None:
             entry = self.displacement
             self._caster = getattr(entry.implementation(), entry.caster)(self._context() if entry.gpu else None)
@@ -147,7 +155,15 @@ class FrameRenderer:
             light = obj.to_model_direction(scene.lights[0].direction)
             colour += (1 - AMBIENT) * shade(cast, light, ALBEDO)
         colour[~cast.mask] = np.asarray(scene.background, np.float32)
-        return Frame(colour, (cast.depth * scale).astype(np.float32))
+        normal = None
+        if normals:  # the hits' normals are in the model frame: world by the object's rotation, then R n
+            mask = cast.mask
+            normal = np.zeros((camera.height, camera.width, 3), np.float32)
+            rows, cols = np.nonzero(mask)
+            rays = np.stack([cols, rows, np.ones_like(cols)], axis=1) @ np.linalg.inv(camera.K).T
+            normal[mask] = software.toward_camera(cast.normal[mask].astype(np.float64) @ obj.rotation.T
+                                                  @ camera.R.T, rays)
+        return Frame(colour, (cast.depth * scale).astype(np.float32), normal)
 
 
 def appearance_at_hits(obj: SceneObject, scene: Scene, model_camera: Camera, cast: DisplacedFrame) -> np.ndarray:

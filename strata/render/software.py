@@ -73,26 +73,59 @@ def _shade_material(obj: SceneObject, scene: Scene, camera: Camera, corners: np.
     return colour.astype(np.float32)
 
 
-def render(scene: Scene, camera: Camera, granularity: Granularity = "pixel", near: float = 1e-6) -> Frame:
-    """Render ``scene`` as seen by ``camera``: colour, depth and mask (see :class:`Frame`)."""
+def _rasterized(scene: Scene, camera: Camera, near: float):
+    """All objects' triangles rasterized together: the raster, each object's first face, and the covered pixels
+    with the object that owns each."""
     offsets = np.cumsum([0, *(len(o.mesh.faces) for o in scene.objects)])
     vertex_offsets = np.cumsum([0, *(len(o.mesh.positions) for o in scene.objects)])
     positions = np.concatenate([o.world_positions() for o in scene.objects])
     faces = np.concatenate([o.mesh.faces + vo for o, vo in zip(scene.objects, vertex_offsets, strict=False)])
     raster = rasterize(positions, faces, camera, near)
-    colour = np.empty((camera.height, camera.width, 3), dtype=np.float32)
-    colour[:] = np.asarray(scene.background, np.float32)
     face = raster.face.reshape(-1)
     pixels = np.flatnonzero(face >= 0)
     owner = np.searchsorted(offsets, face[pixels], side="right") - 1
+    return raster, offsets, pixels, owner
+
+
+def _pixel_corners(raster, offset: int, obj: SceneObject, px: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The covered pixels' triangle corners (n, 3) in ``obj``'s mesh and their barycentrics (n, 3)."""
+    corners = obj.mesh.faces[raster.face.reshape(-1)[px] - offset]
+    b12 = raster.bary.reshape(-1, 2)[px].astype(np.float64)
+    return corners, np.column_stack([1.0 - b12.sum(axis=1), b12])
+
+
+def render(scene: Scene, camera: Camera, granularity: Granularity = "pixel", near: float = 1e-6) -> Frame:
+    """Render ``scene`` as seen by ``camera``: colour, depth and mask (see :class:`Frame`)."""
+    raster, offsets, pixels, owner = _rasterized(scene, camera, near)
+    colour = np.empty((camera.height, camera.width, 3), dtype=np.float32)
+    colour[:] = np.asarray(scene.background, np.float32)
     flat = colour.reshape(-1, 3)
     for index, obj in enumerate(scene.objects):
         mine = pixels[owner == index]
         for chunk in range(0, len(mine), PIXEL_CHUNK):
             px = mine[chunk:chunk + PIXEL_CHUNK]
-            corners = obj.mesh.faces[face[px] - offsets[index]]
-            b12 = raster.bary.reshape(-1, 2)[px].astype(np.float64)
-            bary = np.column_stack([1.0 - b12.sum(axis=1), b12])
+            corners, bary = _pixel_corners(raster, offsets[index], obj, px)
             flat[px] = (_shade_dynamic(obj, scene, camera, granularity, corners, bary) if obj.model is not None
                         else _shade_material(obj, scene, camera, corners, bary))
     return Frame(colour, raster.depth)
+
+
+def surface_normals(scene: Scene, camera: Camera, near: float = 1e-6) -> np.ndarray:
+    """The camera-frame unit normals (H, W, 3) float32 of the visible surfaces (OpenCV axes, turned toward the
+    camera: n_z < 0 where the surface faces it; 0 where empty): the interpolated vertex normals, in the
+    world by each object's rotation, then R n."""
+    raster, offsets, pixels, owner = _rasterized(scene, camera, near)
+    out = np.zeros((camera.height * camera.width, 3), np.float32)
+    for index, obj in enumerate(scene.objects):
+        px = pixels[owner == index]
+        corners, bary = _pixel_corners(raster, offsets[index], obj, px)
+        world = _interpolate(obj.mesh.vertex_normals().astype(np.float64), corners, bary) @ obj.rotation.T
+        points = _interpolate(obj.world_positions(), corners, bary)
+        out[px] = toward_camera(world @ camera.R.T, camera.to_camera(points))
+    return out.reshape(camera.height, camera.width, 3)
+
+
+def toward_camera(normals: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Camera-frame normals (n, 3) made unit and turned toward the camera (n · x_c < 0 at camera points x_c)."""
+    n = normals / np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
+    return np.where((np.einsum("ni,ni->n", n, points) > 0)[:, None], -n, n).astype(np.float32)
