@@ -17,11 +17,14 @@ found by alternating least squares over the visible entries only: rows [M̂ | t]
 then columns of Ŝ given [M̂ | t] (3×3 per point), initialised from the SVD of the matrix with missing entries
 filled by their frame's mean; the converged fit is then re-balanced by an SVD of M̂ Ŝ.
 
-Robustness (IRLS over entries, decisions over points). In robust mode every sweep reweights the visible
-entries by Cauchy weights w = 1 / (1 + (r / (2.385 σ̂))²) of their current residual r, with σ̂ = 1.4826 ·
-median |r| (the MAD scale). After convergence a point whose RMS residual exceeds max(3 σ̂, 1 px) is an outlier
-(``inliers`` false); the final fit uses the inlier points only, with unit weights, and outlier points are then
-triangulated from the final cameras.
+Robustness (IRLS, then decisions per entry). In robust mode every sweep reweights the visible entries by
+Cauchy weights w = 1 / (1 + (r / (2.385 σ̂))²) of their current residual r, with σ̂ = 1.4826 · median |r| (the
+MAD scale). After convergence an *entry* (a point in one frame) whose 2-D residual exceeds max(4 σ̂, 1 px) is
+an outlier (a clean one does so with probability e⁻⁸): a tracker that jumps for a frame or two spoils those
+entries, not the point, so they become missing and the point stays. A point more than half of whose visible
+entries are outliers is a bad track (``inliers`` false): it takes no part in the final fit and is then
+triangulated from its remaining entries. The final fit uses the inlier points' good entries with unit
+weights; ``outlier_entries`` counts the entries set aside, those of the bad tracks included.
 
 Degeneracy. Let σ_k be the singular values of the registered measurement matrix (missing entries filled from the
 fit, outlier points left out), σ̂ the RMS of the rank-3 residual and e = σ̂ √(visible fraction) (√(2M) + √N) the
@@ -48,6 +51,12 @@ the frame's scale under weak perspective). Each frame's [i; j] is then replaced 
 orthonormal rows (polar decomposition), the third rotation row is i × j, and points and translations are re-fitted
 by least squares to those metric cameras, so ``residual_rms`` is the error of the model actually written.
 
+Model choice (``model="auto"``). Both models are fitted and compared by the Bayesian information criterion on
+the orthographic fit's n used coordinates: weak perspective has M − 1 more parameters (the scales), so it is
+chosen when n ln(RSS_orthographic / RSS_weak) > (M − 1) ln n. On orthographic tracks the extra scales buy about
+(M − 1) σ² of residual, ln n times too little; a zoom of a few per cent buys far more (synthetic, 0.5 px noise:
+±10 % scale leaves 2.2 px of orthographic residual against 0.47 px).
+
 Gauge. The world frame is the first camera's: R_1 = I (so det R_1 = +1 and every R_f is a proper rotation), the
 origin is the inlier points' centroid, and (weak perspective) s_1 = 1. Under (weak) orthography a depth reversal
 (X_z → −X_z with the cameras mirrored, Necker reversal) fits the images exactly as well; we pick the one with
@@ -73,8 +82,11 @@ from strata.core.jsonio import read_json
 from strata.core.outputs import atomic_path
 
 MODELS = ("orthographic", "weak-perspective")
+CHOICES = ("auto", *MODELS)
 CAUCHY_C = 2.385  # 95 % asymptotic efficiency of the Cauchy estimator under Gaussian noise
-OUTLIER_SIGMAS = 3.0
+# An entry is an outlier past this many σ̂ of its 2-D residual: |r|²/σ² is χ²(2), so a clean entry passes it
+# with probability 1 − e^(−8) (3 in 10 000).
+ENTRY_OUTLIER_SIGMAS = 4.0
 OUTLIER_MIN_PX = 1.0
 PLANAR_NEGLIGIBLE, PLANAR_NOISE = 1e-8, 2.0
 
@@ -91,6 +103,8 @@ class SfmResult:
     inliers: np.ndarray  # (N,) bool
     model: str
     orthonormality_error: float
+    outlier_entries: int = 0  # visible entries set aside by the robust fit
+    residual_count: int = 0  # image coordinates behind residual_rms (not stored in SFM.json)
 
     @property
     def frames(self) -> int:
@@ -111,6 +125,7 @@ class SfmResult:
                        for r, t, s in zip(self.rotations, self.translations, self.scales, strict=True)],
             "points": self.points.tolist(),
             "inliers": [bool(v) for v in self.inliers],
+            "outlier_entries": int(self.outlier_entries),
         }
 
     @classmethod
@@ -130,8 +145,9 @@ class SfmResult:
         if not all(isinstance(v, bool) for v in inliers):
             raise InputError(source, "inliers", "expected true or false for each point")
         rms, ortho = (_diagnostic(doc, key, source) for key in ("residual_rms_px", "orthonormality_error"))
+        flagged = fields.integer(doc.get("outlier_entries", 0), source, "outlier_entries", minimum=0)
         return cls(points, np.array(rotations).reshape(-1, 3, 3), np.array(translations).reshape(-1, 2),
-                   np.array(scales), rms, np.array(inliers, dtype=bool), model, ortho)
+                   np.array(scales), rms, np.array(inliers, dtype=bool), model, ortho, flagged)
 
 
 def _diagnostic(doc: dict, key: str, source: str | os.PathLike) -> float:
@@ -324,13 +340,14 @@ def _nearest_orthonormal_rows(p: np.ndarray) -> np.ndarray:
 
 # --- metric refit -----------------------------------------------------------------------------------------------
 
-def _refit_structure(w0: np.ndarray, vis: np.ndarray, inl: np.ndarray, proj: np.ndarray, sweeps: int
+def _refit_structure(w0: np.ndarray, used: np.ndarray, inl: np.ndarray, proj: np.ndarray, sweeps: int
                      ) -> tuple[np.ndarray, np.ndarray]:
     """Points (3×N) and translations (2M) for fixed projection rows ``proj`` (2M×3) by alternating LS.
 
-    Translations use inlier points only; every point is then triangulated from its visible entries."""
-    wt_in = (vis & inl[None, :]).astype(np.float64)
-    wt_all = vis.astype(np.float64)
+    Translations use inlier points only; every point is then triangulated from its ``used`` entries (the
+    visible ones less the outlier entries)."""
+    wt_in = (used & inl[None, :]).astype(np.float64)
+    wt_all = used.astype(np.float64)
     t = (w0 * wt_in).sum(1) / np.maximum(wt_in.sum(1), 1)
     pts = _cols_step(w0, wt_all, proj, t)
     for _ in range(sweeps):
@@ -363,14 +380,33 @@ def _check_structure(w0: np.ndarray, vis: np.ndarray, motion: np.ndarray, shape:
                          f"above the noise level {edge:.3g}, so the shape has rank < 3")
 
 
-def factorize(tracks: Tracks, model: str = "orthographic", robust: bool = True, iterations: int = 200,
+def factorize(tracks: Tracks, model: str = "auto", robust: bool = True, iterations: int = 200,
               source: str | os.PathLike = "tracks", on_sweep: Callable[[], None] | None = None) -> SfmResult:
-    """Shape and motion from ``tracks`` (see the module docstring); ``iterations`` bounds the ALS/IRLS sweeps.
+    """Shape and motion from ``tracks`` (see the module docstring) under ``model`` (``"auto"``: the one the
+    information criterion prefers); ``iterations`` bounds the ALS/IRLS sweeps.
 
     Raises :class:`InputError` for invalid tracks, a frame seeing fewer than 4 points, or planar/collinear
     structure."""
-    if model not in MODELS:
-        raise InputError(source, "model", f"expected one of {', '.join(MODELS)}, got {model!r}")
+    if model not in CHOICES:
+        raise InputError(source, "model", f"expected one of {', '.join(CHOICES)}, got {model!r}")
+    if model != "auto":
+        return _factorize(tracks, model, robust, iterations, source, on_sweep)
+    ortho = _factorize(tracks, "orthographic", robust, iterations, source, on_sweep)
+    weak = _factorize(tracks, "weak-perspective", robust, iterations, source, on_sweep)
+    return weak if prefers_weak_perspective(ortho, weak, tracks.frames) else ortho
+
+
+def prefers_weak_perspective(ortho: SfmResult, weak: SfmResult, frames: int) -> bool:
+    """The module docstring's BIC test: do the per-frame scales explain enough more to pay for themselves?"""
+    n = ortho.residual_count
+    if weak.residual_rms <= 0:
+        return ortho.residual_rms > 0
+    gain = n * 2.0 * math.log(max(ortho.residual_rms, 1e-300) / weak.residual_rms)  # n ln(RSS_o / RSS_w)
+    return gain > (frames - 1) * math.log(max(n, 2))
+
+
+def _factorize(tracks: Tracks, model: str, robust: bool, iterations: int, source: str | os.PathLike,
+               on_sweep: Callable[[], None] | None) -> SfmResult:
     tracks = tracks.validated(source)
     vis = tracks.visible
     per_frame = vis.sum(axis=1)
@@ -382,22 +418,28 @@ def factorize(tracks: Tracks, model: str = "orthographic", robust: bool = True, 
     vis2 = np.vstack([vis, vis])
     wt = vis2.astype(np.float64)
     inliers = np.ones(n, dtype=bool)
+    good = vis  # (M, N): the entries the final fit uses
 
     motion, shape, t, _ = _fit_affine(w0, wt, None, iterations, False, on_sweep)
     if robust:
         motion, shape, t, _ = _fit_affine(w0, wt, (motion, shape), iterations, True, on_sweep)
         r = np.where(vis2, w0 - motion @ shape - t[:, None], 0.0)
         sigma = 1.4826 * float(np.median(np.abs(r[vis2])))
-        rms = np.sqrt((r * r).sum(axis=0) / vis2.sum(axis=0))
-        inliers = rms <= max(OUTLIER_SIGMAS * sigma, OUTLIER_MIN_PX)
-        if inliers.sum() < 4 or (vis & inliers).sum(axis=1).min() < 4:
-            inliers = np.ones(n, dtype=bool)  # too few left to decide: keep the robust fit's points all
+        limit = max(ENTRY_OUTLIER_SIGMAS * sigma, OUTLIER_MIN_PX)
+        kept = vis & (r[:m] ** 2 + r[m:] ** 2 <= limit ** 2)
+        track_ok = kept.sum(axis=0) * 2 >= vis.sum(axis=0)  # at most half of a point's entries spoilt
+        usable = kept & track_ok[None, :]
+        if track_ok.sum() < 4 or usable.sum(axis=1).min() < 4:
+            pass  # too few left to decide: keep the robust fit with every entry
         else:
-            keep = wt * inliers[None, :]
+            inliers, good = track_ok, kept
+            keep = np.vstack([usable, usable]).astype(np.float64)
             motion, shape, t, _ = _fit_affine(w0, keep, (motion, shape), iterations, False, on_sweep)
-            shape = _cols_step(w0, wt, motion, t) if not inliers.all() else shape
+            if not usable.all():
+                shape = _cols_step(w0, np.vstack([kept, kept]).astype(np.float64), motion, t)
+    good2 = np.vstack([good, good])
     motion, shape, t, _ = _balanced(motion, shape, t, inliers)
-    _check_structure(w0, vis2, motion, shape, t, inliers, source)
+    _check_structure(w0, good2, motion, shape, t, inliers, source)
 
     q = metric_upgrade(motion, model, source)
     mm = motion @ q
@@ -414,8 +456,11 @@ def factorize(tracks: Tracks, model: str = "orthographic", robust: bool = True, 
     if model == "weak-perspective":
         scales = scales / scales[0]
     proj = np.concatenate([scales[:, None] * rot[:, 0], scales[:, None] * rot[:, 1]])
-    pts, t = _refit_structure(w0, vis2, inliers, proj, iterations)
-    r = np.where(vis2 & inliers[None, :], w0 - proj @ pts - t[:, None], 0.0)
-    residual = float(np.sqrt((r * r).sum() / (vis2 & inliers[None, :]).sum()))
+    pts, t = _refit_structure(w0, good2, inliers, proj, iterations)
+    used = good2 & inliers[None, :]
+    r = np.where(used, w0 - proj @ pts - t[:, None], 0.0)
+    residual = float(np.sqrt((r * r).sum() / used.sum()))
+    flagged = int(vis.sum() - (good & inliers[None, :]).sum())
     return SfmResult(points=pts.T.copy(), rotations=rot, translations=np.stack([t[:m], t[m:]], axis=1),
-                     scales=scales, residual_rms=residual, inliers=inliers, model=model, orthonormality_error=ortho)
+                     scales=scales, residual_rms=residual, inliers=inliers, model=model, orthonormality_error=ortho,
+                     outlier_entries=flagged, residual_count=int(used.sum()))

@@ -1,10 +1,14 @@
 """``strata sfm TRACKS -o SFM.json``: shape and motion from point tracks by factorization (thesis §3.1).
 
 TRACKS is a track file (JSON, see :mod:`strata.capture.tracks`) or the CMU hotel MATLAB track file (``.mat``
-with ``Xs``, ``Ys``). Orthographic by default, ``--weak-perspective`` for a per-frame scale; robust (Cauchy IRLS,
-outlier points flagged) unless ``--no-robust``. Prints frames, points, inliers, residual RMS in pixels and the
-orthonormality error of the metric upgrade, and writes SFM.json (points, per-frame R, t and scale, residual,
-inliers, model). With ``--frames DIR --model MODEL.glb`` it also builds the textured model from the frames.
+with ``Xs``, ``Ys``). ``--camera-model auto`` (the default) fits orthography and weak perspective (a per-frame
+scale) and keeps the one the information criterion prefers; ``orthographic`` or ``weak-perspective`` forces one
+(``--weak-perspective`` is short for the latter; the issue's ``--model`` already names the textured model's
+output here). Robust (Cauchy IRLS; outlier entries set aside, tracks more than half spoilt dropped) unless
+``--no-robust``. Prints the model and why, frames, points, inliers, flagged entries, residual RMS in pixels and
+the orthonormality error of the metric upgrade, and writes SFM.json (points, per-frame R, t and scale,
+residual, inliers, flagged entries, model). With ``--frames DIR --model MODEL.glb`` it also builds the textured
+model from the frames.
 """
 
 from __future__ import annotations
@@ -17,7 +21,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from strata.capture.factorization import factorize, write_sfm
+from strata.capture.factorization import CHOICES, factorize, write_sfm
 from strata.capture.tracks import Tracks, hotel_tracks, read_tracks
 from strata.cli.outputs import FILE, Output, add_overwrite_option, plan
 from strata.core.errors import InputError
@@ -72,7 +76,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("tracks", metavar="TRACKS", type=Path, help="track file (.json) or hotel tracks (.mat)")
     parser.add_argument("-o", "--output", metavar="SFM.json", type=Path, required=True, help="result to write")
     add_overwrite_option(parser)
-    parser.add_argument("--weak-perspective", action="store_true", help="allow a per-frame scale (Poelman–Kanade)")
+    models = parser.add_mutually_exclusive_group()
+    models.add_argument("--camera-model", choices=CHOICES, default="auto",
+                        help="auto (default): the better of the two by BIC; or force orthographic (Tomasi–Kanade) "
+                             "or weak-perspective (a per-frame scale, Poelman–Kanade)")
+    models.add_argument("--weak-perspective", dest="camera_model", action="store_const", const="weak-perspective",
+                        help="short for --camera-model weak-perspective")
     parser.add_argument("--no-robust", dest="robust", action="store_false",
                         help="plain least squares: no outlier weighting or flagging")
     parser.add_argument("--frames", metavar="FRAMES", type=Path, default=None,
@@ -90,10 +99,10 @@ def run(args: argparse.Namespace) -> int:
     plan(args, [Output(args.output, FILE), *([Output(args.model, FILE, "--model")] if args.model else [])],
          [args.tracks, args.frames])
     tracks = load_tracks(args.tracks)
-    model = "weak-perspective" if args.weak_perspective else "orthographic"
-    with tqdm(desc=f"factorization ({model})", unit="sweep", leave=False, disable=None) as bar:
-        result = factorize(tracks, model=model, robust=args.robust, source=args.tracks,
+    with tqdm(desc=f"factorization ({args.camera_model})", unit="sweep", leave=False, disable=None) as bar:
+        result = factorize(tracks, model=args.camera_model, robust=args.robust, source=args.tracks,
                            on_sweep=lambda: bar.update())
+    model = result.model + (" (chosen by BIC over the other model)" if args.camera_model == "auto" else "")
     if args.model is not None:
         from strata.exchange.model_file import write_model_glb
         from strata.model.sfm_model import build_sfm_model
@@ -101,7 +110,8 @@ def run(args: argparse.Namespace) -> int:
         write_model_glb(args.model, build_sfm_model(tracks, result, frame_reader(args.frames, tracks)))
     write_sfm(args.output, result)
     print(f"sfm {args.output}: {model}, {tracks.frames} frames, {tracks.points} points, "
-          f"{int(result.inliers.sum())} inliers, residual RMS {result.residual_rms:.3f} px, "
+          f"{int(result.inliers.sum())} inliers, {result.outlier_entries} outlier entries set aside, "
+          f"residual RMS {result.residual_rms:.3f} px, "
           f"orthonormality error {result.orthonormality_error:.2g}"
           + ("" if args.model is None else f", model {args.model}"))
     return 0

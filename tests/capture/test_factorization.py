@@ -72,18 +72,23 @@ def test_noisy_tracks_structure_error_is_on_the_order_of_noise_over_size():
     assert res.inliers.all()
     x, y = res.project()
     rms = np.sqrt(((x - tracks.x) ** 2 + (y - tracks.y) ** 2).sum() / (2 * x.size))
-    assert rms == pytest.approx(res.residual_rms)
+    # residual_rms is over the entries the fit kept: all but a clean tail past 4σ (measured: 2 of 3000)
+    assert res.outlier_entries <= 0.002 * x.size
+    assert rms == pytest.approx(res.residual_rms, rel=0.01)
 
 
 def test_outlier_points_robust_versus_plain():
+    """5 tracks thrown 20–50 px off in about 60 % of the frames: a track more than half spoilt is dropped, the
+    others keep their good entries; either way every point's shape is as good as on clean tracks."""
     clean = structure_error(factorize(synthetic()[0]), synthetic()[1])
     tracks, pts, _, bad = synthetic(outliers=0.05)
     robust = factorize(tracks)
     plain = factorize(tracks, robust=False)
     e_robust, e_plain = structure_error(robust, pts, ~bad), structure_error(plain, pts, ~bad)
     assert e_robust < 1.1 * clean  # measured 0.00231 vs clean 0.00234
-    assert (~robust.inliers & bad).sum() >= 0.8 * bad.sum()  # measured: all 5 flagged
-    assert (~robust.inliers & ~bad).sum() <= 2  # measured: none wrongly flagged
+    assert structure_error(robust, pts, robust.inliers) < 1.1 * clean  # the kept bad tracks' good entries fit
+    assert (~robust.inliers & ~bad).sum() == 0  # measured: none wrongly dropped (3 of the 5 bad ones dropped)
+    assert robust.outlier_entries >= 0.5 * 0.6 * tracks.frames * bad.sum()  # measured 152 of about 90 thrown
     assert robust.residual_rms < 0.55
     assert plain.inliers.all()
     assert e_plain > 1.1 * e_robust  # measured 0.00270
@@ -108,7 +113,8 @@ def test_missing_entries_and_outliers_together():
     tracks, pts, _, bad = synthetic(missing=0.2, outliers=0.05)
     res = factorize(tracks)
     assert structure_error(res, pts, ~bad) < 0.004  # measured 0.00267
-    assert (~res.inliers & bad).sum() >= 0.8 * bad.sum()
+    assert structure_error(res, pts, res.inliers) < 0.004
+    assert (~res.inliers & ~bad).sum() == 0
 
 
 def test_weak_perspective_recovers_the_scales_up_to_one_factor():
@@ -119,8 +125,9 @@ def test_weak_perspective_recovers_the_scales_up_to_one_factor():
     assert res.scales[0] == pytest.approx(1.0)
     assert structure_error(res, pts) < 0.8 * NOISE / HALF
     assert res.orthonormality_error < 0.02 and res.residual_rms < 0.52
-    ortho = factorize(tracks)  # the orthographic model cannot explain the zoom
+    ortho = factorize(tracks, model="orthographic")  # the orthographic model cannot explain the zoom
     assert ortho.residual_rms > 3.0 and ortho.orthonormality_error > 0.2
+    assert factorize(tracks).model == "weak-perspective"  # and the automatic choice says so
 
 
 def test_metric_upgrade_undoes_an_affine_mix():
@@ -198,7 +205,7 @@ def hotel(hotel_dir) -> Tracks:
 
 
 def test_hotel_orthographic(hotel):
-    res = factorize(hotel)
+    res = factorize(hotel, model="orthographic")
     assert res.points.shape == (491, 3) and res.rotations.shape == (51, 3, 3)
     assert res.residual_rms < 1.0  # measured 0.849 px: the camera zooms ~4 %, which orthography cannot follow
     assert res.orthonormality_error < 0.05  # measured 0.026
@@ -213,5 +220,31 @@ def test_hotel_weak_perspective_and_plain(hotel):
     assert res.residual_rms < 0.45  # measured 0.340 px
     assert res.orthonormality_error < 0.005  # measured 0.00086
     assert 1.02 < res.scales.max() < 1.06  # measured 1.040
-    plain = factorize(hotel, robust=False)
+    plain = factorize(hotel, model="orthographic", robust=False)
     assert plain.inliers.all() and plain.residual_rms > 2.0  # measured 2.41: a few tracks drift by 10–40 px
+
+
+def test_entries_a_tracker_spoils_become_missing_and_their_points_stay():
+    """Issue 17: 5 % of the entries thrown 20–50 px off independently (a KLT track jumping for a frame)."""
+    clean = structure_error(factorize(synthetic()[0]), synthetic()[1])
+    made = synthetic_tracks(0, 30, 100, NOISE, entry_outliers=0.05)
+    res = factorize(made.tracks)
+    assert res.inliers.all()  # measured: every point kept (before: 81 of 100 dropped, error 2.8 %)
+    assert structure_error(res, made.points) < 1.2 * clean  # measured 0.0024 against 0.0023
+    assert res.outlier_entries >= made.bad_entries.sum()  # measured 143 flagged of 143 thrown (+ clean 4σ tail)
+    assert res.outlier_entries <= made.bad_entries.sum() + 0.002 * made.bad_entries.size
+
+
+@pytest.mark.parametrize(("scales", "expected"), [(None, "orthographic"), ((0.97, 1.03), "weak-perspective"),
+                                                  ((0.7, 1.3), "weak-perspective")])
+def test_the_camera_model_is_chosen_by_the_information_criterion(scales, expected):
+    for seed in range(3):
+        made = synthetic_tracks(seed, 30, 100, NOISE, scales)
+        res = factorize(made.tracks)
+        assert res.model == expected
+        assert structure_error(res, made.points) < 0.8 * NOISE / HALF  # measured 0.0022–0.0028
+
+
+def test_the_hotel_zooms_so_the_automatic_model_is_weak_perspective(hotel):
+    res = factorize(hotel)
+    assert res.model == "weak-perspective" and res.residual_rms < 0.45  # measured 0.34 px

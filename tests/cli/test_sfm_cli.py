@@ -160,3 +160,15 @@ def test_too_few_frame_images(tmp_path, run_bad):
                    str(tmp_path / "m.glb")], tmp_path / "SFM.json")
     assert "frames" in err and "0 images for 12" in err
     assert not (tmp_path / "m.glb").exists()
+
+
+def test_the_camera_model_option_and_the_automatic_choice(tmp_path, capsys):
+    src = write_tracks(tmp_path / "tracks.json", box_tracks())
+    out = tmp_path / "SFM.json"
+    assert main(["sfm", str(src), "-o", str(out)]) == 0
+    line = capsys.readouterr().out
+    assert "orthographic (chosen by BIC over the other model)" in line and "outlier entries set aside" in line
+    assert main(["sfm", str(src), "-o", str(out), "--overwrite", "--camera-model", "weak-perspective"]) == 0
+    assert read_sfm(out).model == "weak-perspective" and "chosen by BIC" not in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        main(["sfm", str(src), "-o", str(out), "--camera-model", "affine"])
