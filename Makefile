@@ -5,8 +5,12 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 PYTEST := $(BIN)/python -m pytest -n 2 -p no:cacheprovider
+# The web viewer's JavaScript (three.js, glTF-Validator), pinned by web/package-lock.json; installed when npm exists
+# (without it the web tests skip and `strata web` says to run `make web`).
+WEB_STAMP := web/node_modules/.installed
+WEB_DEPS := $(if $(shell command -v npm 2>/dev/null),$(WEB_STAMP))
 
-.PHONY: setup demo test test-quick fuzz lint lock bench
+.PHONY: setup demo test test-quick fuzz lint lock bench web bench-web
 
 $(STAMP): requirements.lock pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -16,14 +20,20 @@ $(STAMP): requirements.lock pyproject.toml
 
 setup: $(STAMP)
 
+$(WEB_STAMP): web/package.json web/package-lock.json
+	cd web && npm ci --no-audit --no-fund --loglevel=error
+	touch $(WEB_STAMP)
+
+web: $(WEB_STAMP)
+
 demo: $(STAMP)
 	$(BIN)/strata demo -o demo_out --overwrite
 
-test: $(STAMP)
+test: $(STAMP) $(WEB_DEPS)
 	$(BIN)/ruff check strata tests bench
 	$(PYTEST) tests
 
-test-quick: $(STAMP)
+test-quick: $(STAMP) $(WEB_DEPS)
 	$(PYTEST) -m "not slow" tests
 
 fuzz: $(STAMP)

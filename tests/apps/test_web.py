@@ -1,0 +1,296 @@
+"""The web viewer (issue 14): `strata web` / `strata serve`, and the page in headless Chromium against the CPU
+reference.
+
+The page is served from 127.0.0.1 by a thread (``http.server``, port 0) and driven over the DevTools protocol
+(:mod:`strata.apps.web.chromium`): it is loaded with ``?camera=`` and ``?light=``, awaited until its title is
+``strata:ready``, and its viewport is captured and compared with ``strata render --technique software`` of the
+same camera and light. Chromium's WebGL2 is SwiftShader's, so no GPU is needed. The browser tests skip when
+chromium or the pinned three.js (``make web``) is missing.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+import urllib.parse
+import urllib.request
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import trimesh
+from PIL import Image
+from scipy.spatial.transform import Rotation
+
+from strata.apps.web import three_folder
+from strata.apps.web.chromium import Chromium, find_chromium
+from strata.apps.web.server import Served
+from strata.cli import main
+from strata.core.camera import Camera, intrinsics, look_at
+from strata.core.colour import srgb_to_linear
+from strata.core.errors import InputError
+from strata.eval.relight import psnr, to_surface_frame
+from strata.exchange.model_file import write_displaced_glb, write_model_glb
+from strata.model.dynamic_texture import DynamicTextureConfig
+from strata.model.image_plane import image_plane
+from strata.model.orientation import capture_orientation
+from strata.model.relief import relief_displacement
+from strata.model.relightable import fit_relightable
+from strata.synthetic.turntable import turntable_cameras
+from tests.fixtures.displacement_maps import sphere_map
+from tests.fixtures.gpu_scenes import view_dependent_model
+from tests.fixtures.lit_captures import relief_capture
+
+pytestmark = pytest.mark.web
+
+# A capture camera far from the identity: turned, the world origin 2.5 units in front, non-square pixels, skew and
+# an off-centre principal point, so every term of the placement and the projection is exercised.
+CAPTURE = Camera(np.array([[44.0, 0.4, 19.5], [0.0, 40.0, 13.2], [0.0, 0.0, 1.0]]),
+                 Rotation.from_euler("xyz", [20, -35, 75], degrees=True).as_matrix(), np.array([0.2, -0.1, 2.5]),
+                 40, 32, "capture.png")
+LIGHT_CAMERA = np.array([0.3, -0.35, -0.88]) / np.linalg.norm([0.3, -0.35, -0.88])  # camera frame, toward the light
+MIN_PSNR = 32.0
+
+
+def _three_available() -> bool:
+    try:
+        three_folder()
+    except InputError:
+        return False
+    return True
+
+
+needs_browser = pytest.mark.skipif(find_chromium() is None or not _three_available(),
+                                   reason="needs chromium (apt-get install chromium) and three.js (make web)")
+
+
+@pytest.fixture(scope="module")
+def models(tmp_path_factory):
+    """A view-dependent sphere (with a turntable's +Y-up rotation on its root) and a relightable relief placed in
+    CAPTURE's world (the node tree with the capture camera)."""
+    d = tmp_path_factory.mktemp("web")
+    orientation = capture_orientation(turntable_cameras(12), np.zeros(3))
+    write_model_glb(d / "view.glb", view_dependent_model(), orientation)
+    photos, lights = relief_capture(count=12, size=40)
+    photos = [p[:32] for p in photos]
+    linear = np.stack([srgb_to_linear(p / 255.0) for p in photos]).astype(np.float32)
+    model = fit_relightable(linear, to_surface_frame(lights), DynamicTextureConfig(basis=(5, 2, 2)), 12).stored()
+    plane = image_plane(CAPTURE)
+    write_model_glb(d / "relight.glb", replace(model, mesh=plane.quad()),
+                    capture_orientation([CAPTURE], plane.translation), plane)
+    write_displaced_glb(d / "displaced.glb", sphere_map(1, 64))
+    y, x = np.mgrid[0:32, 0:40] / 40
+    write_displaced_glb(d / "three.glb", relief_displacement(model.mesh, 0.08 * np.sin(9 * x) * np.cos(7 * y)), model)
+    return d
+
+
+def _reference(d, model, camera: Camera, light: np.ndarray | None, technique: str = "software") -> np.ndarray:
+    out = d / f"ref-{model.stem}-{camera.name}"
+    (d / "cams.json").write_text(json.dumps([camera.to_dict()]))
+    extra = [f"--light={','.join(f'{v:.17g}' for v in light)}"] if light is not None else []
+    assert main(["render", str(model), "--cameras", str(d / "cams.json"), "--technique", technique, "-o", str(out),
+                 *extra]) == 0
+    return np.asarray(Image.open(out / camera.name).convert("RGB"))
+
+
+def page_url(base: str, camera: Camera, light: np.ndarray | None = None) -> str:
+    query = {"camera": json.dumps(camera.to_dict())}
+    if light is not None:
+        query["light"] = ",".join(f"{v:.17g}" for v in light)
+    return base + "?" + urllib.parse.urlencode(query)
+
+
+def _screenshot(browser: Chromium, url: str, camera: Camera) -> np.ndarray:
+    title = browser.load(url, camera.width + 37, camera.height + 23)  # a larger window: the canvas sits top-left
+    assert title == "strata:ready", (title, browser.console[-5:])
+    return np.asarray(Image.open(io.BytesIO(browser.screenshot(camera.width + 37, camera.height + 23))).convert("RGB"))
+
+
+@pytest.fixture(scope="module")
+def browser():
+    if find_chromium() is None or not _three_available():
+        pytest.skip("needs chromium (apt-get install chromium) and three.js (make web)")
+    with Chromium(timeout=90) as b:
+        yield b
+
+
+def _compare(d, browser, model, cameras, light, technique="software"):
+    site = d / f"site-{model.stem}"
+    if not site.exists():
+        assert main(["web", str(model), "-o", str(site)]) == 0
+    results = []
+    with Served(site) as base:
+        for camera in cameras:
+            shot = _screenshot(browser, page_url(base, camera, light), camera)
+            ref = _reference(d, model, camera, light, technique)
+            inside = shot[:camera.height, :camera.width]
+            assert (ref.max(axis=2) > 0).mean() > 0.2  # the model fills a good part of the view
+            # nothing outside the canvas: the page's background is black and the canvas is exactly width × height
+            outside = shot.copy()
+            outside[:camera.height, :camera.width] = 0
+            assert outside.max() == 0
+            value = psnr(inside, ref, np.ones(ref.shape[:2], bool))
+            print(f"{model.name} {camera.name}: {value:.2f} dB against strata render --technique {technique}")
+            results.append(value)
+    return results
+
+
+@needs_browser
+def test_a_view_dependent_model_in_the_browser_matches_the_software_renderer(models, browser):
+    base = intrinsics(70, 96, 72)
+    K = base.copy()
+    K[0, 2] += 3.3  # an off-centre principal point
+    K[1, 2] -= 2.1
+    cameras = [Camera(K, c.R, c.t, 96, 72, c.name) for c in
+               (look_at([0.4, 0.8, 3.2], [0, 0, 0], [0, 1, 0], base, 96, 72, "front.png"),
+                look_at([-2.5, -1.2, 1.6], [0.1, 0, 0], [0, 0, 1], base, 96, 72, "below.png"))]
+    for value in _compare(models, browser, models / "view.glb", cameras, None):
+        assert value >= MIN_PSNR  # measured: 34.7 dB; the rest is silhouette pixels on the fill rule's edge
+
+
+@needs_browser
+def test_a_relightable_model_stands_in_its_capture_world_and_matches_the_software_renderer(models, browser):
+    light = CAPTURE.R.T @ LIGHT_CAMERA  # world (as strata render --light)
+    oblique = look_at(CAPTURE.centre + 0.6 * CAPTURE.R[0] - 0.4 * CAPTURE.R[1], CAPTURE.centre + 2.5 * CAPTURE.R[2],
+                      -CAPTURE.R[1], intrinsics(48, 64, 48), 64, 48, "oblique.png")
+    for value in _compare(models, browser, models / "relight.glb", [CAPTURE, oblique], light):
+        assert value >= MIN_PSNR
+
+
+@needs_browser
+def test_a_displaced_model_in_the_browser_matches_the_tetrahedral_software_caster(models, browser):
+    base = intrinsics(80, 96, 72)
+    K = base.copy()
+    K[0, 2] += 2.7
+    cameras = [Camera(K, c.R, c.t, 96, 72, c.name) for c in
+               (look_at([0.5, 0.9, 3.4], [0, 0, 0], [0, 1, 0], base, 96, 72, "front.png"),
+                look_at([-2.8, -0.6, 1.5], [0, 0.1, 0], [0, 0, 1], base, 96, 72, "side.png"))]
+    light = np.array([0.4, 0.7, 0.6]) / np.linalg.norm([0.4, 0.7, 0.6])
+    for value in _compare(models, browser, models / "displaced.glb", cameras, light, "software-tetra"):
+        assert value >= MIN_PSNR
+
+
+@needs_browser
+def test_a_three_tier_model_in_the_browser_matches_the_tetrahedral_software_caster(models, browser):
+    """The relief displaced over the relightable quad (in its surface frame), relit, seen at a grazing angle."""
+    K = intrinsics(90, 96, 72)
+    cameras = [look_at([0.1, -1.1, 0.8], [0, 0, 0], [0, 0, 1], K, 96, 72, "grazing.png"),
+               look_at([0.0, 0.0, 2.0], [0, 0, 0], [0, 1, 0], K, 96, 72, "front.png")]
+    light = np.array([-0.4, 0.3, 0.87]) / np.linalg.norm([-0.4, 0.3, 0.87])
+    for value in _compare(models, browser, models / "three.glb", cameras, light, "software-tetra"):
+        assert value >= MIN_PSNR
+
+
+@needs_browser
+def test_bad_page_parameters_set_an_error_title(models, browser):
+    site = models / "site-bad"
+    assert main(["web", str(models / "view.glb"), "-o", str(site)]) == 0
+    with Served(site) as base:
+        title = browser.load(base + "?camera=" + urllib.parse.quote('{"K": 3}'), 64, 48)
+        assert title.startswith("strata:error: camera.K")
+        query = urllib.parse.urlencode({"camera": json.dumps(CAPTURE.to_dict()), "light": "0,0"})
+        title = browser.load(base + "?" + query, 64, 48)
+        assert title.startswith("strata:error: light")
+
+
+@needs_browser
+def test_the_interactive_page_orbits_with_its_controls_and_counts_frames(models, browser):
+    site = models / "site-interactive"
+    assert main(["web", str(models / "relight.glb"), "-o", str(site)]) == 0
+    with Served(site) as base:
+        assert browser.load(base, 200, 150) == "strata:ready"
+        assert browser.evaluate("document.querySelector('canvas').clientWidth") == 200
+        assert browser.evaluate("document.querySelector('input[type=range]').max") == "5"  # the Y basis count
+        for _ in range(50):
+            if "fps" in (browser.evaluate("document.querySelector('.panel').textContent") or ""):
+                break
+            time.sleep(0.1)
+        assert "fps" in browser.evaluate("document.querySelector('.panel').textContent")
+        assert "Shift-drag" in browser.evaluate("document.querySelector('.panel').textContent")
+        assert browser.evaluate("strataBench(2)") > 0
+
+
+@needs_browser
+def test_without_webgl2_the_page_shows_the_mean_texture(models):
+    site = models / "site-nowebgl"
+    assert main(["web", str(models / "view.glb"), "-o", str(site)]) == 0
+    with Served(site) as base, Chromium(extra_flags=("--disable-webgl2", "--disable-webgl")) as plain:
+        title = plain.load(base, 200, 150)
+        assert title.startswith("strata:error: WebGL2 is not available"), title
+        for _ in range(50):
+            if plain.evaluate("document.querySelector('img.mean') && document.querySelector('img.mean').complete"):
+                break
+            time.sleep(0.1)
+        assert plain.evaluate("document.querySelector('img.mean').naturalWidth") == 64  # the mean texture's width
+
+
+def test_web_writes_a_self_contained_site(models, tmp_path):
+    if not _three_available():
+        pytest.skip("three.js is not installed (make web)")
+    site = tmp_path / "site"
+    assert main(["web", str(models / "view.glb"), "-o", str(site)]) == 0
+    names = {str(p.relative_to(site)) for p in site.rglob("*") if p.is_file()}
+    assert {"index.html", "model.glb", "viewer.js", "glb.js", "dynamic.frag", "vendor/three/three.module.js",
+            "vendor/three/three.core.js", "vendor/three/LICENSE", "vendor/three/OrbitControls.js"} <= names
+    assert (site / "model.glb").read_bytes() == (models / "view.glb").read_bytes()
+    for name in names:  # nothing fetched from another origin
+        if name.endswith((".html", ".js")) and not name.startswith("vendor/"):
+            text = (site / name).read_text()
+            assert "http://" not in text and "https://" not in text, name
+
+
+def _one_error_line(capsys) -> str:
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    return err[0]
+
+
+def test_web_refuses_bad_input_with_one_line_and_writes_nothing(models, tmp_path, capsys):
+    site = tmp_path / "site"
+    assert main(["web", str(tmp_path / "missing.glb"), "-o", str(site)]) == 2
+    assert "missing.glb" in _one_error_line(capsys) and not site.exists()
+    plain = tmp_path / "plain.glb"
+    trimesh.creation.box().export(plain)
+    assert main(["web", str(plain), "-o", str(site)]) == 2
+    assert "plain.glb" in _one_error_line(capsys) and not site.exists()
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("keep me")
+    for extra in ([], ["--overwrite"]):
+        assert main(["web", str(models / "view.glb"), "-o", str(mine), *extra]) == 2
+        assert "mine" in _one_error_line(capsys)
+        assert sorted(p.name for p in mine.iterdir()) == ["notes.txt"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["mine", "plain.glb"]
+
+
+def test_web_says_in_one_line_when_three_is_missing(models, tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("STRATA_THREE", str(tmp_path / "nothing"))
+    assert main(["web", str(models / "view.glb"), "-o", str(tmp_path / "site")]) == 2
+    line = _one_error_line(capsys)
+    assert "three" in line and "make web" in line and not (tmp_path / "site").exists()
+
+
+def test_serve_prints_the_url_serves_the_site_and_stops_on_ctrl_c(models):
+    if not _three_available():
+        pytest.skip("three.js is not installed (make web)")
+    proc = subprocess.Popen([sys.executable, "-m", "strata", "serve", str(models / "view.glb"), "--port", "0"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    try:
+        line = proc.stdout.readline()
+        assert line.startswith("serving ") and "http://127.0.0.1:" in line, line
+        url = line.split(" at ")[1].split()[0]
+        assert b"viewer.js" in urllib.request.urlopen(url, timeout=10).read()
+        glb = urllib.request.urlopen(url + "model.glb", timeout=10).read()
+        assert glb == (models / "view.glb").read_bytes()
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(20) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
