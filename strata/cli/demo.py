@@ -149,17 +149,19 @@ def _run(out: Path, args: argparse.Namespace) -> list[str]:
 
 
 def _structure_from_motion(summary: dict) -> str:
-    """Orthographic factorization of synthetic tracks: 30 frames × 100 points, σ = 0.5 px, 5 % gross outlier
-    points, 20 % of the entries missing."""
+    """Factorization of synthetic tracks (the camera model chosen automatically): 30 frames × 100 points,
+    σ = 0.5 px, 5 % gross outlier points, 20 % of the entries missing."""
     made = synthetic_tracks(seed=1, noise=0.5, outliers=0.05, missing=0.2)
     result = factorize(made.tracks)
     error = structure_error(result, made.points, ~made.outliers)
-    caught = int((~result.inliers & made.outliers).sum())
-    summary["sfm"] = {"structure_error": error, "residual_rms_px": result.residual_rms,
-                      "outliers_flagged": caught, "outliers": int(made.outliers.sum())}
-    return (f"orthographic SfM of {made.tracks.frames}×{made.tracks.points} synthetic tracks (σ 0.5 px, 20 % missing): "
-            f"structure error {100 * error:.2f} % of the size, residual {result.residual_rms:.2f} px, "
-            f"{caught}/{int(made.outliers.sum())} gross outliers flagged")
+    dropped = int((~result.inliers & made.outliers).sum())
+    summary["sfm"] = {"model": result.model, "structure_error": error, "residual_rms_px": result.residual_rms,
+                      "outlier_tracks_dropped": dropped, "outlier_entries": result.outlier_entries,
+                      "outliers": int(made.outliers.sum())}
+    return (f"{result.model} SfM (chosen by BIC) of {made.tracks.frames}×{made.tracks.points} synthetic tracks "
+            f"(σ 0.5 px, 20 % missing): structure error {100 * error:.2f} % of the size, residual "
+            f"{result.residual_rms:.2f} px; of {int(made.outliers.sum())} gross outlier tracks {dropped} dropped, "
+            f"{result.outlier_entries} spoilt entries set aside")
 
 
 def _capture_model(out: Path, capture, masks: list[np.ndarray], args: argparse.Namespace, summary: dict
