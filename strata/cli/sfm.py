@@ -105,9 +105,10 @@ def run(args: argparse.Namespace) -> int:
     model = result.model + (" (chosen by BIC over the other model)" if args.camera_model == "auto" else "")
     if args.model is not None:
         from strata.exchange.model_file import write_model_glb
-        from strata.model.sfm_model import build_sfm_model
+        from strata.model.sfm_model import build_sfm_model, sfm_orientation
 
-        write_model_glb(args.model, build_sfm_model(tracks, result, frame_reader(args.frames, tracks)))
+        write_model_glb(args.model, build_sfm_model(tracks, result, frame_reader(args.frames, tracks)),
+                        sfm_orientation(result, tracks.width, tracks.height))  # stands up in glTF viewers
     write_sfm(args.output, result)
     print(f"sfm {args.output}: {model}, {tracks.frames} frames, {tracks.points} points, "
           f"{int(result.inliers.sum())} inliers, {result.outlier_entries} outlier entries set aside, "

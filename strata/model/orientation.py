@@ -11,13 +11,14 @@ Photographers hold the camera level and turntables turn about the vertical, so e
 world's up tipped toward or away from the object by the view's elevation; around a ring or over a hemisphere
 those tips cancel, and the mean a = (1/m) Σ(−rᵢ₁) points up. Some captures are shot in portrait: Middlebury's
 dino images all have the object's up along +x (image x ≈ world +y in every view, mean 0.96; their mean −y is
-0.04 long). So the mean is taken of each of −y, +x, −x, +y and the longest wins (the first of them on a tie),
-if it is at least :data:`MIN_AGREEMENT` long; else the images disagree, up is unknown and the rotation the
-identity. +x before −x is the usual portrait grip (the camera turned counter-clockwise, shutter on top). When
-the winner is not −y its sign is a guess, so the cameras' side decides where that is clear: e = the mean unit
-direction from the object to the cameras, and u is flipped to u·e > 0 when |u·e| ≥ :data:`MIN_ELEVATION`
-(cameras look down at an object more often than up). Calibrated frames are usually axis-aligned, so a u
-within :data:`SNAP_DEGREES` of a world axis ±e_k is taken to be that axis exactly.
+0.04 long). So the mean is taken of each of −y, +x, −x, +y and the longest wins (but −y, the upright grip,
+unless the winner is longer by :data:`UPRIGHT_MARGIN`), if it is at least :data:`MIN_AGREEMENT` long; else
+the images disagree, up is unknown and the rotation the identity. +x before −x is the usual portrait grip (the
+camera turned counter-clockwise, shutter on top). When the winner is not −y its sign is a guess, so the
+cameras' side decides where that is clear: e = the mean unit direction from the object to the cameras, and u
+is flipped to u·e > 0 when |u·e| ≥ :data:`MIN_ELEVATION` (cameras look down at an object more often than up).
+Calibrated frames are usually axis-aligned, so a u within :data:`SNAP_DEGREES` of a world axis ±e_k is taken
+to be that axis exactly.
 
 **Front.** glTF viewers look down −Z by default, so the side the first photo saw is turned toward +Z: the
 direction f from the object's centre to the first camera whose direction is not along u, made perpendicular
@@ -35,6 +36,9 @@ from strata.core.camera import Camera
 
 SNAP_DEGREES = 10.0
 MIN_AGREEMENT = 0.5
+# Photos are upright unless another image axis agrees this much better (a rolling camera lets +x and −y agree
+# alike: the hotel's 51 frames give 0.9955 and 0.9947; the dino's portrait shots 0.96 against 0.04).
+UPRIGHT_MARGIN = 0.05
 MIN_ELEVATION = 0.1
 # The image directions that may be up, in order of preference: (row of R, sign).
 IMAGE_UPS = (("-y", 1, -1.0), ("+x", 0, 1.0), ("-x", 0, -1.0), ("+y", 1, 1.0))
@@ -63,6 +67,8 @@ def capture_up(cameras: Sequence[Camera], centre: np.ndarray) -> tuple[np.ndarra
     rows = np.array([np.asarray(c.R, np.float64) for c in cameras])
     means = [(name, sign * rows[:, row].mean(axis=0)) for name, row, sign in IMAGE_UPS]
     name, estimate = max(means, key=lambda m: float(np.linalg.norm(m[1])) - 1e-9 * [n for n, _ in means].index(m[0]))
+    if np.linalg.norm(means[0][1]) >= np.linalg.norm(estimate) - UPRIGHT_MARGIN:
+        name, estimate = means[0]  # upright unless another image axis agrees clearly better
     length = float(np.linalg.norm(estimate))
     if length < MIN_AGREEMENT:
         return None, estimate, name

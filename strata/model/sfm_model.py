@@ -34,6 +34,7 @@ from strata.core.colour import srgb_to_linear
 from strata.core.mesh import TriangleMesh
 from strata.model.dynamic_model import DynamicModel
 from strata.model.dynamic_texture import DynamicTextureConfig
+from strata.model.orientation import Orientation, capture_orientation
 from strata.model.texture_warp import bilinear_at, surface_map
 from strata.model.triangulation import delaunay
 from strata.model.view_dependent import fit_view_dependent
@@ -122,6 +123,15 @@ def build_sfm_model(tracks: Tracks, result: SfmResult, frame: Callable[[int], np
     views = warp_frames(tracks, result, mesh, size, frame)
     k = tuple(min(b, tracks.frames - 1) for b in basis)
     return fit_view_dependent(views, mesh, DynamicTextureConfig(basis=k)).stored()
+
+
+def sfm_orientation(result: SfmResult, width: int, height: int) -> Orientation:
+    """Which way is up in the model :func:`build_sfm_model` writes (its :func:`facing_frame`), from the
+    frames' image axes (:mod:`strata.model.orientation`), so the model file stands it up in glTF viewers."""
+    facing = facing_frame(result)
+    cameras = [orthographic_camera(r, t, s, width, height)
+               for r, t, s in zip(facing.rotations, facing.translations, facing.scales, strict=True)]
+    return capture_orientation(cameras, facing.points[facing.inliers].mean(axis=0))
 
 
 def orthographic_camera(rotation: np.ndarray, translation: np.ndarray, scale: float, width: int, height: int,

@@ -56,3 +56,17 @@ def test_held_out_frames_dt_beats_the_flat_texture(hotel):
         scores[name] = float(np.mean(values))
     # measured (bench/sfm_hotel.py): DT 43.5 dB, flat 33.8 dB on these 9 frames
     assert scores["flat"] > 29 and scores["DT"] > scores["flat"] + 1.5
+
+
+def test_the_model_stands_on_the_frames_image_up(hotel_dir):
+    """glTF viewers apply the file's root rotation: it must turn the hotel's up (each frame's image −y, the
+    camera held level) to +Y."""
+    from strata.model.sfm_model import sfm_orientation
+
+    tracks = hotel_tracks(hotel_dir / "point_trajectory.mat")
+    result = factorize(tracks)
+    orientation = sfm_orientation(result, tracks.width, tracks.height)
+    assert orientation.image_axis == "-y" and orientation.up is not None
+    image_up = -facing_frame(result).rotations[:, 1]  # the frames' image up in the model's (facing) frame
+    heights = image_up @ orientation.rotation.T
+    assert np.degrees(np.arccos(np.clip(heights[:, 1], -1, 1))).max() < 15  # measured: within 10° in every frame
