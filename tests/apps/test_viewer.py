@@ -77,3 +77,33 @@ def test_a_displaced_model_opens_in_the_window(tmp_path):
     model = tmp_path / "displaced.glb"
     write_displaced_glb(model, sphere_map(1, 64))
     assert _window_against_offscreen(tmp_path, model, "tetra") > 40
+
+
+@needs_xvfb
+def test_the_live_hull_window_shows_the_gpu_hull_of_the_masks(tmp_path):
+    """`strata view CAPTURE --hull` (issue 16): a real window under Xvfb against the offscreen GPU hull."""
+    import math
+
+    from strata.capture.bbox import silhouette_bbox
+    from strata.capture.formats import load_capture
+    from strata.model.orientation import capture_up
+    from strata.render.gpu.visual_hull import GpuVisualHull
+    from strata.synthetic.turntable import write_synthetic_capture
+
+    capture_dir = write_synthetic_capture(tmp_path / "capture", views=12, size=(120, 90))
+    shot = tmp_path / "hull.png"
+    result = subprocess.run(["xvfb-run", "-a", "-s", "-screen 0 640x480x24", sys.executable, "-m", "strata", "view",
+                             str(capture_dir), "--hull", "--size", "160x120", "--frames", "3", "--screenshot",
+                             str(shot)], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    capture = load_capture(capture_dir)
+    masks = capture.all_masks()
+    lo, hi = silhouette_bbox(capture.cameras, masks)
+    up, _, _ = capture_up(capture.cameras, (lo + hi) / 2)
+    orbit = Orbit((lo + hi) / 2, float(np.linalg.norm(hi - lo)) / 2 / math.sin(math.radians(20.0)), tuple(up))
+    hull = GpuVisualHull(capture.cameras, masks, (lo, hi))
+    frame = hull.render(orbit.camera(160, 120))
+    hull.release()
+    window = np.asarray(Image.open(shot))
+    assert np.isfinite(frame.depth).mean() > 0.05
+    assert psnr(window, linear_to_srgb8(frame.colour), np.ones((120, 160), bool)) > 40
