@@ -29,13 +29,11 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from strata.capture.formats import load_capture
-from strata.capture.formats.native import HORIZON, check_horizon
-from strata.capture.formats.rti import match_lights, read_light_file, read_photo_folder
-from strata.capture.light_estimation import Circle, chrome_light, luminance, matte_light
+from strata.capture.formats.rti import read_light_file
+from strata.capture.light_estimation import Circle
+from strata.capture.lit_capture import fixed_camera, lit_capture
 from strata.cli.outputs import FILE, FOLDER, Output, add_overwrite_option, capture_inputs, plan
 from strata.cli.render import parse_vector
-from strata.core.camera import Camera
 from strata.core.colour import linear_to_srgb8, srgb_to_linear
 from strata.core.errors import InputError
 from strata.core.images import write_png
@@ -141,51 +139,6 @@ def parse_sphere(text: str) -> tuple[str, Circle]:
     return kind, Circle(cx, cy, r)
 
 
-def _lit_capture(path: Path, sphere: tuple[str, Circle] | None = None, lights_file: Path | None = None):
-    """Photos and camera-frame light directions: from the capture's lights, a light file, or a sphere.
-
-    With a light file, CAPTURE may also be a plain folder of photos (the lights come from the file)."""
-    try:
-        capture = load_capture(path)
-    except InputError as exc:
-        if lights_file is None or exc.field != "layout" or not Path(path).is_dir():
-            raise
-        capture = read_photo_folder(path)
-    photos = []
-    for i in range(len(capture)):
-        photos.append(capture.image(i)[..., :3])
-        if photos[-1].shape != photos[0].shape:
-            raise InputError(capture.images[i], "size", "a fixed-camera capture needs images of one size")
-        if not photos[-1].any():
-            raise InputError(capture.images[i], "image", "all black: no light reached the camera")
-    if sphere is not None:
-        kind, circle = sphere
-        circle = circle.validated(photos[0].shape[1], photos[0].shape[0], "--sphere")
-        if kind == "chrome":
-            estimate = chrome_light
-        else:
-            def estimate(c: np.ndarray, circ: Circle, source: str) -> np.ndarray:
-                return matte_light(c, circ, source=source).direction
-        lights = np.array([estimate(luminance(p), circle, source=str(f)) for p, f in zip(photos, capture.images,
-                                                                                          strict=True)])
-        check_horizon(-lights[:, 2], [p.name for p in capture.images], "--sphere",
-                      lambda i: f"{capture.images[i].name} (estimated light)", lambda z: f"{-z + 0.0:g}",
-                      "camera coordinates, z forward")
-    elif lights_file is not None:
-        matched = match_lights(capture.images, read_light_file(lights_file), lights_file)
-        lights = np.array([light.direction for light in matched])
-    elif capture.lights is None:
-        raise InputError(capture.source or path, "lights", "the capture has no light directions: give lights.json "
-                         "or --sphere chrome:cx,cy,r")
-    else:
-        lights = np.array([light.direction for light in capture.lights])
-    behind = np.flatnonzero(~(lights[:, 2] <= HORIZON))  # the readers apply the horizon rule; this is its bound
-    if behind.size:
-        raise InputError(capture.source or path, f"light {behind[0]}", f"more than {HORIZON:g} below the horizon: "
-                         "the light must be on the camera's side of the surface (z ≤ 0.1 in camera coordinates)")
-    return capture, photos, lights
-
-
 def run_build(args: argparse.Namespace) -> int:
     if args.output.suffix.lower() != ".glb":
         raise InputError(args.output, "-o", "the model file must end in .glb")
@@ -198,11 +151,11 @@ def run_build(args: argparse.Namespace) -> int:
             raise InputError(f"--{name.replace('_', '-')}", name, f"expected a positive length, got {value}")
     if args.image_width is not None and args.dome_radius is None:
         raise InputError("--image-width", "image_width", "only means something with --dome-radius")
-    capture, photos, lights = _lit_capture(args.capture, args.sphere, args.lights)
+    capture, photos, lights = lit_capture(args.capture, args.sphere, args.lights)
     auto = args.basis == "auto"
     if not auto and max(args.basis) >= len(photos):
         raise InputError("--basis", "basis", f"at most {len(photos) - 1} basis images from {len(photos)} images")
-    plane = image_plane(_fixed_camera(capture))
+    plane = image_plane(fixed_camera(capture))
     quad = plane.quad()
     linear = np.stack([srgb_to_linear(p / 255.0) for p in photos]).astype(np.float32)
     surface_lights = to_surface_frame(lights)
@@ -247,17 +200,6 @@ def _rectified(images: np.ndarray, lights: np.ndarray, quad, radius: float, widt
     return rectified, nominal, {"domeRadius": radius_model, "falloff": True, "method": "rbf"}
 
 
-def _fixed_camera(capture) -> Camera:
-    """The capture's one camera (every image's, as a fixed-camera capture has), or InputError."""
-    first = capture.cameras[0]
-    for i, camera in enumerate(capture.cameras[1:], start=1):
-        if not (np.allclose(camera.K, first.K, rtol=1e-6, atol=1e-9) and np.allclose(camera.R, first.R, atol=1e-9)
-                and np.allclose(camera.t, first.t, rtol=1e-6, atol=1e-9)):
-            raise InputError(capture.source, f"{camera.name or f'camera {i}'}", "differs from the first image's "
-                             "camera: a relightable model needs one fixed camera for every photo")
-    return first
-
-
 def run_render(args: argparse.Namespace) -> int:
     plan(args, [Output(args.output, FILE if args.light is not None else FOLDER)], [args.model, args.lights])
     stored = read_any_glb(args.model)
@@ -297,7 +239,7 @@ def run_render(args: argparse.Namespace) -> int:
 def run_eval(args: argparse.Namespace) -> int:
     if args.output is not None:
         plan(args, [Output(args.output, FOLDER)], capture_inputs(args.capture))
-    capture, photos, lights = _lit_capture(args.capture, args.sphere)
+    capture, photos, lights = lit_capture(args.capture, args.sphere)
     if not 1 <= args.holdout < len(capture):
         raise InputError("--holdout", "holdout", f"must be between 1 and {len(capture) - 1}")
     mask = capture.mask(0) if capture.masks is not None else np.ones(photos[0].shape[:2], dtype=bool)
