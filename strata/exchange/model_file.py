@@ -46,6 +46,26 @@ __all__ = ["DISPLACEMENT", "EXTENSION", "StoredModel", "read_any_glb", "read_dis
 SAMPLERS = [{"magFilter": 9729, "minFilter": 9729}]  # LINEAR
 
 
+def scene_nodes(name: str, orientation: Orientation | None, plane: ImagePlane | None) -> dict:
+    """The glTF ``nodes`` (and ``cameras``) of a one-mesh model: one node holding ``meshes[0]``, turned to +Y up
+    by ``orientation``; or, with ``plane`` (a fixed-camera model's), the capture's world with the placed mesh
+    and the capture's camera below it (:mod:`strata.exchange.capture_camera`)."""
+    node = {"mesh": 0, "name": name}
+    if orientation is not None and orientation.up is not None:
+        node["rotation"] = quaternion(orientation.rotation)
+        node["extras"] = {"captureUp": [float(v) for v in orientation.up],
+                          "frame": "rotation: the capture's frame (POSITION, NORMAL, the dynamic texture's "
+                                   "directions) to +Y up"}
+    if plane is None:
+        return {"nodes": [node]}
+    del node["mesh"]
+    node["name"] = "capture world"
+    node.setdefault("extras", {})["frame"] = ("rotation: the capture's world to +Y up; the mesh's node places "
+                                              "the quad (the surface frame of the texture's light directions)")
+    nodes, cameras = image_plane_gltf(plane, node)
+    return {"nodes": nodes, "cameras": cameras}
+
+
 def write_model_glb(path: str | os.PathLike, model: DynamicModel, orientation: Orientation | None = None,
                     plane: ImagePlane | None = None) -> Path:
     """Write ``model`` as a .glb (atomically); with ``orientation`` (a capture's up), its root node turns the
@@ -56,25 +76,11 @@ def write_model_glb(path: str | os.PathLike, model: DynamicModel, orientation: O
     b = GlbBuilder()
     primitive = mesh_primitive(b, model.mesh)
     base, extension = build_dynamic_texture(b, model)
-    node = {"mesh": 0, "name": f"dynamic texture ({model.parameter})"}
-    if orientation is not None and orientation.up is not None:
-        node["rotation"] = quaternion(orientation.rotation)
-        node["extras"] = {"captureUp": [float(v) for v in orientation.up],
-                          "frame": "rotation: the capture's frame (POSITION, NORMAL, the dynamic texture's "
-                                   "directions) to +Y up"}
-    cameras = {}
-    if plane is None:
-        nodes = [node]
-    else:
-        del node["mesh"]
-        node["name"] = "capture world"
-        node.setdefault("extras", {})["frame"] = ("rotation: the capture's world to +Y up; the mesh's node places "
-                                                  "the quad (the surface frame of the texture's light directions)")
-        nodes, cameras["cameras"] = image_plane_gltf(plane, node)
     gltf = {
         "asset": {"version": "2.0", "generator": "strata"},
         "extensionsUsed": [EXTENSION],
-        "scene": 0, "scenes": [{"nodes": [0]}], "nodes": nodes, **cameras,
+        "scene": 0, "scenes": [{"nodes": [0]}], **scene_nodes(f"dynamic texture ({model.parameter})", orientation,
+                                                              plane),
         "meshes": [{"primitives": [primitive]}],
         "materials": [{"pbrMetallicRoughness": {"baseColorTexture": {"index": 0}, "metallicFactor": 0.0,
                                                 "roughnessFactor": 1.0},
@@ -101,9 +107,11 @@ def root_rotation(glb: GlbFile) -> np.ndarray:
     return node_rotation(glb.root.member("nodes").items(min_length=1)[0])
 
 
-def write_displaced_glb(path: str | os.PathLike, dmap: DisplacementMap, appearance: DynamicModel | None = None) -> Path:
+def write_displaced_glb(path: str | os.PathLike, dmap: DisplacementMap, appearance: DynamicModel | None = None,
+                        orientation: Orientation | None = None, plane: ImagePlane | None = None) -> Path:
     """Write the base mesh (with ``NORMAL`` and ``TANGENT``), its displacement map and normal maps, and
-    optionally a dynamic texture over the same mesh, as one .glb (atomically)."""
+    optionally a dynamic texture over the same mesh, as one .glb (atomically); ``orientation`` and ``plane``
+    (a relief over a fixed-camera model's quad) place it as :func:`write_model_glb` does."""
     mesh = dmap.base
     if appearance is not None and (appearance.mesh.faces.shape != mesh.faces.shape or appearance.mesh.uvs is None
                                    or appearance.mesh.uvs.shape != mesh.uvs.shape
@@ -125,7 +133,7 @@ def write_displaced_glb(path: str | os.PathLike, dmap: DisplacementMap, appearan
     material["extensions"] = extensions
     gltf = {
         "asset": {"version": "2.0", "generator": "strata"}, "extensionsUsed": used,
-        "scene": 0, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0, "name": "displacement-mapped base mesh"}],
+        "scene": 0, "scenes": [{"nodes": [0]}], **scene_nodes("displacement-mapped base mesh", orientation, plane),
         "meshes": [{"primitives": [primitive]}], "materials": [material],
         "textures": textures, "samplers": SAMPLERS,
     }
@@ -155,11 +163,12 @@ def read_any_glb(path: str | os.PathLike) -> StoredModel:
     materials = glb.root.object().get("materials")
     first = materials[0] if isinstance(materials, list) and materials else None
     extensions = first.get("extensions") if isinstance(first, dict) else None
+    nodes = glb.root.member("nodes").items(min_length=1)
     if isinstance(extensions, dict) and DISPLACEMENT in extensions:
         appearance = read_dynamic_texture(glb) if EXTENSION in extensions else None
-        return StoredModel(read_displacement(glb), root_rotation(glb), None, appearance)
+        return StoredModel(read_displacement(glb), root_rotation(glb), read_image_plane(nodes), appearance)
     model = read_dynamic_texture(glb)
-    plane = read_image_plane(glb.root.member("nodes").items(min_length=1))
+    plane = read_image_plane(nodes)
     if plane is None and model.parameter == "light":
         plane = legacy_image_plane(model.texture.size)
     elif plane is not None and model.parameter != "light":

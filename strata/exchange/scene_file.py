@@ -85,13 +85,14 @@ def load_scene(path: str | os.PathLike, light: np.ndarray | None = None) -> Scen
 
 def model_object(path: Path, transform: np.ndarray | None = None) -> tuple[SceneObject, StoredModel]:
     """The scene object of a Strata ``.glb`` — displaced (``STRATA_displacement``) or dynamic-textured; a
-    relightable model placed on its image plane in the capture's world, then by ``transform`` — and what the
+    fixed-camera model (relightable, or a relief) placed on its image plane in the capture's world, then by
+    ``transform`` — and what the
     file holds (its root node's rotation, mesh frame → +Y up; the plane)."""
     stored = read_any_glb(path)
-    if isinstance(stored.model, DisplacementMap):
-        return SceneObject.displaced(stored.model, transform, path.name, stored.appearance), stored
     if stored.plane is not None:
         transform = stored.plane.transform if transform is None else np.asarray(transform) @ stored.plane.transform
+    if isinstance(stored.model, DisplacementMap):
+        return SceneObject.displaced(stored.model, transform, path.name, stored.appearance), stored
     return SceneObject.dynamic(stored.model, transform, name=path.name), stored
 
 
