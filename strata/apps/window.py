@@ -8,7 +8,8 @@ Without a display (a headless machine) GLFW cannot start: the error says to run 
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Iterator
+import time
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -49,3 +50,23 @@ def save_screenshot(ctx: Any, path: Path) -> Path:
     with atomic_path(path) as tmp:
         write_png(tmp, rows.reshape(height, width, 3)[::-1])  # GL's first row is the window's bottom
     return path
+
+
+def run_frames(glfw: Any, window: Any, ctx: Any, draw: Callable[[int, int], None], title: Callable[[float], str],
+               frames: int | None, screenshot: Path, saved: list[Path]) -> None:
+    """The window's loop: ``draw(width, height)`` each frame into the framebuffer until the window closes (or
+    after ``frames`` frames, saving ``screenshot`` into ``saved`` first); every half second the title becomes
+    ``title(frames per second)``."""
+    count, clock = 0, time.perf_counter()
+    while not glfw.window_should_close(window):
+        draw(*glfw.get_framebuffer_size(window))
+        count += 1
+        if frames is not None and count >= frames:
+            saved.append(save_screenshot(ctx, screenshot))
+            break
+        glfw.swap_buffers(window)
+        glfw.poll_events()
+        elapsed = time.perf_counter() - clock
+        if elapsed > 0.5:
+            glfw.set_window_title(window, title(count / elapsed))
+            count, clock = 0, time.perf_counter()

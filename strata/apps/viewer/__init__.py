@@ -10,13 +10,12 @@ and tests; it runs under Xvfb, where Mesa's llvmpipe gives the GL context).
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
-from strata.apps.window import gl_window, save_screenshot
+from strata.apps.window import gl_window, run_frames, save_screenshot
 from strata.core.camera import Camera, intrinsics, look_at
 from strata.render.frame_renderer import FrameRenderer
 from strata.render.scene import GRANULARITIES, DirectionalLight, Granularity, Scene
@@ -144,26 +143,15 @@ def run_viewer(scene: Scene, size: tuple[int, int] = (960, 720), technique: str 
         glfw.set_cursor_pos_callback(window, on_move)
         glfw.set_scroll_callback(window, lambda win, dx, dy: state.orbit.zoom(dy))
         glfw.set_key_callback(window, on_key)
-        count, clock = 0, time.perf_counter()
-        while not glfw.window_should_close(window):
-            width, height = glfw.get_framebuffer_size(window)
-            camera = state.orbit.camera(width, height)
+        def draw(width: int, height: int) -> None:
             granularity = state.effective_granularity()
             key = (state.technique, granularity)
             if key not in renderers:
                 renderers[key] = FrameRenderer(state.technique, granularity, ctx)
-            renderers[key].draw(state.lit_scene(), camera, ctx.screen)
-            count += 1
-            if frames is not None and count >= frames:
-                saved.append(save_screenshot(ctx, shot))
-                break
-            glfw.swap_buffers(window)
-            glfw.poll_events()
-            elapsed = time.perf_counter() - clock
-            if elapsed > 0.5:
-                glfw.set_window_title(window, f"strata view — {state.technique}, {state.effective_granularity()}, "
-                                      f"{count / elapsed:.1f} fps")
-                count, clock = 0, time.perf_counter()
+            renderers[key].draw(state.lit_scene(), state.orbit.camera(width, height), ctx.screen)
+
+        run_frames(glfw, window, ctx, draw, lambda fps: f"strata view — {state.technique}, "
+                   f"{state.effective_granularity()}, {fps:.1f} fps", frames, shot, saved)
         for renderer in renderers.values():
             renderer.release()
         return saved[-1] if saved else None

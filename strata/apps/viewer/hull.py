@@ -9,14 +9,13 @@ closes. The window title names the picked view, how many views carve, and the fr
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
 from strata.apps.viewer import Orbit
-from strata.apps.window import gl_window, save_screenshot
+from strata.apps.window import gl_window, run_frames, save_screenshot
 from strata.core.camera import Camera
 from strata.render.gpu.renderer import GpuRenderer
 from strata.render.gpu.visual_hull import GpuVisualHull
@@ -83,21 +82,10 @@ def run_hull_viewer(cameras: Sequence[Camera], masks: Sequence[np.ndarray], box:
         glfw.set_cursor_pos_callback(window, on_move)
         glfw.set_scroll_callback(window, lambda win, dx, dy: orbit.zoom(dy))
         glfw.set_key_callback(window, on_key)
-        count, clock = 0, time.perf_counter()
         try:
-            while not glfw.window_should_close(window):
-                width, height = glfw.get_framebuffer_size(window)
-                screen.present(hull.render(orbit.camera(width, height), state.enabled), ctx.screen)
-                count += 1
-                if frames is not None and count >= frames:
-                    saved.append(save_screenshot(ctx, shot))
-                    break
-                glfw.swap_buffers(window)
-                glfw.poll_events()
-                elapsed = time.perf_counter() - clock
-                if elapsed > 0.5:
-                    glfw.set_window_title(window, state.title(names, count / elapsed))
-                    count, clock = 0, time.perf_counter()
+            run_frames(glfw, window, ctx, lambda w, h: screen.present(hull.render(orbit.camera(w, h), state.enabled),
+                                                                       ctx.screen),
+                       lambda fps: state.title(names, fps), frames, shot, saved)
         finally:
             hull.release()
             screen.release()
