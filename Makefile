@@ -16,6 +16,9 @@ $(STAMP): requirements.lock pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check -r requirements.lock
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
+	# compile (and cache) the numba kernels once, by a small demo run, so a first real command starts at once
+	$(BIN)/strata demo --views 16 --resolution 32 --faces 500 -o $(VENV)/warm-up --overwrite >/dev/null
+	rm -rf $(VENV)/warm-up
 	touch $(STAMP)
 
 setup: $(STAMP)
