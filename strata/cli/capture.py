@@ -29,6 +29,7 @@ from strata.core.profile import StageLog
 from strata.eval.silhouette import reprojection_iou
 from strata.exchange.model_file import write_model_glb
 from strata.model.capture_model import LARGEST_BASIS, CaptureConfig, build_capture_model
+from strata.model.depth_fusion import MVSConfig
 
 
 def add_capture_options(parser: argparse.ArgumentParser) -> None:
@@ -45,6 +46,9 @@ def add_capture_options(parser: argparse.ArgumentParser) -> None:
                         help="texels a view does not see: mean fill or EM (weighted) PCA")
     parser.add_argument("--no-exposure", dest="exposure", action="store_false",
                         help="fit the photos as they are, without equalizing their exposure and white balance")
+    parser.add_argument("--mvs", action="store_true",
+                        help="carve the hull where multi-view stereo (plane sweep, ZNCC) sees empty space (off by "
+                        "default)")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -79,7 +83,8 @@ def config_of(args: argparse.Namespace, basis: tuple[int, int, int] | None = Non
     if args.faces < 4 or args.texture < 16:
         raise InputError("--faces" if args.faces < 4 else "--texture", "value", "need --faces ≥ 4, --texture ≥ 16")
     return CaptureConfig(resolution=args.resolution, faces=args.faces, texture=args.texture, basis=basis,
-                         missing=args.missing, exposure=args.exposure)
+                         missing=args.missing, exposure=args.exposure,
+                         mvs=MVSConfig() if getattr(args, "mvs", False) else None)
 
 
 # A view whose mask the model's silhouette matches worse than this is named (its mask or camera disagrees with

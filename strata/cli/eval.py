@@ -112,7 +112,7 @@ def run_views(args: argparse.Namespace) -> int:
         bars = StageBars()
         try:
             if model is None:
-                mesh = capture_mesh(cams, train_masks, config, log, bars, capture.source)
+                mesh = capture_mesh(cams, train_masks, config, log, bars, capture.source, photo)
                 atlas, views, _ = texture_views(mesh, photo, train_masks, cams, config, log, bars)
                 mesh = atlas.mesh
             else:

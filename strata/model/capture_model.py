@@ -2,7 +2,9 @@
 Fig. 6.4–6.7).
 
 Stages: visual hull by marching intersections (:mod:`strata.capture.hull`); decimation to about ``faces``
-triangles (:mod:`strata.model.simplify`); a texture atlas sized from the photos' footprint
+triangles (:mod:`strata.model.simplify`); optionally (``mvs``) the hull carved by multi-view stereo
+(:mod:`strata.model.plane_sweep`, :mod:`strata.model.depth_fusion`) and decimated again; a texture atlas sized
+from the photos' footprint
 (:mod:`strata.model.atlas`); occlusion-aware warping of every photo into it
 (:mod:`strata.model.texture_warp`); equalized exposure and white balance (:mod:`strata.model.exposure`); the
 view-dependent dynamic texture over the views' directions
@@ -23,9 +25,11 @@ import numpy as np
 
 from strata.capture.hull import HullConfig, visual_hull
 from strata.core.camera import Camera
+from strata.core.errors import InputError
 from strata.core.mesh import TriangleMesh
 from strata.core.profile import StageLog
 from strata.model.atlas import Atlas, build_atlas
+from strata.model.depth_fusion import MVSConfig, refine_by_stereo
 from strata.model.dynamic_model import DynamicModel
 from strata.model.dynamic_texture import DynamicTextureConfig
 from strata.model.exposure import Exposure, corrected, estimate_exposure
@@ -52,7 +56,8 @@ def basis_for(views: int, largest: tuple[int, int, int] = LARGEST_BASIS) -> tupl
 @dataclass(frozen=True)
 class CaptureConfig:
     """Hull resolution (rays per axis), target faces, largest texture side, basis per channel (None: by the
-    number of views, :func:`basis_for`), missing-texel fill, warping tolerances."""
+    number of views, :func:`basis_for`), missing-texel fill, warping tolerances; ``mvs``: carve the hull by
+    multi-view stereo (None: the hull as it is, the default)."""
 
     resolution: int = 256
     faces: int = 20000
@@ -62,6 +67,7 @@ class CaptureConfig:
     warp: WarpConfig = field(default_factory=WarpConfig)
     exposure: bool = True
     refine: RefineConfig | None = None
+    mvs: MVSConfig | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -75,8 +81,12 @@ class CaptureResult:
 
 
 def capture_mesh(cameras: Sequence[Camera], masks: Sequence[np.ndarray], config: CaptureConfig, log: StageLog,
-                 progress: Callable[[str, int, int], object] | None = None, source: str = "capture") -> TriangleMesh:
-    """Hull and decimate: the macro-scale mesh of the silhouettes."""
+                 progress: Callable[[str, int, int], object] | None = None, source: str = "capture",
+                 photos: Callable[[int], np.ndarray] | None = None) -> TriangleMesh:
+    """Hull and decimate: the macro-scale mesh of the silhouettes; with ``config.mvs``, carved where the sRGB
+    ``photos(i)`` show empty space inside it (stages ``sweep``, ``fuse``, ``simplify``)."""
+    if config.mvs is not None and photos is None:
+        raise InputError(source, "photos", "multi-view stereo (mvs) needs the photos")
     with log.stage("hull") as entry:
         hull = visual_hull(cameras, masks, HullConfig(resolution=config.resolution),
                            None if progress is None else lambda n=1: progress("hull", n, len(cameras)), source=source)
@@ -84,7 +94,12 @@ def capture_mesh(cameras: Sequence[Camera], masks: Sequence[np.ndarray], config:
     with log.stage("simplify") as entry:
         vertices, faces = decimate(hull.mesh.positions, hull.mesh.faces, min(config.faces, len(hull.mesh.faces)))
         entry["faces"] = len(faces)
-    return TriangleMesh(vertices, faces).validated(source)
+    mesh = TriangleMesh(vertices, faces)
+    if config.mvs is not None:
+        hull_log = StageLog()
+        mesh = refine_by_stereo(mesh, photos, masks, cameras, config.faces, config.mvs, hull_log, progress)
+        log.stages.update({("mvs " + k if k == "simplify" else k): e for k, e in hull_log.stages.items()})
+    return mesh.validated(source)
 
 
 def refine_mesh(mesh: TriangleMesh, photos: Callable[[int], np.ndarray], masks: Sequence[np.ndarray],
@@ -129,8 +144,8 @@ def build_capture_model(photos: Callable[[int], np.ndarray], masks: Sequence[np.
                         source: str = "capture") -> CaptureResult:
     """Every stage, from sRGB photos (``photos(i)``), silhouettes and cameras to the stored model."""
     log = StageLog()
-    mesh = refine_mesh(capture_mesh(cameras, masks, config, log, progress, source), photos, masks, cameras, config,
-                       log)
+    mesh = refine_mesh(capture_mesh(cameras, masks, config, log, progress, source, photos), photos, masks, cameras,
+                       config, log)
     atlas, views, exposure = texture_views(mesh, photos, masks, cameras, config, log, progress)
     with log.stage("texture") as entry:
         basis = config.basis if config.basis is not None else basis_for(len(cameras))

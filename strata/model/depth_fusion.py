@@ -1,0 +1,351 @@
+"""Fusion of per-view depth maps into the visual hull by space carving (multi-view stereo bounded by the hull;
+thesis §7.1.1), and the whole refinement: hull → depth maps (:mod:`strata.model.plane_sweep`) → carved volume
+→ surface.
+
+**Consistency.** A depth d_i(p) of view i back-projects to X. It is kept when at least ``consistent`` of i's
+neighbour views j have a depth at X's pixel q_j that agrees with X's own depth in j:
+|d_j(q_j) − z_j(X)| ≤ τ_c (τ_c = ``agreement`` voxels). A wrong match rarely lands on the same point in two
+other views, a right one does; what is left are depths that at least three views agree on.
+
+**Carving.** The volume is an isotropic grid of voxels over the hull's box (``resolution`` along its longest
+side), voxel centres X. The hull's occupancy is the voxels inside every silhouette they project into (as
+:mod:`strata.capture.voxel_carving`). Each view i with a kept depth at X's pixel votes, with s = d_i − z_i(X):
+*free* when s > 0 (X lies in front of a surface that view saw through it: it is empty space), *surface* when
+−m ≤ s ≤ 0 (X lies within m = ``margin`` voxels behind what i saw), nothing when X is deeper (occluded there).
+The surface is thus left between the last free and the first solid voxel centres: unbiased, where a margin on
+the free side would leave it m in front. A voxel is carved when
+its free votes are at least ``min_free`` and at least its surface votes: two views must agree that it is empty,
+and the views that see a surface at it outvote a lone bad match. Views that saw nothing there say nothing, so
+where the photos have no texture the hull stays. Of what is left, the largest connected part is kept and its
+interior cavities are filled (a carved bubble inside the object is no surface any view could see).
+
+**Silhouettes kept.** Carving may cut through a thin part (lego's rods) that a bad depth crossed. So the solid's
+surface voxels are splatted into every view (a disc of 0.75 voxel's projected size) and the silhouette pixels
+(one erosion in) they leave uncovered are *lost*; a carved voxel that falls on a lost pixel in at least
+``restore`` views is put back. On lego this took the held-out silhouettes' coverage from 0.965 to 0.973.
+
+**Why carving, not TSDF fusion.** Carving only removes what at least two views see through, so where the
+photos have no texture, or disagree, the result is the hull, never worse than it and never outside it; a TSDF
+(a weighted mean of truncated signed distances) averages the bad depths in with the good and needs the hull as
+a fallback wherever no view has a depth anyway. TSDF would give a smoother, sub-voxel surface where the depths
+are good; it was not measured here.
+
+**Surface.** The occupancy, blurred by a Gaussian of σ = ``smooth`` voxels, is meshed by scikit-image's
+marching cubes at ½ (padded, so the mesh is closed) and decimated like the hull
+(:mod:`strata.model.simplify`). Memory: the grid's occupancy (1 byte a voxel) and its float32 copy, plus the
+depth maps (4 bytes a pixel a view at the matching scale).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from numba import njit, prange
+from scipy import ndimage
+from skimage.measure import marching_cubes
+
+from strata.core import fields
+from strata.core.camera import Camera
+from strata.core.errors import InputError
+from strata.core.memory import check_fits
+from strata.core.mesh import TriangleMesh
+from strata.core.profile import StageLog
+from strata.model.plane_sweep import DepthMap, SweepConfig, SweepInputs, prepare, sweep_depths
+from strata.model.simplify import decimate
+
+BYTES_PER_VOXEL = 6  # occupancy, its float32 blur and marching cubes' working copy
+
+
+@dataclass(frozen=True)
+class FusionConfig:
+    """Voxels along the hull box's longest side, least agreeing neighbour views for a depth to be kept and how
+    close they must agree (voxels), least views that see a voxel as empty to carve it, how far behind a depth
+    a voxel still counts as that depth's surface (voxels), blur before marching cubes (voxels), and in how many
+    views a carved voxel must fall on a silhouette pixel the carved volume no longer covers to be put back (0:
+    never)."""
+
+    resolution: int = 256
+    consistent: int = 2
+    agreement: float = 2.0
+    min_free: int = 2
+    margin: float = 3.0
+    smooth: float = 0.5
+    restore: int = 1
+
+    def checked(self) -> FusionConfig:
+        if not 16 <= self.resolution <= 1024:
+            raise InputError("--mvs", "fusion resolution", f"{self.resolution} is outside 16..1024")
+        if self.consistent < 0 or self.min_free < 1 or self.restore < 0:
+            raise InputError("--mvs", "fusion votes", f"need consistent ≥ 0, min_free ≥ 1 and restore ≥ 0, got "
+                             f"{self.consistent}, {self.min_free} and {self.restore}")
+        fields.number(self.agreement, "--mvs", "fusion agreement", positive=True)
+        fields.number(self.margin, "--mvs", "fusion margin", minimum=0)
+        fields.number(self.smooth, "--mvs", "fusion smooth", minimum=0)
+        return self
+
+
+@dataclass(frozen=True)
+class MVSConfig:
+    """The refinement's two stages: the sweep (:class:`~strata.model.plane_sweep.SweepConfig`) and the fusion."""
+
+    sweep: SweepConfig = field(default_factory=SweepConfig)
+    fusion: FusionConfig = field(default_factory=FusionConfig)
+
+
+@dataclass(frozen=True, eq=False)
+class Fusion:
+    """The carved surface (full resolution, before decimation), the grid (lo, spacing, shape), the fraction of
+    the hull's voxels carved, of depth-map pixels kept by the consistency check."""
+
+    mesh: TriangleMesh
+    lo: np.ndarray
+    spacing: float
+    shape: tuple[int, int, int]
+    carved: float
+    kept: float
+
+
+def _points(depth: DepthMap) -> tuple[np.ndarray, np.ndarray]:
+    """Pixels (n, 2) with a depth and their world points (n, 3)."""
+    v, u = np.nonzero(depth.valid)
+    cam = depth.camera
+    rays = np.stack([u, v, np.ones_like(u)], axis=1).astype(np.float64) @ np.linalg.inv(cam.K).T
+    xc = rays * depth.depth[v, u, None].astype(np.float64)
+    return np.stack([u, v], axis=1), (xc - cam.t) @ cam.R
+
+
+def consistent_depths(depths: Sequence[DepthMap], neighbours: np.ndarray, tolerance: float, least: int
+                      ) -> list[DepthMap]:
+    """Each map with only the depths that at least ``least`` of its neighbours' maps agree with (|Δz| ≤
+    ``tolerance``, world units)."""
+    if least == 0:
+        return list(depths)
+    out = []
+    for i, d in enumerate(depths):
+        pixels, X = _points(d)
+        agree = np.zeros(len(X), dtype=np.int64)
+        for j in neighbours[i]:
+            if j < 0:
+                continue
+            other = depths[j]
+            uv, z = other.camera.project(X)
+            with np.errstate(invalid="ignore"):
+                inside = other.camera.in_image(uv) & (z > 0)
+            iu = np.clip(np.rint(np.nan_to_num(uv[:, 0])), 0, other.camera.width - 1).astype(np.int64)
+            iv = np.clip(np.rint(np.nan_to_num(uv[:, 1])), 0, other.camera.height - 1).astype(np.int64)
+            dj = other.depth[iv, iu]
+            with np.errstate(invalid="ignore"):
+                agree += inside & (np.abs(dj - z) <= tolerance)
+        keep = agree >= least
+        depth = np.full_like(d.depth, np.nan)
+        depth[pixels[keep, 1], pixels[keep, 0]] = d.depth[pixels[keep, 1], pixels[keep, 0]]
+        out.append(DepthMap(d.camera, depth, d.score, d.uniqueness))
+    return out
+
+
+@njit(cache=True, parallel=True)
+def _carve(lo, h, shape, mask_P, masks, mask_sizes, depth_P, depths, depth_sizes, margin, min_free, occupancy,
+           carved):
+    """Hull occupancy (inside every silhouette) and carving by depth votes, per voxel centre lo + (i, j, k) h."""
+    V = mask_P.shape[0]
+    D = depth_P.shape[0]
+    for i in prange(shape[0]):
+        x = lo[0] + i * h
+        for j in range(shape[1]):
+            y = lo[1] + j * h
+            for k in range(shape[2]):
+                z = lo[2] + k * h
+                inside = True
+                for c in range(V):
+                    P = mask_P[c]
+                    hz = P[2, 0] * x + P[2, 1] * y + P[2, 2] * z + P[2, 3]
+                    if hz <= 0.0:
+                        continue
+                    pu = math.floor((P[0, 0] * x + P[0, 1] * y + P[0, 2] * z + P[0, 3]) / hz + 0.5)
+                    pv = math.floor((P[1, 0] * x + P[1, 1] * y + P[1, 2] * z + P[1, 3]) / hz + 0.5)
+                    if 0 <= pu < mask_sizes[c, 0] and 0 <= pv < mask_sizes[c, 1] and not masks[c, pv, pu]:
+                        inside = False
+                        break
+                occupancy[i, j, k] = inside
+                if not inside:
+                    continue
+                free = 0
+                surface = 0
+                for c in range(D):
+                    P = depth_P[c]
+                    hz = P[2, 0] * x + P[2, 1] * y + P[2, 2] * z + P[2, 3]
+                    if hz <= 0.0:
+                        continue
+                    pu = math.floor((P[0, 0] * x + P[0, 1] * y + P[0, 2] * z + P[0, 3]) / hz + 0.5)
+                    pv = math.floor((P[1, 0] * x + P[1, 1] * y + P[1, 2] * z + P[1, 3]) / hz + 0.5)
+                    if not (0 <= pu < depth_sizes[c, 0] and 0 <= pv < depth_sizes[c, 1]):
+                        continue
+                    d = depths[c, pv, pu]
+                    if not (d == d):
+                        continue
+                    s = d - hz
+                    if s > 0.0:
+                        free += 1
+                    elif s >= -margin:
+                        surface += 1
+                carved[i, j, k] = free >= min_free and free >= surface
+
+
+@njit(cache=True, parallel=True)
+def _splat(points, P, radius, covered):
+    """Mark the pixels within ``radius`` × (pixels per world unit at the point's depth) of each projected point."""
+    H, W = covered.shape
+    for n in prange(points.shape[0]):
+        x, y, z = points[n, 0], points[n, 1], points[n, 2]
+        hz = P[2, 0] * x + P[2, 1] * y + P[2, 2] * z + P[2, 3]
+        if hz <= 0.0:
+            continue
+        u = (P[0, 0] * x + P[0, 1] * y + P[0, 2] * z + P[0, 3]) / hz
+        v = (P[1, 0] * x + P[1, 1] * y + P[1, 2] * z + P[1, 3]) / hz
+        r = radius / hz
+        for pv in range(max(0, math.ceil(v - r)), min(H - 1, math.floor(v + r)) + 1):
+            for pu in range(max(0, math.ceil(u - r)), min(W - 1, math.floor(u + r)) + 1):
+                if (pu - u) ** 2 + (pv - v) ** 2 <= r * r:
+                    covered[pv, pu] = True
+
+
+@njit(cache=True, parallel=True)
+def _lost_counts(points, P, lost, sizes, counts):
+    """Per point, the views in which it projects onto a lost pixel."""
+    for n in prange(points.shape[0]):
+        x, y, z = points[n, 0], points[n, 1], points[n, 2]
+        c = 0
+        for view in range(P.shape[0]):
+            Q = P[view]
+            hz = Q[2, 0] * x + Q[2, 1] * y + Q[2, 2] * z + Q[2, 3]
+            if hz <= 0.0:
+                continue
+            pu = math.floor((Q[0, 0] * x + Q[0, 1] * y + Q[0, 2] * z + Q[0, 3]) / hz + 0.5)
+            pv = math.floor((Q[1, 0] * x + Q[1, 1] * y + Q[1, 2] * z + Q[1, 3]) / hz + 0.5)
+            if 0 <= pu < sizes[view, 0] and 0 <= pv < sizes[view, 1] and lost[view, pv, pu]:
+                c += 1
+        counts[n] = c
+
+
+def _cleaned(solid: np.ndarray) -> np.ndarray:
+    """The largest connected part of ``solid`` with its interior cavities filled."""
+    labels, count = ndimage.label(solid)
+    if count > 1:
+        sizes = np.bincount(labels.ravel())
+        sizes[0] = 0
+        solid = labels == int(np.argmax(sizes))
+    del labels
+    return ndimage.binary_fill_holes(solid)
+
+
+def restored(solid: np.ndarray, hull: np.ndarray, lo: np.ndarray, h: float, cameras: Sequence[Camera],
+             masks: Sequence[np.ndarray], least: int) -> tuple[np.ndarray, int]:
+    """``solid`` with the carved voxels of ``hull`` put back that fall, in at least ``least`` views, on a
+    silhouette pixel (one erosion in) that the solid's surface voxels, splatted at their size, do not cover;
+    and how many were put back."""
+    surface = solid & ~ndimage.binary_erosion(solid)
+    points = (np.argwhere(surface) * h + lo).astype(np.float64)
+    lost = np.zeros((len(cameras), max(c.height for c in cameras), max(c.width for c in cameras)), dtype=np.bool_)
+    for k, (cam, mask) in enumerate(zip(cameras, masks, strict=True)):
+        covered = np.zeros((cam.height, cam.width), dtype=np.bool_)
+        _splat(points, cam.P, 0.75 * h * cam.focal, covered)
+        lost[k, :cam.height, :cam.width] = ndimage.binary_erosion(mask) & ~covered
+    carved = np.argwhere(hull & ~solid)
+    counts = np.zeros(len(carved), dtype=np.int64)
+    _lost_counts((carved * h + lo).astype(np.float64), np.stack([c.P for c in cameras]), lost,
+                 np.array([[c.width, c.height] for c in cameras], dtype=np.int64), counts)
+    back = carved[counts >= least]
+    out = solid.copy()
+    out[back[:, 0], back[:, 1], back[:, 2]] = True
+    return out, len(back)
+
+
+def _stack(images: Sequence[np.ndarray], fill, dtype) -> tuple[np.ndarray, np.ndarray]:
+    hmax = max(im.shape[0] for im in images)
+    wmax = max(im.shape[1] for im in images)
+    out = np.full((len(images), hmax, wmax), fill, dtype=dtype)
+    for r, im in enumerate(images):
+        out[r, :im.shape[0], :im.shape[1]] = im
+    return out, np.array([[im.shape[1], im.shape[0]] for im in images], dtype=np.int64)
+
+
+def fuse(cameras: Sequence[Camera], masks: Sequence[np.ndarray], depths: Sequence[DepthMap], neighbours: np.ndarray,
+         bounds: tuple[np.ndarray, np.ndarray], config: FusionConfig = FusionConfig()) -> Fusion:
+    """The hull (of ``masks``) carved by the depth maps, as a closed full-resolution mesh (see the module)."""
+    config = config.checked()
+    if not len(cameras) == len(masks) == len(depths):
+        raise InputError("capture", "views", f"{len(cameras)} cameras, {len(masks)} masks, {len(depths)} depth maps")
+    for cam, m in zip(cameras, masks, strict=True):
+        if np.shape(m) != (cam.height, cam.width):
+            raise InputError(cam.name or "masks", "mask", f"is {np.shape(m)[::-1]}, camera says "
+                             f"{cam.width}×{cam.height}")
+    lo, hi = (np.asarray(b, dtype=np.float64) for b in bounds)
+    if lo.shape != (3,) or hi.shape != (3,) or not np.all(np.isfinite(lo)) or not np.all(hi > lo):
+        raise InputError("hull", "bounding box", "expected finite lo < hi")
+    h = float((hi - lo).max()) / (config.resolution - 1)
+    lo = lo - 2 * h
+    shape = tuple(int(s) for s in np.ceil((hi - lo) / h).astype(np.int64) + 3)
+    check_fits(int(np.prod(shape)) * BYTES_PER_VOXEL, "--mvs", "fusion resolution",
+               f"the fusion grid {shape[0]}×{shape[1]}×{shape[2]} voxels")
+    kept = consistent_depths(depths, neighbours, config.agreement * h, config.consistent)
+    total = sum(int(d.valid.sum()) for d in depths)
+    mask_stack, mask_sizes = _stack([np.asarray(m, dtype=np.bool_) for m in masks], False, np.bool_)
+    depth_stack, depth_sizes = _stack([d.depth for d in kept], np.nan, np.float32)
+    occupancy = np.zeros(shape, dtype=np.bool_)
+    carved = np.zeros(shape, dtype=np.bool_)
+    _carve(lo, h, np.array(shape, dtype=np.int64), np.stack([c.P for c in cameras]), mask_stack, mask_sizes,
+           np.stack([d.camera.P for d in kept]), depth_stack, depth_sizes, config.margin * h, config.min_free,
+           occupancy, carved)
+    del mask_stack, depth_stack
+    hull_voxels = int(occupancy.sum())
+    if hull_voxels == 0:
+        raise InputError("masks", "silhouettes", "the hull is empty at the fusion grid's resolution")
+    solid = _cleaned(occupancy & ~carved)
+    del carved
+    if config.restore > 0:
+        solid, _ = restored(solid, occupancy, lo, h, cameras, masks, config.restore)
+        solid = _cleaned(solid)
+    carved_fraction = 1.0 - float(solid.sum()) / hull_voxels
+    volume = np.pad(solid, 1).astype(np.float32)
+    del solid
+    if config.smooth > 0:
+        volume = ndimage.gaussian_filter(volume, config.smooth)
+    verts, faces, _, _ = marching_cubes(volume, level=0.5, spacing=(h, h, h))
+    del volume
+    verts = verts + (lo - h)
+    mesh = TriangleMesh(verts.astype(np.float64), faces[:, ::-1].astype(np.int64))
+    return Fusion(mesh, lo, h, shape, carved_fraction, sum(int(d.valid.sum()) for d in kept) / max(total, 1))
+
+
+def refine_by_stereo(mesh: TriangleMesh, photos: Callable[[int], np.ndarray], masks: Sequence[np.ndarray],
+                     cameras: Sequence[Camera], faces: int, config: MVSConfig = MVSConfig(),
+                     log: StageLog | None = None, progress: Callable[[str, int, int], object] | None = None
+                     ) -> TriangleMesh:
+    """The hull ``mesh`` carved where the photos agree there is empty space, decimated to ``faces``: depth maps by
+    plane sweep (stage ``sweep``), fused into the hull's volume (``fuse``), decimated (``simplify``)."""
+    log = log if log is not None else StageLog()
+    if len(cameras) != len(masks):
+        raise InputError("capture", "masks", f"{len(masks)} masks for {len(cameras)} cameras")
+    with log.stage("sweep") as entry:
+        inputs: SweepInputs = prepare(cameras, photos, mesh, config.sweep)
+        depths, _ = sweep_depths(cameras, photos, mesh, config.sweep,
+                                 None if progress is None else lambda: progress("sweep", 1, len(cameras)), inputs)
+        searched = sum(int(np.isfinite(hd).sum()) for hd in inputs.hull_depth)
+        entry["coverage"] = round(sum(int(d.valid.sum()) for d in depths) / max(searched, 1), 4)
+        entry["bytes"] = sum(g.nbytes + hd.nbytes + d.depth.nbytes for g, hd, d in
+                             zip(inputs.grey, inputs.hull_depth, depths, strict=True))
+    neighbours = inputs.neighbours
+    del inputs
+    with log.stage("fuse") as entry:
+        fused = fuse(cameras, masks, depths, neighbours, mesh.bounds(), config.fusion)
+        entry["carved"] = round(fused.carved, 4)
+        entry["kept"] = round(fused.kept, 4)
+        entry["faces"] = len(fused.mesh.faces)
+    with log.stage("simplify") as entry:
+        vertices, tris = decimate(fused.mesh.positions, fused.mesh.faces, min(faces, len(fused.mesh.faces)))
+        entry["faces"] = len(tris)
+    return TriangleMesh(vertices, tris)
+

@@ -1,0 +1,116 @@
+"""Depth-map fusion into the hull: a bowl pressed into a box's top, which no silhouette reveals, is carved out by
+the photos, the surface comes closer to the true shape, the silhouettes are kept; and the capture pipeline's
+switch and bad inputs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+
+from strata.capture.hull import HullConfig, visual_hull
+from strata.core.errors import InputError
+from strata.core.mesh import TriangleMesh
+from strata.core.profile import StageLog
+from strata.model.capture_model import CaptureConfig, capture_mesh
+from strata.model.depth_fusion import FusionConfig, MVSConfig, fuse, refine_by_stereo
+from strata.model.plane_sweep import SweepConfig
+from strata.model.simplify import decimate
+from strata.synthetic.textured_object import dented_box_sdf, ring_cameras, sdf_mesh, textured_views
+
+CONFIG = MVSConfig(SweepConfig(depth=0.25, steps=32, window=5, neighbours=4, scale=1.0), FusionConfig(resolution=80))
+
+
+def _samples(mesh: TriangleMesh, n: int = 20000) -> np.ndarray:
+    return np.asarray(trimesh.sample.sample_surface(trimesh.Trimesh(mesh.positions, mesh.faces, process=False), n,
+                                                    seed=0)[0])
+
+
+def _in_bowl(p: np.ndarray) -> np.ndarray:
+    return (np.hypot(p[:, 0], p[:, 1]) < 0.3) & (p[:, 2] > 0.0)
+
+
+@pytest.fixture(scope="module")
+def dented():
+    truth = sdf_mesh(dented_box_sdf, [-0.7, -0.7, -0.5], [0.7, 0.7, 0.5], 80)
+    cameras = ring_cameras(18, (112, 112), (60.0, 30.0, -30.0))
+    images = textured_views(truth, cameras)
+    masks = [im[..., 3] > 0 for im in images]
+    hull = visual_hull(cameras, masks, HullConfig(resolution=80)).mesh
+    v, f = decimate(hull.positions, hull.faces, 8000)
+    return cameras, images, masks, TriangleMesh(v, f)
+
+
+def test_fusion_carves_the_bowl_the_hull_fills(dented):
+    cameras, images, masks, hull = dented
+    log = StageLog()
+    refined = refine_by_stereo(hull, lambda i: images[i][..., :3], masks, cameras, 8000, CONFIG, log)
+    assert set(log.stages) == {"sweep", "fuse", "simplify"}
+    assert len(refined.faces) <= 8000
+    before, after = _samples(hull), _samples(refined)
+    e_before, e_after = np.abs(dented_box_sdf(before)), np.abs(dented_box_sdf(after))
+    # The hull lies flat over the bowl (0.2 deep at its centre); the carved surface goes down into it.
+    assert e_before[_in_bowl(before)].mean() > 0.1
+    assert e_after[_in_bowl(after)].mean() < 0.25 * e_before[_in_bowl(before)].mean()
+    assert e_after.mean() < 0.75 * e_before.mean()
+    # Nothing the silhouettes show is carved away: the refined mesh still covers each mask (up to the blurred
+    # voxel surface's rounding, about a voxel ≈ a pixel here, at the silhouette's edges).
+    from strata.core.rasterize import rasterize
+
+    for cam, mask in zip(cameras[::5], masks[::5], strict=True):
+        covered = rasterize(refined.positions, refined.faces, cam).mask
+        assert (covered & mask).sum() / mask.sum() > 0.95
+
+
+def test_without_depths_the_hull_stays(dented):
+    cameras, _, masks, hull = dented
+    from strata.model.plane_sweep import DepthMap, scaled_camera
+
+    empty = [DepthMap(scaled_camera(c, 0.5)[0], *(np.full((56, 56), np.nan, np.float32),) * 3) for c in cameras]
+    fused = fuse(cameras, masks, empty, np.full((len(cameras), 2), -1), hull.bounds(), FusionConfig(resolution=48))
+    assert fused.carved == 0.0
+    assert fused.kept == 0.0
+    lo, hi = fused.mesh.bounds()
+    hlo, hhi = hull.bounds()
+    assert np.allclose(lo, hlo, atol=0.06) and np.allclose(hi, hhi, atol=0.06)
+
+
+def test_capture_mesh_switch(dented):
+    cameras, images, masks, _ = dented
+    with pytest.raises(InputError, match="needs the photos"):
+        capture_mesh(cameras, masks, CaptureConfig(resolution=48, faces=2000, mvs=CONFIG), StageLog())
+    log = StageLog()
+    mesh = capture_mesh(cameras[:6], masks[:6], CaptureConfig(resolution=48, faces=2000, mvs=MVSConfig(
+        SweepConfig(steps=8, window=5, neighbours=2, scale=0.5), FusionConfig(resolution=32))), log,
+        photos=lambda i: images[i][..., :3])
+    assert {"hull", "simplify", "sweep", "fuse", "mvs simplify"} <= set(log.stages)
+    assert 0 < len(mesh.faces) <= 2100  # decimation reaches about its target (it keeps the mesh manifold)
+
+
+@pytest.mark.parametrize("change", [{"resolution": 8}, {"min_free": 0}, {"consistent": -1}, {"agreement": 0.0},
+                                    {"margin": -1.0}, {"smooth": float("inf")}])
+def test_bad_settings_are_refused(change):
+    with pytest.raises(InputError):
+        FusionConfig(**change).checked()
+
+
+def test_bad_inputs_are_refused(dented):
+    cameras, images, masks, hull = dented
+    with pytest.raises(InputError, match="masks for"):
+        refine_by_stereo(hull, lambda i: images[i][..., :3], masks[:3], cameras, 1000, CONFIG)
+    with pytest.raises(InputError, match="depth maps"):
+        fuse(cameras, masks, [], np.zeros((len(cameras), 1), int), hull.bounds())
+    with pytest.raises(InputError, match="bounding box"):
+        fuse(cameras[:1], masks[:1], [None], np.zeros((1, 1), int), (np.ones(3), np.zeros(3)))
+
+
+def test_the_cli_switch_turns_the_stage_on_and_it_is_off_by_default():
+    import argparse
+
+    from strata.cli.capture import add_capture_options, config_of
+
+    parser = argparse.ArgumentParser()
+    add_capture_options(parser)
+    assert config_of(parser.parse_args([])).mvs is None
+    assert config_of(parser.parse_args(["--mvs"])).mvs == MVSConfig()
+    assert CaptureConfig().mvs is None
