@@ -47,6 +47,7 @@ from scipy.sparse.linalg import spsolve
 from strata.core.camera import Camera
 from strata.core.mesh import TriangleMesh
 from strata.core.rasterize import rasterize
+from strata.model.plane_sweep import bilinear_inside
 
 PIN = 1.0
 
@@ -120,19 +121,6 @@ def _visible_views(mesh: TriangleMesh, normals: np.ndarray, cameras: Sequence[Ca
     return np.where(best > config.min_cos, order, -1).astype(np.int32)
 
 
-@njit(cache=True, inline="always")
-def _sample(image: np.ndarray, x: float, y: float) -> float:
-    h, w = image.shape
-    if not (x >= 0.0 and y >= 0.0 and x <= w - 1.0 and y <= h - 1.0):
-        return np.nan
-    x0 = min(int(x), w - 2)
-    y0 = min(int(y), h - 2)
-    fx, fy = x - x0, y - y0
-    top = image[y0, x0] * (1 - fx) + image[y0, x0 + 1] * fx
-    bottom = image[y0 + 1, x0] * (1 - fx) + image[y0 + 1, x0 + 1] * fx
-    return top * (1 - fy) + bottom * fy
-
-
 @njit(cache=True, parallel=True)
 def _scores(points, normals, tangent1, tangent2, spacing, views, images, P, t, offsets, patch):
     """NCC (n, K) of each vertex at each offset along its inward normal; NaN where it cannot be scored."""
@@ -165,7 +153,7 @@ def _scores(points, normals, tangent1, tangent2, spacing, views, images, P, t, o
                         if xc2 <= 0:
                             ok = False
                             break
-                        val = _sample(images[cam], xc0 / xc2, xc1 / xc2)
+                        val = bilinear_inside(images[cam], xc0 / xc2, xc1 / xc2)
                         if np.isnan(val):
                             ok = False
                             break

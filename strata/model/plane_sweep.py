@@ -144,7 +144,9 @@ def neighbour_views(cameras: Sequence[Camera], centre: np.ndarray, count: int, m
 
 
 @njit(cache=True, inline="always")
-def _bilinear(image, x, y):
+def bilinear_inside(image: np.ndarray, x: float, y: float) -> float:
+    """The bilinear sample of a 2-D image at pixel coordinates (x, y) (pixel centres at integers), NaN outside
+    [0, w − 1] × [0, h − 1]: for photo-consistency scores, where a point off the image must not count."""
     h, w = image.shape
     if not (x >= 0.0 and y >= 0.0 and x <= w - 1.0 and y <= h - 1.0):
         return np.nan
@@ -242,7 +244,7 @@ def _sweep(pixels, ref, ref_depth, images, depths, A, b, delta, steps, radius, s
                         if hz <= 0.0:
                             ok = False
                             break
-                        val = _bilinear(images[jv], hx / hz, hy / hz)
+                        val = bilinear_inside(images[jv], hx / hz, hy / hz)
                         if not (val == val):
                             ok = False
                             break
