@@ -146,6 +146,18 @@ def consistent_depths(depths: Sequence[DepthMap], neighbours: np.ndarray, tolera
     return out
 
 
+@njit(cache=True, inline="always")
+def _nearest_pixel(P, x, y, z):
+    """Camera z (P's third row) of the point (x, y, z), and the column and row of the pixel it falls in (the
+    nearest pixel centre; meaningless where z ≤ 0)."""
+    hz = P[2, 0] * x + P[2, 1] * y + P[2, 2] * z + P[2, 3]
+    if hz <= 0.0:
+        return hz, -1, -1
+    pu = math.floor((P[0, 0] * x + P[0, 1] * y + P[0, 2] * z + P[0, 3]) / hz + 0.5)
+    pv = math.floor((P[1, 0] * x + P[1, 1] * y + P[1, 2] * z + P[1, 3]) / hz + 0.5)
+    return hz, pu, pv
+
+
 @njit(cache=True, parallel=True)
 def _carve(lo, h, shape, mask_P, masks, mask_sizes, depth_P, depths, depth_sizes, margin, min_free, occupancy,
            carved):
@@ -160,12 +172,9 @@ def _carve(lo, h, shape, mask_P, masks, mask_sizes, depth_P, depths, depth_sizes
                 z = lo[2] + k * h
                 inside = True
                 for c in range(V):
-                    P = mask_P[c]
-                    hz = P[2, 0] * x + P[2, 1] * y + P[2, 2] * z + P[2, 3]
+                    hz, pu, pv = _nearest_pixel(mask_P[c], x, y, z)
                     if hz <= 0.0:
                         continue
-                    pu = math.floor((P[0, 0] * x + P[0, 1] * y + P[0, 2] * z + P[0, 3]) / hz + 0.5)
-                    pv = math.floor((P[1, 0] * x + P[1, 1] * y + P[1, 2] * z + P[1, 3]) / hz + 0.5)
                     if 0 <= pu < mask_sizes[c, 0] and 0 <= pv < mask_sizes[c, 1] and not masks[c, pv, pu]:
                         inside = False
                         break
@@ -175,12 +184,9 @@ def _carve(lo, h, shape, mask_P, masks, mask_sizes, depth_P, depths, depth_sizes
                 free = 0
                 surface = 0
                 for c in range(D):
-                    P = depth_P[c]
-                    hz = P[2, 0] * x + P[2, 1] * y + P[2, 2] * z + P[2, 3]
+                    hz, pu, pv = _nearest_pixel(depth_P[c], x, y, z)
                     if hz <= 0.0:
                         continue
-                    pu = math.floor((P[0, 0] * x + P[0, 1] * y + P[0, 2] * z + P[0, 3]) / hz + 0.5)
-                    pv = math.floor((P[1, 0] * x + P[1, 1] * y + P[1, 2] * z + P[1, 3]) / hz + 0.5)
                     if not (0 <= pu < depth_sizes[c, 0] and 0 <= pv < depth_sizes[c, 1]):
                         continue
                     d = depths[c, pv, pu]
@@ -219,12 +225,9 @@ def _lost_counts(points, P, lost, sizes, counts):
         x, y, z = points[n, 0], points[n, 1], points[n, 2]
         c = 0
         for view in range(P.shape[0]):
-            Q = P[view]
-            hz = Q[2, 0] * x + Q[2, 1] * y + Q[2, 2] * z + Q[2, 3]
+            hz, pu, pv = _nearest_pixel(P[view], x, y, z)
             if hz <= 0.0:
                 continue
-            pu = math.floor((Q[0, 0] * x + Q[0, 1] * y + Q[0, 2] * z + Q[0, 3]) / hz + 0.5)
-            pv = math.floor((Q[1, 0] * x + Q[1, 1] * y + Q[1, 2] * z + Q[1, 3]) / hz + 0.5)
             if 0 <= pu < sizes[view, 0] and 0 <= pv < sizes[view, 1] and lost[view, pv, pu]:
                 c += 1
         counts[n] = c
