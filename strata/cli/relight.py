@@ -48,14 +48,15 @@ from strata.eval.relight import (
     folds,
     to_surface_frame,
 )
-from strata.exchange.model_file import read_any_glb, write_model_glb
+from strata.exchange.model_file import write_model_glb
+from strata.exchange.scene_file import model_object
 from strata.model.dynamic_texture import DynamicTextureConfig
 from strata.model.image_plane import image_plane
 from strata.model.near_lights import dome_positions, rectify_near_lights
 from strata.model.orientation import capture_orientation
 from strata.model.relightable import DEFAULT_BUDGET, fit_relightable_report
 from strata.render.frame_renderer import FrameRenderer
-from strata.render.scene import DirectionalLight, Scene, SceneObject
+from strata.render.scene import DirectionalLight, Scene
 from strata.render.techniques import names
 
 
@@ -202,7 +203,7 @@ def _rectified(images: np.ndarray, lights: np.ndarray, quad, radius: float, widt
 
 def run_render(args: argparse.Namespace) -> int:
     plan(args, [Output(args.output, FILE if args.light is not None else FOLDER)], [args.model, args.lights])
-    stored = read_any_glb(args.model)
+    obj, stored = model_object(args.model)  # placed on its image plane, displaced when it is a relief
     if stored.plane is None:
         raise InputError(args.model, "model", "not a relightable model (a texture that varies with the light, "
                          "from strata relight build): render it with strata render")
@@ -216,7 +217,6 @@ def run_render(args: argparse.Namespace) -> int:
             raise InputError(args.lights or "--light", field, "the light is behind the surface (need z < 0: toward "
                              "the camera side)")
     plane = stored.plane
-    obj = SceneObject.dynamic(stored.model, plane.transform, name=args.model.name)
 
     def scene(direction: np.ndarray) -> Scene:
         return Scene((obj,), (DirectionalLight(plane.world_light(direction)),))

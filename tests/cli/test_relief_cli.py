@@ -85,3 +85,14 @@ def test_bad_input_gives_one_line_and_no_output(tmp_path, capsys, case, field):
     assert main(["relief", "build", str(capture), "-o", str(out), *extra]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and field in err[0] and not out.exists()
+
+
+def test_relight_render_draws_a_relief_as_render_does_through_the_capture_camera(built, tmp_path):
+    _, capture, model, _, _, lights = built
+    i = 7
+    light = ",".join(f"{v:.17g}" for v in lights[i])
+    assert main(["relight", "render", str(model), f"--light={light}", "-o", str(tmp_path / "relit.png")]) == 0
+    assert main(["render", str(model), "--cameras", str(capture / "cameras.json"), "--index", str(i),
+                 f"--light={light}", "--technique", "software-tetra", "-o", str(tmp_path / "frames")]) == 0
+    a, b = read_image(tmp_path / "relit.png")[..., :3], read_image(tmp_path / "frames" / f"img{i:02d}.png")[..., :3]
+    assert psnr(a, b, np.ones((SIZE, SIZE), bool)) >= 50
