@@ -159,11 +159,17 @@ class FrameRenderer:
         if normals:  # the hits' normals are in the model frame: world by the object's rotation, then R n
             mask = cast.mask
             normal = np.zeros((camera.height, camera.width, 3), np.float32)
-            rows, cols = np.nonzero(mask)
-            rays = np.stack([cols, rows, np.ones_like(cols)], axis=1) @ np.linalg.inv(camera.K).T
+            rays = pixel_rays(camera, mask)
             normal[mask] = software.toward_camera(cast.normal[mask].astype(np.float64) @ obj.rotation.T
                                                   @ camera.R.T, rays)
         return Frame(colour, (cast.depth * scale).astype(np.float32), normal)
+
+
+def pixel_rays(camera: Camera, mask: np.ndarray) -> np.ndarray:
+    """Camera-frame rays K⁻¹ (u, v, 1) (n, 3), z = 1, through the centres of ``mask``'s pixels in row-major
+    order: a hit at camera z d lies at d times its ray."""
+    rows, cols = np.nonzero(mask)
+    return np.stack([cols, rows, np.ones_like(cols)], axis=1) @ np.linalg.inv(camera.K).T
 
 
 def appearance_at_hits(obj: SceneObject, scene: Scene, model_camera: Camera, cast: DisplacedFrame) -> np.ndarray:
@@ -175,8 +181,7 @@ def appearance_at_hits(obj: SceneObject, scene: Scene, model_camera: Camera, cas
         one = model.coefficient_table(obj.to_model_direction(scene.lights[0].direction))
         coeff = np.broadcast_to(one, (int(mask.sum()), one.shape[1]))
     else:
-        rows, cols = np.nonzero(mask)
-        rays = np.stack([cols, rows, np.ones_like(cols)], axis=1) @ np.linalg.inv(model_camera.K).T
+        rays = pixel_rays(model_camera, mask)
         points = (rays * cast.depth[mask][:, None].astype(np.float64) - model_camera.t) @ model_camera.R
         towards = model_camera.centre - points
         coeff = model.coefficient_table(towards / np.linalg.norm(towards, axis=1, keepdims=True))
