@@ -389,6 +389,7 @@ def factorize(tracks: Tracks, model: str = "auto", robust: bool = True, iteratio
     structure."""
     if model not in CHOICES:
         raise InputError(source, "model", f"expected one of {', '.join(CHOICES)}, got {model!r}")
+    tracks = tracks.validated(source)  # once, for both fits of "auto"
     if model != "auto":
         return _factorize(tracks, model, robust, iterations, source, on_sweep)
     ortho = _factorize(tracks, "orthographic", robust, iterations, source, on_sweep)
@@ -407,7 +408,6 @@ def prefers_weak_perspective(ortho: SfmResult, weak: SfmResult, frames: int) -> 
 
 def _factorize(tracks: Tracks, model: str, robust: bool, iterations: int, source: str | os.PathLike,
                on_sweep: Callable[[], None] | None) -> SfmResult:
-    tracks = tracks.validated(source)
     vis = tracks.visible
     per_frame = vis.sum(axis=1)
     if (per_frame < 4).any():
