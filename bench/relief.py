@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -47,7 +48,7 @@ def models(photos: np.ndarray, lights: np.ndarray, plane, mask):
     linear = np.stack([srgb_to_linear(p / 255.0) for p in photos]).astype(np.float32)
     relief = build_relief(linear, lights, plane, mask)
     flat = fit_relightable_report(linear, lights, basis="auto")[0].stored()
-    flat = SceneObject.dynamic(type(flat)(plane.quad(), flat.texture, flat.lut, flat.parameter), plane.transform)
+    flat = SceneObject.dynamic(replace(flat, mesh=plane.quad()), plane.transform)
     return SceneObject.displaced(relief.displacement, plane.transform, appearance=relief.appearance), flat, relief
 
 
