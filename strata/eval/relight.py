@@ -74,7 +74,7 @@ def auto_dynamic_texture_method(budget: float = DEFAULT_BUDGET, coefficients: st
     each fit's :class:`strata.model.relightable.RelightFitReport` is appended to ``reports`` if given."""
 
     def fit_dt(images: np.ndarray, lights: np.ndarray):
-        model, report = fit_relightable_report(images, lights, None, LUT_RESOLUTION, basis="auto", budget=budget,
+        model, report = fit_relightable_report(images, lights, None, basis="auto", budget=budget,
                                                coefficients=coefficients)
         if reports is not None:
             reports.append(report)

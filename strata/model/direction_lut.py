@@ -34,20 +34,39 @@ it bilinearly with texel centres at t = (i + 0.5)/R. On the hemisphere the borde
 clamp to the edge texels. On the sphere the four neighbours are wrapped across the map's fold: one texel
 beyond an edge is the mirror image in that edge (texel (R, j) is texel (R − 1, R − 1 − j), and likewise for
 the other edges; beyond a corner is the opposite corner), because the edge points (1, v) and (1, −v) are one direction.
+
+Baking. ``bake="samples"`` stores f at the texel centres. ``bake="least-squares"`` stores the table T whose
+bilinear reconstruction B(T) is nearest to f over the whole map: min_T Σ_s ‖B(T)(d_s) − f(d_s)‖² over
+:data:`LS_OVERSAMPLE`² directions per texel, uniform in the square. B is linear in T (four taps per
+direction, :func:`taps`), so T solves the sparse normal equations (AᵀA + εI) T = Aᵀf, AᵀA having nine
+non-zeros a row. Point samples leave the bilinear error −h²f''/8 between the centres all on one side; the
+least-squares table spreads it around zero and also fits the half texel the lookups clamp at the
+hemisphere's horizon. On SynthRTI material 1 (Dome → Test, 7/0/0) it lifts the held-out PSNR from 52.80 to
+53.35 dB at R = 32 and to 54.46 at R = 48 (point samples at R = 64: 54.23). It can also lose: where the
+coefficient function overfits the samples, the point-sampled table's blur is a useful smoothing (material 5:
+33.28 → 32.73), which is why relighting chooses the bake by validation
+(:func:`strata.model.relightable.fit_relightable_report`). Every renderer reads the table as before.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
+from scipy import sparse
+from scipy.sparse.linalg import spsolve
 
 from strata.core.errors import InputError
 from strata.model.octahedral import DOMAINS, Domain, encode, texel_directions
 
 # Sample and query directions must have unit length to within this.
 UNIT_TOLERANCE = 1e-4
+Bake = Literal["samples", "least-squares"]
+BAKES: tuple[Bake, ...] = ("samples", "least-squares")
+# Directions per texel side at which a least-squares bake matches the function.
+LS_OVERSAMPLE = 4
 
 
 @dataclass(frozen=True)
@@ -145,20 +164,34 @@ def nearest_sample(rbf: DirectionRBF, dirs: np.ndarray) -> np.ndarray:
     return rbf.values[np.argmax(q @ rbf.directions.T, axis=1)]
 
 
-def build_lut(rbf: DirectionRBF | Callable[[np.ndarray], np.ndarray], resolution: int, domain: Domain
-              ) -> DirectionLUT:
+def build_lut(rbf: DirectionRBF | Callable[[np.ndarray], np.ndarray], resolution: int, domain: Domain,
+              bake: Bake = "samples") -> DirectionLUT:
     """Bake the RBF, or any function of unit directions (m, 3) → values (m, k) (such as a
     :class:`strata.model.coefficient_fit.DirectionFunction`), into an R×R×k float32 table over the
-    octahedral map of the ``domain``."""
+    octahedral map of the ``domain``: its values at the texel centres, or the least-squares table (see the
+    module)."""
     if domain not in DOMAINS:
         raise InputError("direction table", "domain", f"expected one of {DOMAINS}, got {domain!r}")
     if resolution < 2:
         raise InputError("direction table", "resolution", f"expected at least 2, got {resolution}")
-    centres = texel_directions(resolution, domain).reshape(-1, 3)
-    if isinstance(rbf, DirectionRBF):
-        table = cubic_kernel(centres, rbf.directions) @ rbf.weights + _poly(centres) @ rbf.poly
+    if bake not in BAKES:
+        raise InputError("direction table", "bake", f"expected one of {BAKES}, got {bake!r}")
+
+    def values(dirs: np.ndarray) -> np.ndarray:
+        if isinstance(rbf, DirectionRBF):
+            return cubic_kernel(dirs, rbf.directions) @ rbf.weights + _poly(dirs) @ rbf.poly
+        return np.asarray(rbf(dirs), dtype=np.float64).reshape(len(dirs), -1)
+
+    if bake == "samples":
+        table = values(texel_directions(resolution, domain).reshape(-1, 3))
     else:
-        table = np.asarray(rbf(centres), dtype=np.float64).reshape(len(centres), -1)
+        dirs = texel_directions(resolution * LS_OVERSAMPLE, domain).reshape(-1, 3)
+        index, weight = taps(resolution, domain, dirs)
+        a = sparse.csr_matrix((weight.ravel(), (np.repeat(np.arange(len(dirs)), 4), index.ravel())),
+                              shape=(len(dirs), resolution * resolution))
+        normal = (a.T @ a).tocsc()
+        normal += 1e-9 * normal.diagonal().mean() * sparse.identity(resolution * resolution, format="csc")
+        table = spsolve(normal, a.T @ values(dirs)).reshape(resolution * resolution, -1)
     return DirectionLUT(table=table.reshape(resolution, resolution, -1).astype(np.float32), domain=domain)
 
 
@@ -180,20 +213,34 @@ def padded_sphere_table(table: np.ndarray) -> np.ndarray:
     return table[_wrap_sphere(i, j, r)]
 
 
-def lookup(lut: DirectionLUT, dirs: np.ndarray) -> np.ndarray:
-    """Bilinear samples (m, k) of the table at directions (m, 3) (any length > 0)."""
-    r = lut.resolution
-    x = (encode(np.asarray(dirs, dtype=np.float64), lut.domain) + 1.0) * (0.5 * r) - 0.5
-    if lut.domain == "hemisphere":
+def taps(resolution: int, domain: Domain, dirs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The bilinear look-up of an R×R table at directions (m, 3) (any length > 0) as four taps each: flat
+    texel indices (m, 4) into the table's R·R texels (row i·R + j) and their weights (m, 4), clamped at the
+    hemisphere's horizon and wrapped across the sphere map's fold (see the module)."""
+    r = resolution
+    x = (encode(np.asarray(dirs, dtype=np.float64), domain) + 1.0) * (0.5 * r) - 0.5
+    if domain == "hemisphere":
         x = np.clip(x, 0.0, r - 1.0)
         i0 = np.minimum(np.floor(x).astype(np.int64), r - 2)
-        table = lut.table
     else:
-        i0 = np.floor(x).astype(np.int64)
-        table = padded_sphere_table(lut.table)
-        x, i0 = x + 1.0, i0 + 1
+        i0 = np.floor(x).astype(np.int64)  # in [−1, R − 1]: the neighbours may lie one texel across the fold
     f = x - i0
-    fu, fv = f[:, 0:1], f[:, 1:2]
-    a, b = i0[:, 0], i0[:, 1]
-    return ((1 - fu) * (1 - fv) * table[a, b] + fu * (1 - fv) * table[a + 1, b]
-            + (1 - fu) * fv * table[a, b + 1] + fu * fv * table[a + 1, b + 1])
+    fu, fv = f[:, 0], f[:, 1]
+    index, weight = [], []
+    for du, dv, w in ((0, 0, (1 - fu) * (1 - fv)), (1, 0, fu * (1 - fv)), (0, 1, (1 - fu) * fv), (1, 1, fu * fv)):
+        i, j = i0[:, 0] + du, i0[:, 1] + dv
+        if domain == "sphere":
+            i, j = _wrap_sphere(i, j, r)
+        index.append(i * r + j)
+        weight.append(w)
+    return np.stack(index, axis=1), np.stack(weight, axis=1)
+
+
+def lookup(lut: DirectionLUT, dirs: np.ndarray) -> np.ndarray:
+    """Bilinear samples (m, k) of the table at directions (m, 3) (any length > 0)."""
+    index, weight = taps(lut.resolution, lut.domain, dirs)
+    flat = lut.table.reshape(lut.resolution * lut.resolution, -1)
+    out = weight[:, 0:1] * flat[index[:, 0]]
+    for t in range(1, 4):
+        out += weight[:, t:t + 1] * flat[index[:, t]]
+    return out

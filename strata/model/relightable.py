@@ -22,6 +22,13 @@ held-out image's error becomes a PSNR, the measure relighting is judged by.
 * The coefficient functions: :func:`strata.model.coefficient_fit.select` over the candidates' held-out PSNRs
   at those counts. The winner, refitted to all m lights (its λ by closed-form leave-one-out), is baked into
   the table, so renderers and the file format are unchanged.
+* **The table** (:func:`choose_table`): its resolution R ∈ :data:`TABLE_RESOLUTIONS` (within the budget) and its
+  bake (point samples or least squares, :func:`strata.model.direction_lut.build_lut`), by
+  :data:`TABLE_FOLDS`-fold validation over the training lights: the winning function is refitted without each
+  fold, baked, and looked up at the fold's lights; the error is against their coefficients, weighted to
+  linear RGB. A 32² table's bilinear look-up limited the smoothest materials (SynthRTI material 1: 52.8 dB
+  with the function 2 dB above it), while a sharper table can lose where the function overfits (material 5):
+  only validation tells them apart.
 
 :class:`RelightFitReport` says what was chosen and the held-out scores behind it.
 """
@@ -36,8 +43,16 @@ import numpy as np
 from strata.core.colour import YUV_TO_RGB, rgb_to_yuv
 from strata.core.errors import InputError
 from strata.core.mesh import TriangleMesh, quad
-from strata.model.coefficient_fit import AUTO_CANDIDATES, CANDIDATES, candidate, fit_function, select, validate
-from strata.model.direction_lut import build_lut, check_directions, check_distinct
+from strata.model.coefficient_fit import (
+    AUTO_CANDIDATES,
+    CANDIDATES,
+    candidate,
+    fit_function,
+    rotating_folds,
+    select,
+    validate,
+)
+from strata.model.direction_lut import BAKES, Bake, DirectionLUT, build_lut, check_directions, check_distinct, lookup
 from strata.model.dynamic_model import DynamicModel
 from strata.model.dynamic_texture import (
     ChannelBasis,
@@ -50,6 +65,9 @@ from strata.model.dynamic_texture import (
 from strata.model.reflectance_fit import PLANE_HEADER_BYTES
 
 LUT_RESOLUTION = 32
+# The coefficient tables' resolutions that validation chooses among (within the byte budget), and its folds.
+TABLE_RESOLUTIONS = (32, 40, 48, 56, 64)
+TABLE_FOLDS = 8
 # Bytes per pixel of PTM-LRGB (nine 8-bit planes): the default budget of an automatic basis.
 DEFAULT_BUDGET = 9.0
 # Fewer lights than this are not validated: the old cubic RBF and the given basis are used.
@@ -96,6 +114,8 @@ class RelightFitReport:
     folds: int = 0
     too_few: bool = False  # fewer than MIN_VALIDATION_LIGHTS lights: nothing was validated
     basis_psnr: float | None = None  # held-out images projected onto the others' basis (linear RGB, dB)
+    table: tuple[int, str] = (LUT_RESOLUTION, "samples")  # the coefficient table's resolution and bake
+    table_errors: dict[str, float] = field(default_factory=dict)  # each table option's held-out error, relative
 
     @property
     def validated(self) -> bool:
@@ -107,7 +127,9 @@ class RelightFitReport:
         return {"basis": list(self.basis), "autoBasis": self.auto_basis, "budget": self.budget,
                 "bytesPerPixel": round(float(self.bytes_per_pixel), 4), "coefficients": self.coefficients,
                 "smoothing": finite[:1], "heldOutPsnr": {k: round(float(v), 3) for k, v in self.loo_psnr.items()},
-                "heldOutLights": self.held_out}
+                "heldOutLights": self.held_out,
+                "table": {"resolution": self.table[0], "bake": self.table[1],
+                          "heldOutError": {k: round(float(v), 4) for k, v in self.table_errors.items()}}}
 
     def summary(self) -> str:
         counts = "/".join(map(str, self.basis))
@@ -120,7 +142,8 @@ class RelightFitReport:
             value = self.smoothing[0]
             lam = " (λ = 0)" if value == 0 else " (λ = ∞: terms only)" if not np.isfinite(value) else \
                 f" (λ = {value:.2g})"
-        text = f"{head} ({self.bytes_per_pixel:.2f} B/px{budget}), {self.coefficients} coefficients{lam}"
+        table = f", {self.table[0]}² {self.table[1]} table" if self.table_errors else ""
+        text = f"{head} ({self.bytes_per_pixel:.2f} B/px{budget}), {self.coefficients} coefficients{lam}{table}"
         if not self.validated:
             return text + (" (not validated: too few lights)" if self.too_few else " (as named, not validated)")
         others = ", ".join(f"{k} {v:.1f}" for k, v in sorted(self.loo_psnr.items(), key=lambda kv: -kv[1])
@@ -165,19 +188,20 @@ def _image_psnr(per_image: np.ndarray, texel_components: int) -> np.ndarray:
 
 
 def fit_relightable(images: np.ndarray, lights: np.ndarray, config: DynamicTextureConfig | None = None,
-                    lut_resolution: int = LUT_RESOLUTION, *, basis: Literal["auto"] | None = None,
+                    lut_resolution: int | None = None, *, basis: Literal["auto"] | None = None,
                     budget: float = DEFAULT_BUDGET, coefficients: str = "auto") -> DynamicModel:
     """Fit to linear RGB ``images`` (m, H, W, 3) lit from surface-frame ``lights`` (m, 3).
 
     ``config.basis`` gives the Y/U/V counts unless ``basis="auto"`` (chosen under ``budget`` bytes per pixel);
     ``coefficients`` is a candidate of :data:`strata.model.coefficient_fit.CANDIDATES` or ``"auto"``
-    (chosen by validation). :func:`fit_relightable_report` also says what was chosen."""
+    (chosen by validation); ``lut_resolution`` fixes the table (point-sampled) instead of validating it.
+    :func:`fit_relightable_report` also says what was chosen."""
     return fit_relightable_report(images, lights, config, lut_resolution, basis=basis, budget=budget,
                                   coefficients=coefficients)[0]
 
 
 def fit_relightable_report(images: np.ndarray, lights: np.ndarray, config: DynamicTextureConfig | None = None,
-                           lut_resolution: int = LUT_RESOLUTION, *, basis: Literal["auto"] | None = None,
+                           lut_resolution: int | None = None, *, basis: Literal["auto"] | None = None,
                            budget: float = DEFAULT_BUDGET, coefficients: str = "auto"
                            ) -> tuple[DynamicModel, RelightFitReport]:
     """:func:`fit_relightable`, and the :class:`RelightFitReport` of its choices."""
@@ -201,6 +225,7 @@ def fit_relightable_report(images: np.ndarray, lights: np.ndarray, config: Dynam
     grams = [gram_matrix(s, config.chunk_texels) for s in stacks]
     pixels = size[0] * size[1]
     allowed = budget * pixels
+    base_resolution = LUT_RESOLUTION if lut_resolution is None else lut_resolution
 
     fixed = tuple(min(int(k), m) for k in config.basis)
     if basis == "auto":
@@ -208,7 +233,7 @@ def fit_relightable_report(images: np.ndarray, lights: np.ndarray, config: Dynam
         for c in range(3):
             k = 0
             while k < m - 2 and model_bytes(size, factors, tuple(k + 1 if j == c else 0 for j in range(3)),
-                                            lut_resolution) <= allowed:
+                                            base_resolution) <= allowed:
                 k += 1
             kmax.append(k)
         kmax = tuple(kmax)
@@ -226,7 +251,7 @@ def fit_relightable_report(images: np.ndarray, lights: np.ndarray, config: Dynam
         nbytes = None
         if basis == "auto":
             grids = np.meshgrid(*(np.arange(k + 1) for k in kmax), indexing="ij")
-            nbytes = np.vectorize(lambda a, b, c: model_bytes(size, factors, (a, b, c), lut_resolution))(*grids)
+            nbytes = np.vectorize(lambda a, b, c: model_bytes(size, factors, (a, b, c), base_resolution))(*grids)
         counts = kmax
         if nbytes is not None:
             # the counts whose basis best explains held-out images (see the module docstring)
@@ -256,17 +281,44 @@ def fit_relightable_report(images: np.ndarray, lights: np.ndarray, config: Dynam
     texture = DynamicTexture(channels=tuple(channels), size=size)
     y = np.concatenate([ch.coefficients for ch in texture.channels], axis=1)
     lut, smoothing = None, ()
+    table: tuple[int, Bake] = (base_resolution, "samples")
+    table_errors: dict[str, float] = {}
     if y.shape[1]:
         if m < 3:
             raise InputError("lights", "count", f"need at least 3 lights for a coefficient table, got {m}")
         column_weights = np.repeat(weights, [len(ch.basis) for ch in texture.channels])
+        if validated and lut_resolution is None:
+            options = [(r, bake) for r in TABLE_RESOLUTIONS for bake in BAKES
+                       if r == LUT_RESOLUTION or model_bytes(size, factors, counts, r) <= allowed]
+            table, table_errors = choose_table(d, y, chosen, column_weights, options)
         function, _ = fit_function(d, y, chosen, column_weights=column_weights)
-        lut = build_lut(function, lut_resolution, "hemisphere")
+        lut = build_lut(function, table[0], "hemisphere", table[1])
         smoothing = tuple(float(s) for s in function.smoothing)
     model = DynamicModel(image_quad(texture.size), texture, lut, "light")
     report = RelightFitReport(basis=model.basis_counts, coefficients=chosen, auto_basis=basis == "auto",
                               budget=budget if basis == "auto" else None,
                               bytes_per_pixel=model.nbytes() / pixels, loo_psnr=scores, smoothing=smoothing,
                               too_few=m < MIN_VALIDATION_LIGHTS, basis_psnr=basis_psnr,
-                              held_out=held, folds=folds)
+                              held_out=held, folds=folds, table=table, table_errors=table_errors)
     return model, report
+
+
+def choose_table(dirs: np.ndarray, values: np.ndarray, chosen: str, column_weights: np.ndarray,
+                 options: list[tuple[int, Bake]], n_folds: int = TABLE_FOLDS
+                 ) -> tuple[tuple[int, Bake], dict[str, float]]:
+    """The table option (resolution, bake) whose look-ups best predict held-out lights' coefficients.
+
+    ``values`` (m, k) are the coefficients at the m unit ``dirs``; in each of ``n_folds`` rotating folds the
+    function ``chosen`` is fitted to the others and every option's table is baked from it; the error is the
+    ``column_weights``-weighted squared difference at the held-out lights. Returns the winner (the smaller
+    table on a tie) and every option's error relative to the winner's, keyed ``"R/bake"``."""
+    errors = dict.fromkeys(options, 0.0)
+    for held in rotating_folds(len(dirs), min(n_folds, len(dirs))):
+        train = np.setdiff1d(np.arange(len(dirs)), held)
+        function, _ = fit_function(dirs[train], values[train], chosen, column_weights=column_weights)
+        for r, bake in options:
+            lut: DirectionLUT = build_lut(function, r, "hemisphere", bake)
+            errors[(r, bake)] += float((column_weights * (lookup(lut, dirs[held]) - values[held]) ** 2).sum())
+    best = min(options, key=lambda o: (errors[o], o[0]))
+    scale = max(errors[best], 1e-30)
+    return best, {f"{r}/{bake}": errors[(r, bake)] / scale for r, bake in options}

@@ -111,3 +111,27 @@ def test_a_ring_of_directions_at_one_elevation_interpolates():
     assert np.abs(dl.direct(rbf, between)).max() < 1.5  # no blow-up between the samples
     table = dl.build_lut(rbf, 32, "sphere").table
     assert np.isfinite(table).all() and np.abs(table).max() < 20
+
+
+@pytest.mark.parametrize("domain", octa.DOMAINS)
+def test_least_squares_bake_recovers_a_table_that_bilinear_lookups_reproduce(domain):
+    # f is itself the bilinear look-up of a table T0 (wrapped on the sphere, clamped on the hemisphere): it lies
+    # in the span the bake projects onto, so the least-squares table is T0, while point samples are T0 too only
+    # at the centres -- the projection must not move what it can represent exactly
+    t0 = dl.DirectionLUT(np.random.default_rng(5).normal(size=(12, 12, 3)).astype(np.float32), domain)
+    lut = dl.build_lut(lambda d: dl.lookup(t0, d), 12, domain, bake="least-squares")
+    np.testing.assert_allclose(lut.table, t0.table, atol=1e-4)
+
+
+@pytest.mark.parametrize("domain", octa.DOMAINS)
+def test_least_squares_bake_is_nearer_a_smooth_function_than_point_samples(domain):
+    q = random_directions(4000, domain, 6)
+    errors = {bake: rms(dl.lookup(dl.build_lut(smooth, 8, domain, bake=bake), q), smooth(q)) for bake in dl.BAKES}
+    # Measured (RMS at R = 8 over directions uniform on the domain): sphere 0.0618 → 0.0382, hemisphere
+    # 0.0442 → 0.0311.
+    assert errors["least-squares"] < 0.8 * errors["samples"]
+
+
+def test_an_unknown_bake_is_refused():
+    with pytest.raises(InputError, match="bake"):
+        dl.build_lut(smooth, 8, "sphere", bake="cubic")

@@ -14,9 +14,9 @@ from strata.core.colour import linear_to_srgb8, srgb_to_linear
 from strata.eval.relight import psnr, to_surface_frame
 from strata.exchange.model_file import read_model_glb
 from strata.model import coefficient_fit as cf
-from strata.model.direction_lut import build_lut, cubic_kernel, fit
+from strata.model.direction_lut import build_lut, cubic_kernel, fit, lookup
 from strata.model.dynamic_texture import DynamicTextureConfig, fit_dynamic_texture
-from strata.model.relightable import fit_relightable, fit_relightable_report
+from strata.model.relightable import choose_table, fit_relightable, fit_relightable_report
 from strata.synthetic.light_stage import INFO_FILE, spiral_directions, write_light_stage_capture
 
 
@@ -192,3 +192,30 @@ def test_auto_beats_the_old_default_on_held_out_lights_of_the_relief(tmp_path):
 
     # measured: old 27.99 dB, auto 28.47 dB (5/3/3 in place of 6/2/2, at the old model's size)
     assert score(new) > score(old)
+
+
+def test_the_table_chosen_by_validation_predicts_held_out_lights_better_than_a_fixed_one():
+    # a smooth function sampled by a dense dome: the 32² point-sampled table's bilinear error is what is left, so
+    # validation must pick a finer or least-squares table, and that table must be nearer on lights it never saw
+    d, q = cap(60, 1), cap(400, 2)
+    y = smooth(d)
+    weights = np.ones(y.shape[1])
+    options = [(r, bake) for r in (32, 48) for bake in ("samples", "least-squares")]
+    (r, bake), errors = choose_table(d, y, "rbf-loo", weights, options)
+    assert (r, bake) != (32, "samples") and errors[f"{r}/{bake}"] == 1.0 and errors["32/samples"] > 1.0
+    function, _ = cf.fit_function(d, y, "rbf-loo", column_weights=weights)
+    chosen, fixed = build_lut(function, r, "hemisphere", bake), build_lut(function, 32, "hemisphere")
+    assert rms(lookup(chosen, q), smooth(q)) < rms(lookup(fixed, q), smooth(q))
+
+
+def test_the_table_choice_stays_within_the_budget_and_is_recorded():
+    photos, lights = relief_capture(count=16, size=64)
+    for budget in (4.5, 40.0):
+        model, report = fit_relightable_report(_linear(photos), to_surface_frame(lights), basis="auto", budget=budget)
+        assert model.nbytes() / (64 * 64) <= budget
+        record = report.record()["table"]  # what the model file keeps (DynamicModel.fit)
+        assert model.lut.resolution == report.table[0] == record["resolution"] and record["bake"] == report.table[1]
+        assert f"{report.table[0]}² {report.table[1]}" in report.summary() and min(record["heldOutError"].values()) == 1
+    # a fixed resolution is kept as given, point-sampled, without validating the table
+    model, report = fit_relightable_report(_linear(photos), to_surface_frame(lights), None, 16, basis="auto")
+    assert model.lut.resolution == 16 and report.table == (16, "samples") and not report.table_errors
