@@ -9,8 +9,14 @@ PYTEST := $(BIN)/python -m pytest -n 2 -p no:cacheprovider
 # (without it the web tests skip and `strata web` says to run `make web`).
 WEB_STAMP := web/node_modules/.installed
 WEB_DEPS := $(if $(shell command -v npm 2>/dev/null),$(WEB_STAMP))
+# Blender's bpy (PyPI wheel, ~1 GB installed) for the add-on's renders (docs/blender.md). It pins its own numpy, so it
+# gets its own environment; built for `make test` when $(PYTHON) is CPython 3.11, the only Python bpy 5.0 supports.
+BLENDER_VENV := .venv-blender
+BLENDER_STAMP := $(BLENDER_VENV)/.installed
+BLENDER_DEPS := $(if $(shell $(PYTHON) -c 'import sys; print("yes" if sys.version_info[:2] == (3, 11) else "")' \
+	2>/dev/null),$(BLENDER_STAMP))
 
-.PHONY: setup demo test test-quick fuzz lint lock bench web bench-web
+.PHONY: setup demo test test-quick fuzz lint lock bench web bench-web blender
 
 $(STAMP): requirements.lock pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -29,10 +35,17 @@ $(WEB_STAMP): web/package.json web/package-lock.json
 
 web: $(WEB_STAMP)
 
+$(BLENDER_STAMP): blender/requirements.lock
+	$(PYTHON) -m venv $(BLENDER_VENV)
+	$(BLENDER_VENV)/bin/python -m pip install --quiet --disable-pip-version-check -r blender/requirements.lock
+	touch $(BLENDER_STAMP)
+
+blender: $(BLENDER_STAMP)
+
 demo: $(STAMP)
 	$(BIN)/strata demo -o demo_out --overwrite
 
-test: $(STAMP) $(WEB_DEPS)
+test: $(STAMP) $(WEB_DEPS) $(BLENDER_DEPS)
 	$(BIN)/ruff check strata tests bench
 	$(PYTEST) tests
 
