@@ -35,6 +35,12 @@ $(WEB_STAMP): web/package.json web/package-lock.json
 
 web: $(WEB_STAMP)
 
+# Test-only dependencies (Mitsuba 3 renders the scan route's ground truth), pinned apart from what Strata needs to run.
+OPTIONAL_STAMP := $(VENV)/.optional-installed
+$(OPTIONAL_STAMP): $(STAMP) requirements-optional.lock
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -r requirements-optional.lock
+	touch $(OPTIONAL_STAMP)
+
 $(BLENDER_STAMP): blender/requirements.lock
 	$(PYTHON) -m venv $(BLENDER_VENV)
 	$(BLENDER_VENV)/bin/python -m pip install --quiet --disable-pip-version-check -r blender/requirements.lock
@@ -45,7 +51,7 @@ blender: $(BLENDER_STAMP)
 demo: $(STAMP)
 	$(BIN)/strata demo -o demo_out --overwrite
 
-test: $(STAMP) $(WEB_DEPS) $(BLENDER_DEPS)
+test: $(STAMP) $(OPTIONAL_STAMP) $(WEB_DEPS) $(BLENDER_DEPS)
 	$(BIN)/ruff check strata tests bench
 	$(PYTEST) tests
 

@@ -148,9 +148,14 @@ def warp_view(photo: np.ndarray, silhouette: np.ndarray, camera: Camera, mesh: T
 
 def warp_views(photos: Callable[[int], np.ndarray], silhouettes: Sequence[np.ndarray], cameras: Sequence[Camera],
                mesh: TriangleMesh, size: tuple[int, int], texels_per_unit: float, config: WarpConfig = WarpConfig(),
-               progress: Callable[[int], object] | None = None) -> ViewTextures:
-    """Warp every view (``photos(i)`` sRGB 8-bit, its silhouette and camera) into the atlas texture."""
-    surface = surface_map(mesh, size)
+               progress: Callable[[int], object] | None = None, *, surface: SurfaceMap | None = None
+               ) -> ViewTextures:
+    """Warp every view (``photos(i)`` sRGB 8-bit, its silhouette and camera) into the atlas texture.
+
+    ``surface`` (optional) is the texel → surface map to warp through instead of ``mesh``'s own: e.g. the
+    points of a displaced surface over a base's atlas, with the scan's normals (the scan route,
+    :mod:`strata.model.scan_model`); ``mesh`` is then only the occluder of the visibility test."""
+    surface = surface_map(mesh, size) if surface is None else surface
     h, w = size
     textures = np.zeros((len(cameras), h * w, 3), np.float32)
     weights = np.zeros((len(cameras), h * w), np.float32)
