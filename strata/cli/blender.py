@@ -17,22 +17,29 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from strata.apps.blender import ENGINES, blender_python, render, write_addon_zip
+from strata.apps.blender import DICING, ENGINES, blender_python, render, write_addon_zip
 from strata.cli.outputs import FILE, FOLDER, Output, add_overwrite_option, plan
 from strata.cli.render import parse_vector, read_cameras
 from strata.core.errors import InputError
 from strata.core.outputs import atomic_path
-from strata.exchange.displacement_ext import DISPLACEMENT
-from strata.exchange.dynamic_texture_ext import EXTENSION
 from strata.exchange.model_file import read_any_glb
 from strata.exchange.scene_file import load_scene
-from strata.model.displacement_bake import DisplacementMap
 
 
 def positive(text: str) -> int:
     if not text.isdecimal() or int(text) < 1:
         raise argparse.ArgumentTypeError(f"expected a whole number ≥ 1, got {text!r}")
     return int(text)
+
+
+def pixels(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not 0.05 <= value <= 64:  # below 0.05 px a small render already dices into millions of micropolygons
+        raise argparse.ArgumentTypeError(f"expected a size in pixels in 0.05..64, got {text!r}")
+    return value
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -44,7 +51,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     add_overwrite_option(addon)
     addon.set_defaults(func=run_addon)
     draw = actions.add_parser("render", help="render a model's cameras headless through Blender")
-    draw.add_argument("model", metavar="MODEL", type=Path, help="a Strata .glb model with a dynamic texture")
+    draw.add_argument("model", metavar="MODEL", type=Path,
+                      help="a Strata .glb model: a dynamic texture, a displacement map or both")
     draw.add_argument("--cameras", type=Path, required=True, metavar="CAMERAS.json", help="native cameras.json")
     draw.add_argument("-o", "--output", type=Path, required=True, metavar="DIR",
                       help="new (or empty) folder for the pictures")
@@ -55,6 +63,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     draw.add_argument("--samples", type=positive, default=1,
                       help="samples per pixel (default 1: one sample at each pixel centre, as strata render; more "
                            "antialias with Blender's 1.5-pixel filter)")
+    draw.add_argument("--dicing-rate", type=pixels, default=DICING, metavar="PX",
+                      help=f"displaced models: Cycles' micropolygon size in pixels (default {DICING:g}; EEVEE "
+                           "subdivides uniformly instead)")
     draw.set_defaults(func=run_render)
 
 
@@ -69,19 +80,13 @@ def run_addon(args: argparse.Namespace) -> int:
 
 
 def check_model(path: Path) -> None:
-    """Refuse what the add-on cannot draw, before Blender starts: not a file, not a Strata .glb, no dynamic
-    texture (a displacement map alone), a displacement map (not drawn in Blender yet, docs/blender.md)."""
+    """Refuse what the add-on cannot draw, before Blender starts: not a file, not a Strata .glb (a model with a
+    dynamic texture, a displacement map, or both)."""
     if not path.is_file():
         raise InputError(path, "file", "not found")
     if path.suffix.lower() != ".glb":
         raise InputError(path, "file", "expected a Strata .glb model")
-    stored = read_any_glb(path)  # validated: any bad field is one InputError line
-    if isinstance(stored.model, DisplacementMap) and stored.appearance is None:
-        raise InputError(path, f"materials[0].extensions.{EXTENSION}", "missing: a displacement map alone has no "
-                         "dynamic texture for Blender to draw")
-    if isinstance(stored.model, DisplacementMap):
-        raise InputError(path, f"materials[0].extensions.{DISPLACEMENT}", "the Blender add-on does not draw "
-                         "displacement maps yet (docs/blender.md)")
+    read_any_glb(path)  # validated: any bad field is one InputError line
 
 
 def run_render(args: argparse.Namespace) -> int:
@@ -98,7 +103,7 @@ def run_render(args: argparse.Namespace) -> int:
         tmp.mkdir()
         with tqdm(total=len(cameras), desc=f"rendering (blender {args.engine})", unit="view", disable=None) as bar:
             render(args.model, [c.to_dict() for c in cameras], light, args.engine, args.samples, tmp,
-                   lambda name: bar.update())
+                   lambda name: bar.update(), args.dicing_rate)
     print(f"rendered {len(cameras)} view{'s' if len(cameras) != 1 else ''} of {args.model} with blender "
           f"{args.engine} -> {args.output}")
     return 0

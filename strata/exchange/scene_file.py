@@ -83,12 +83,13 @@ def load_scene(path: str | os.PathLike, light: np.ndarray | None = None) -> Scen
     return scene.validated(path)
 
 
-def model_object(path: Path, transform: np.ndarray | None = None) -> tuple[SceneObject, StoredModel]:
+def model_object(path: Path, transform: np.ndarray | None = None, stored: StoredModel | None = None
+                 ) -> tuple[SceneObject, StoredModel]:
     """The scene object of a Strata ``.glb`` — displaced (``STRATA_displacement``) or dynamic-textured; a
     fixed-camera model (relightable, or a relief) placed on its image plane in the capture's world, then by
     ``transform`` — and what the
-    file holds (its root node's rotation, mesh frame → +Y up; the plane)."""
-    stored = read_any_glb(path)
+    file holds (its root node's rotation, mesh frame → +Y up; the plane); ``stored``: the file, already read."""
+    stored = read_any_glb(path) if stored is None else stored
     if stored.plane is not None:
         transform = stored.plane.transform if transform is None else np.asarray(transform) @ stored.plane.transform
     if isinstance(stored.model, DisplacementMap):
@@ -166,6 +167,8 @@ def _material(entry: dict, path: Path, where: str, file_texture: np.ndarray | No
 def _read_scene_json(path: Path) -> Scene:
     doc = fields.json_object(read_json(path), path, "scene")
     objects = []
+    # entries naming one file share its model object: renderers upload it once and draw its objects as instances
+    models: dict[Path, StoredModel] = {}
     for i, entry in enumerate(fields.json_list(doc.get("objects", fields.MISSING), path, "objects")):
         where = f"objects[{i}]"
         if not isinstance(entry, dict) or ("model" in entry) == ("mesh" in entry):
@@ -175,7 +178,9 @@ def _read_scene_json(path: Path) -> Scene:
             file = path.parent / fields.string(entry["model"], path, f"{where}.model")
             if not file.is_file():
                 raise InputError(path, f"{where}.model", f"{file} not found")
-            objects.append(model_object(file, transform)[0])
+            key = file.resolve()
+            obj, models[key] = model_object(file, transform, models.get(key))
+            objects.append(obj)
         else:
             file = path.parent / fields.string(entry["mesh"], path, f"{where}.mesh")
             mesh, file_texture = _read_mesh(file, path, f"{where}.mesh")

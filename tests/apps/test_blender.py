@@ -84,11 +84,12 @@ def _vector(v) -> str:
 
 
 def _pictures(d, command: str, model, cameras, light, extra=()) -> dict:
+    """``command``: "blender", or the technique of ``strata render`` ("software", "software-tetra")."""
     tag = f"{command}-{model.stem}-{'-'.join(extra) or 'default'}-{'lit' if light is not None else 'unlit'}-" + \
         "-".join(c.name for c in cameras)
     (d / f"{tag}.json").write_text(json.dumps([c.to_dict() for c in cameras]))
     out = d / tag
-    args = ["blender", "render"] if command == "blender" else ["render", "--technique", "software"]
+    args = ["blender", "render"] if command == "blender" else ["render", "--technique", command]
     light_args = [f"--light={_vector(light)}"] if light is not None else []
     if not out.exists():  # each reference once (every engine is compared with it)
         assert main([*args, str(model), "--cameras", str(d / f"{tag}.json"), "-o", str(out), *light_args,
@@ -96,16 +97,26 @@ def _pictures(d, command: str, model, cameras, light, extra=()) -> dict:
     return {c.name: np.asarray(Image.open(out / c.name).convert("RGB")) for c in cameras}
 
 
-def _compare(d, model, cameras, light, engine) -> list[float]:
+def _compare(d, model, cameras, light, engine, reference="software") -> list[float]:
+    """PSNR over the object's pixels (non-black in either picture) against ``strata render --technique
+    reference``, per camera."""
+    return [value for value, _, _ in _coverage_compare(d, model, cameras, light, engine, reference)]
+
+
+def _coverage_compare(d, model, cameras, light, engine, reference) -> list[tuple[float, float, float]]:
+    """Per camera: PSNR over the object's pixels, PSNR over the pixels both pictures cover, and the fraction of
+    the object's pixels that only one picture covers (silhouettes, and pinholes of a ray caster)."""
     ours = _pictures(d, "blender", model, cameras, light, ("--engine", engine))
-    reference = _pictures(d, "render", model, cameras, light)
+    theirs = _pictures(d, reference, model, cameras, light)
     values = []
     for camera in cameras:
-        a, b = ours[camera.name], reference[camera.name]
+        a, b = ours[camera.name], theirs[camera.name]
         mask = (a.max(axis=2) > 0) | (b.max(axis=2) > 0)
+        both = (a.max(axis=2) > 0) & (b.max(axis=2) > 0)
         assert mask.mean() > 0.2  # the model fills a good part of the view
-        values.append(psnr(a, b, mask))
-        print(f"{model.name} {camera.name} blender {engine}: {values[-1]:.2f} dB against strata render software")
+        values.append((psnr(a, b, mask), psnr(a, b, both), float((mask & ~both).sum() / mask.sum())))
+        print(f"{model.name} {camera.name} blender {engine}: {values[-1][0]:.2f} dB against strata render {reference}"
+              f" ({values[-1][1]:.2f} dB where both cover; {100 * values[-1][2]:.2f} % covered by one)")
     return values
 
 
@@ -141,6 +152,33 @@ def test_a_relightable_model_in_blender_follows_its_light_and_matches_the_softwa
     lit = _pictures(models, "blender", models / "relight.glb", [CAPTURE], light, ("--engine", engine))
     unlit = _pictures(models, "blender", models / "relight.glb", [CAPTURE], None, ("--engine", engine))
     assert np.abs(lit[CAPTURE.name].astype(int) - unlit[CAPTURE.name]).mean() > 2.0
+
+
+@needs_blender
+@pytest.mark.parametrize("engine", ["eevee", "cycles"])
+def test_a_displaced_model_in_blender_matches_the_tetra_caster(models, engine):
+    """True displacement S = P + d N (Cycles: adaptive subdivision; EEVEE: 4 uniform steps) shaded by the normal
+    map as strata render shades a displacement map alone. Silhouettes differ by a few pixels: the two surfaces
+    are approximated differently (micropolygons, tetrahedra), and the caster leaves pinholes at chart seams
+    that Cycles' watertight dicing fills."""
+    for whole, inside, alone in _coverage_compare(models, models / "displaced.glb", _view_cameras(), None, engine,
+                                                  "software-tetra"):
+        assert inside >= 35.0  # measured: 40–55 dB (both engines; a seam pixel or two reads another texel)
+        assert alone <= 0.015  # measured: 0.1–1.1 %: 3–23 of about 2000 pixels
+        assert whole >= 24.0  # measured: 30 dB (EEVEE), 26–27 dB (Cycles)
+
+
+@needs_blender
+@pytest.mark.parametrize("engine", ["eevee", "cycles"])
+def test_a_three_tier_model_in_blender_draws_its_dynamic_texture_on_the_displaced_surface(models, engine):
+    """The relief (a quad at z = 0, d = 0.08 sin 9x cos 7y) with its relightable texture looked up at the
+    displaced point, seen from the front and at a slant where the relief hides parts of itself."""
+    light = np.array([0.3, -0.35, 0.88]) / np.linalg.norm([0.3, -0.35, 0.88])
+    cameras = [look_at([0.1, -0.15, 1.5], [0, 0, 0], [0, 1, 0], intrinsics(60, 64, 48), 64, 48, "front.png"),
+               look_at([0.9, -0.6, 0.7], [0, 0, 0.02], [0, 0, 1], intrinsics(60, 64, 48), 64, 48, "slant.png")]
+    for whole, inside, alone in _coverage_compare(models, models / "three.glb", cameras, light, engine,
+                                                  "software-tetra"):
+        assert inside >= MIN_PSNR and alone <= 0.03 and whole >= 20.0
 
 
 def test_the_addon_camera_and_table_conventions_match_strata():
@@ -211,9 +249,7 @@ def test_blender_render_refuses_bad_input_with_one_line_and_writes_nothing(model
     corrupt.write_bytes((models / "view.glb").read_bytes()[:300])
     cases = [(tmp_path / "missing.glb", cameras, "missing.glb: file"),
              (plain, cameras, "plain.glb: "),
-             (corrupt, cameras, "corrupt.glb: "),
-             (models / "displaced.glb", cameras, "STRATA_dynamic_texture: missing"),
-             (models / "three.glb", cameras, "STRATA_displacement: the Blender add-on does not draw")]
+             (corrupt, cameras, "corrupt.glb: ")]
     bad_cameras = {"not-a-list.json": "{}", "no-k.json": json.dumps([{"R": np.eye(3).tolist(), "t": [0, 0, 0],
                                                                       "width": 4, "height": 4, "file": "a.png"}])}
     for name, text in bad_cameras.items():

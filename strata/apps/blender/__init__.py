@@ -24,6 +24,7 @@ ADDON_NAME = ADDON.name
 REPOSITORY = Path(__file__).resolve().parents[3]
 BPY_VERSION = "5.0.1"  # the pin in blender/requirements.lock
 ENGINES = ("eevee", "cycles")
+DICING = 0.5  # Cycles' micropolygon size (pixels) for displaced models: docs/blender.md measures 1, 0.5, 0.25
 PROGRESS = "strata-progress "
 FAILURE = "strata-error "
 
@@ -53,18 +54,20 @@ def blender_python() -> Path:
 
 
 def render(model: Path, cameras: Sequence[dict], light: Sequence[float] | None, engine: str, samples: int,
-           output: Path, progress: Callable[[str], None] = lambda name: None) -> None:
+           output: Path, progress: Callable[[str], None] = lambda name: None, dicing: float = DICING) -> None:
     """Render ``cameras`` (cameras.json entries) of ``model`` into the existing folder ``output`` through Blender.
 
     Runs ``strata_blender/render.py`` in :func:`blender_python` with a job file; ``progress(name)`` is called
-    after each picture. A failure inside Blender becomes one InputError line with Blender's last error line.
+    after each picture; ``dicing`` is Cycles' micropolygon size in pixels for a displaced model. A failure
+    inside Blender becomes one InputError line with Blender's last error line.
     """
     python = blender_python()
     with tempfile.TemporaryDirectory(prefix="strata-blender-job-") as tmp:
         job = Path(tmp) / "job.json"
         job.write_text(json.dumps({"model": str(Path(model).resolve()), "cameras": list(cameras),
                                    "light": None if light is None else [float(v) for v in light],
-                                   "engine": engine, "samples": int(samples), "output": str(Path(output).resolve())}))
+                                   "engine": engine, "samples": int(samples), "dicing": float(dicing),
+                                   "output": str(Path(output).resolve())}))
         # Blender writes its render statistics to stdout: keep only our lines and the tail for error messages
         tail: deque[str] = deque(maxlen=40)
         proc = subprocess.Popen([str(python), str(ADDON / "render.py"), str(job)], stdout=subprocess.PIPE,

@@ -45,6 +45,18 @@ from strata.render.sampling import channel_uv_scale
 from strata.render.scene import Scene, SceneObject
 
 _ATTRIBUTES = (("in_position", "3f"), ("in_uv", "2f"), ("in_normal", "3f"))  # interleaved, float32
+# per instance (transform.glsl's INSTANCED): model → camera (column-major), then model-frame eye, light, direction
+_INSTANCE_ATTRIBUTES = (("in_model_view", "16f"), ("in_eye_model", "3f"), ("in_light_model", "3f"),
+                        ("in_object_dir", "3f"))
+INSTANCE_FLOATS = 25
+
+
+def _layout(program: moderngl.Program, attributes: tuple) -> tuple[str, ...]:
+    """moderngl's buffer format for interleaved ``attributes`` and the names ``program`` uses: attributes a
+    program does not use are linked away, so their bytes become padding ("12x": 12 bytes)."""
+    used = [name for name, _ in attributes if program.get(name, None) is not None]
+    layout = " ".join(fmt if name in used else f"{4 * int(fmt[:-1])}x" for name, fmt in attributes)
+    return (layout, *used)
 
 
 def coefficient_layers(model: DynamicModel) -> int:
@@ -240,11 +252,23 @@ class SurfacePasses(GpuBase):
     def mesh_vao(self, program: moderngl.Program, mesh: TriangleMesh) -> moderngl.VertexArray:
         """The vertex array of ``mesh`` (positions, UVs, normals; model frame) for ``program`` (cached)."""
         vbo, ibo = self.cache.get(mesh, "buffers", lambda: self._mesh_buffers(mesh))
-        # Attributes a program does not use are linked away; their bytes become padding ("12x": 12 bytes).
-        used = [name for name, _ in _ATTRIBUTES if program.get(name, None) is not None]
-        layout = " ".join(fmt if name in used else f"{4 * int(fmt[0])}x" for name, fmt in _ATTRIBUTES)
         return self.cache.get(mesh, ("vao", program.glo), lambda: self.cache.vertex_array(
-            program, [(vbo, layout, *used)], ibo))
+            program, [(vbo, *_layout(program, _ATTRIBUTES))], ibo))
+
+    def instanced_vao(self, program: moderngl.Program, mesh: TriangleMesh, instances: np.ndarray
+                      ) -> moderngl.VertexArray:
+        """The vertex array of ``mesh`` with per-instance attributes (``transform.glsl``'s INSTANCED ones, one
+        row of :data:`INSTANCE_FLOATS` float32 per instance) for ``program``: both cached per mesh; the instance
+        buffer grows as needed and is rewritten each frame."""
+        vbo, ibo = self.cache.get(mesh, "buffers", lambda: self._mesh_buffers(mesh))
+        data = np.ascontiguousarray(instances, np.float32).tobytes()
+        buffer = self.cache.get(mesh, ("instances", program.glo), lambda: self.cache.buffer(reserve=len(data)))
+        if buffer.size < len(data):
+            buffer.orphan(len(data))  # the same GL buffer, reallocated: the cached vertex array stays valid
+        buffer.write(data)
+        layout, *used = _layout(program, _INSTANCE_ATTRIBUTES)
+        return self.cache.get(mesh, ("instanced vao", program.glo), lambda: self.cache.vertex_array(
+            program, [(vbo, *_layout(program, _ATTRIBUTES)), (buffer, f"{layout}/i", *used)], ibo))
 
     def first_pass(self) -> None:
         """State of an object's first (or only) pass: replace colour and z, depth test LESS, depth writes."""

@@ -2,14 +2,18 @@
 // (strata/model/direction_lut.py::lookup), NV layers of 4 coefficients each.
 uniform sampler2DArray lut;
 uniform float lut_res;     // R, the unpadded table's resolution
+#ifndef EYE_MODEL  // an instanced draw defines them as its per-instance values (transform.glsl, single.frag)
 uniform vec3 eye_model;    // camera centre in the model's frame
 uniform vec3 light_model;  // the first light's direction in the model's frame
+#define EYE_MODEL eye_model
+#define LIGHT_MODEL light_model
+#endif
 
 vec3 lookup_direction(vec3 p) {
 #if VIEW
-    return eye_model - p;
+    return EYE_MODEL - p;
 #else
-    return light_model;
+    return LIGHT_MODEL;
 #endif
 }
 

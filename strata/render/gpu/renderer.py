@@ -24,7 +24,7 @@ from strata.render.frame import Frame
 from strata.render.gpu import material
 from strata.render.gpu.base import SurfacePasses, View, clip_matrix, depth_range
 from strata.render.gpu.context import set_uniforms
-from strata.render.scene import GRANULARITIES, Granularity, Scene
+from strata.render.scene import GRANULARITIES, Granularity, Scene, SceneObject
 from strata.render.techniques import names, technique
 
 TECHNIQUES: tuple[str, ...] = tuple(n for n in names("surface") if technique(n).gpu and n != "raster")
@@ -34,11 +34,15 @@ class GpuRenderer(SurfacePasses):
     """Renders scenes with the techniques of thesis §4.5 on a moderngl context (its own EGL one by default).
 
     ``max_texture_units`` caps the texture units the packed technique uses per pass (to exercise or measure
-    its multi-pass path); by default it uses all GL_MAX_TEXTURE_IMAGE_UNITS.
+    its multi-pass path); by default it uses all GL_MAX_TEXTURE_IMAGE_UNITS. With ``instancing`` (the default)
+    a technique that can (``single``) draws the objects sharing one model in one instanced call
+    (:func:`instance_groups`); without it, each object is its own draw call with its own uniforms.
     """
 
-    def __init__(self, ctx: moderngl.Context | None = None, *, max_texture_units: int | None = None):
+    def __init__(self, ctx: moderngl.Context | None = None, *, max_texture_units: int | None = None,
+                 instancing: bool = True):
         super().__init__(ctx, max_texture_units=max_texture_units)
+        self.instancing = instancing
         self._encode_vao: moderngl.VertexArray | None = None
 
     def supports(self, scene: Scene, name: str, granularity: Granularity) -> None:
@@ -112,8 +116,23 @@ class GpuRenderer(SurfacePasses):
             if obj.model is None:
                 material.draw(self, view, obj)
         module = technique(name).implementation()
-        for obj in scene.objects:
-            if obj.model is not None:
-                module.draw(self, view, obj, granularity)
+        instanced = self.instancing and hasattr(module, "draw_instances")
+        for group in instance_groups(scene) if instanced else ([o] for o in scene.objects if o.model is not None):
+            if len(group) > 1:
+                module.draw_instances(self, view, group, granularity)
+            else:
+                module.draw(self, view, group[0], granularity)
         self.ctx.disable(moderngl.BLEND)
         return target
+
+
+def instance_groups(scene: Scene) -> list[list[SceneObject]]:
+    """The scene's dynamic-textured objects grouped by model (the same DynamicModel object, so the same mesh,
+    textures and table), in the order of each model's first object. Drawing order within a technique's single
+    pass does not change the picture: depth testing picks the nearest fragment whatever the order (equal depths
+    aside, which two separate objects do not produce)."""
+    groups: dict[int, list[SceneObject]] = {}
+    for obj in scene.objects:
+        if obj.model is not None:
+            groups.setdefault(id(obj.model), []).append(obj)
+    return list(groups.values())

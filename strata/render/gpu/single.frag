@@ -9,10 +9,20 @@ in vec3 v_model;
 in vec4 v_coeff[NV];
 #endif
 
+#ifdef INSTANCED
+flat in vec3 v_eye_model;
+flat in vec3 v_light_model;
+flat in vec3 v_object_dir;
+#define EYE_MODEL v_eye_model
+#define LIGHT_MODEL v_light_model
+#define OBJECT_DIR v_object_dir
+#else
+uniform vec3 object_dir;
+#define OBJECT_DIR object_dir
+#endif
+
 #include "lut.glsl"
 #include "dynamic_texture.glsl"
-
-uniform vec3 object_dir;
 
 layout(location = 0) out vec4 f_colour;
 layout(location = 1) out float f_depth;
@@ -22,7 +32,7 @@ void main() {
 #if K == 0
     c[0] = vec4(0.0);
 #elif GRANULARITY == 0
-    lut_lookup(object_dir, c);
+    lut_lookup(OBJECT_DIR, c);
 #elif GRANULARITY == 1
     for (int i = 0; i < NV; i++) c[i] = v_coeff[i];
 #else

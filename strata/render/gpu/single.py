@@ -19,11 +19,19 @@ camera centre (view) or the model-frame light (light), per fragment.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from strata.model.dynamic_model import DynamicModel
-from strata.render.gpu.base import SurfacePasses, View, coefficient_layers, dynamic_texture_defines
-from strata.render.gpu.context import Limits, require, require_texture, set_uniforms
+from strata.render.gpu.base import (
+    INSTANCE_FLOATS,
+    SurfacePasses,
+    View,
+    coefficient_layers,
+    dynamic_texture_defines,
+)
+from strata.render.gpu.context import Limits, column_major, require, require_texture, set_uniforms
 from strata.render.scene import Granularity, SceneObject, object_direction
 
 SAMPLERS = 4  # three plane arrays and the table
@@ -55,14 +63,41 @@ def check(limits: Limits, model: DynamicModel, granularity: Granularity) -> None
                 f"per-vertex interpolation of {sum(model.basis_counts)} coefficients")
 
 
-def draw(r: SurfacePasses, view: View, obj: SceneObject, granularity: Granularity) -> None:
-    model = obj.model
+def _program(r: SurfacePasses, model: DynamicModel, granularity: Granularity, instanced: bool):
     defines = {"GRANULARITY": ("object", "vertex", "pixel").index(granularity), **dynamic_texture_defines(model)}
+    if instanced:
+        defines["INSTANCED"] = 1
     prog = r.program("single.vert", "single.frag", defines)
     r.dynamic_texture(model, prog)
+    return prog
+
+
+def _directions(view: View, obj: SceneObject) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The object's model-frame camera centre, first light (0 without one) and object-granularity direction."""
     scene, camera = view.scene, view.camera
     light = obj.to_model_direction(scene.lights[0].direction) if scene.lights else np.zeros(3)
-    set_uniforms(prog, **view.object_uniforms(obj), object_dir=object_direction(obj, scene, camera),
-                 eye_model=obj.to_model_point(camera.centre), light_model=light)
+    return obj.to_model_point(camera.centre), light, object_direction(obj, scene, camera)
+
+
+def draw(r: SurfacePasses, view: View, obj: SceneObject, granularity: Granularity) -> None:
+    prog = _program(r, obj.model, granularity, False)
+    eye, light, direction = _directions(view, obj)
+    set_uniforms(prog, **view.object_uniforms(obj), object_dir=direction, eye_model=eye, light_model=light)
     r.first_pass()
     r.mesh_vao(prog, obj.mesh).render()
+
+
+def draw_instances(r: SurfacePasses, view: View, objects: Sequence[SceneObject], granularity: Granularity) -> None:
+    """Objects sharing one model (the same DynamicModel, hence mesh) in one instanced draw call: the model's
+    textures, table and vertex buffers are bound once; each instance's model → camera matrix and model-frame
+    eye, light and object direction are one row of a per-instance attribute buffer (``transform.glsl``). The
+    shader computes what :func:`draw` computes per object, so the pixels are the same."""
+    model = objects[0].model
+    prog = _program(r, model, granularity, True)
+    rows = np.empty((len(objects), INSTANCE_FLOATS), np.float32)
+    for row, obj in zip(rows, objects, strict=True):
+        row[:16] = np.ravel(view.object_uniforms(obj)["model_view"])
+        row[16:] = np.concatenate(_directions(view, obj))
+    set_uniforms(prog, proj=column_major(view.proj))
+    r.first_pass()
+    r.instanced_vao(prog, model.mesh, rows).render(instances=len(objects))

@@ -3,7 +3,8 @@
 File → Import → Strata model (.glb): Blender's glTF importer brings in the mesh and its node tree, then the
 ``STRATA_dynamic_texture`` extension is rebuilt as a shader node graph into an Emission shader (:mod:`.nodes`), so
 EEVEE and Cycles draw the captured appearance among ordinary objects. A light-dependent (relightable) model is
-driven by the sun lamp "Strata light": turn it to relight. Runs inside Blender only (bpy, mathutils, numpy).
+driven by the sun lamp "Strata light": turn it to relight. A ``STRATA_displacement`` map becomes true displacement
+over adaptive subdivision (Cycles) or uniform subdivision (EEVEE). Runs inside Blender only (bpy, mathutils, numpy).
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ bl_info = {
     "version": (0, 1, 0),
     "blender": (4, 2, 0),
     "location": "File > Import > Strata model (.glb)",
-    "description": "Import Strata .glb models with their view- or light-dependent dynamic texture",
+    "description": "Import Strata .glb models: view- or light-dependent dynamic textures, displacement maps",
     "category": "Import-Export",
 }
 
@@ -41,7 +42,9 @@ if bpy is not None:
             except StrataFileError as exc:
                 self.report({"ERROR"}, str(exc))
                 return {"CANCELLED"}
-            self.report({"INFO"}, f"imported {len(imported.objects)} objects ({imported.parameter}-dependent)")
+            kind = [f"{imported.parameter}-dependent"] if imported.parameter else []
+            kind += ["displaced"] if imported.displaced else []
+            self.report({"INFO"}, f"imported {len(imported.objects)} objects ({', '.join(kind)})")
             return {"FINISHED"}
 
     def menu_import(self, context):

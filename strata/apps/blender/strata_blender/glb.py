@@ -146,3 +146,27 @@ def padded_sphere_table(table: np.ndarray) -> np.ndarray:
     j = np.where(j < 0, -1 - j, np.where(j >= r, 2 * r - 1 - j, j))
     i = np.where(out, r - 1 - i, i)
     return table[i, j]
+
+
+@dataclass(frozen=True)
+class Displacement:
+    """``STRATA_displacement``: the height PNG (16-bit grey q, d = (2q/65535 − 1)·scale) and the model-frame
+    normal PNG (8-bit RGB c, n = 2c/255 − 1), both still encoded, over a map of width × height texels."""
+    width: int
+    height: int
+    scale: float
+    height_image: bytes
+    normal_image: bytes
+
+
+def read_displacement(glb: Glb) -> Displacement | None:
+    """The ``STRATA_displacement`` of ``materials[0]``, or None when the file has none."""
+    ext = glb.material_extensions.get(DISPLACEMENT)
+    if ext is None:
+        return None
+    try:
+        return Displacement(int(ext["width"]), int(ext["height"]), float(ext["scale"]),
+                            glb.image_bytes(ext["image"]), glb.image_bytes(ext["normalImage"]))
+    except (KeyError, TypeError, IndexError, ValueError):
+        raise glb.fail(f"materials[0].extensions.{DISPLACEMENT}", "missing or bad image, normalImage or scale") \
+            from None

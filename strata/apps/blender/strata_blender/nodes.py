@@ -22,6 +22,12 @@ Per shading point:
    G = (Y − 0.2126 R − 0.0722 B)/0.7152, into an Emission shader of strength 1 (the texture already holds the
    light).
 
+6. **Displacement** (``STRATA_displacement``, docs/model_file.md): S = P + d N, d = (2q − 1)·scale from the
+   16-bit height image bilinear at the UV, N the vertex normals blended linearly and not renormalized (a mesh
+   attribute), into a Vector Displacement node (object space, midlevel 0) on the Material Output's Displacement.
+   Without a dynamic texture the Emission is ``strata render``'s grey ρ (a + (1 − a) max(n·l, 0)) of the normal
+   image n at the UV and the driven light l.
+
 Bilinear filtering is done here from four *Closest* look-ups at texel centres, not by the image node's *Linear*
 mode: EEVEE's Linear uses mipmaps and anisotropic filtering, which blur a table sampled at a fast-changing
 coordinate, and the GPU's filtering weights have few bits; four exact texel reads make Cycles and EEVEE compute
@@ -36,7 +42,10 @@ from dataclasses import dataclass
 import bpy
 import numpy as np
 
-from .glb import DynamicTexture, padded_sphere_table
+from .glb import Displacement, DynamicTexture, padded_sphere_table
+
+NORMAL_ATTRIBUTE = "strata_normal"  # the vertex normals N of S = P + d N, per vertex, unnormalized blend
+ALBEDO, AMBIENT = 0.8, 0.15  # strata.render.frame_renderer's grey of a displacement map alone
 
 
 class Graph:
@@ -209,16 +218,21 @@ def coefficients(g: Graph, d, texture: DynamicTexture, images: Sequence) -> list
     return values[:texture.lut.shape[2]]
 
 
+def uv_texels(g: Graph, uv, width: int, height: int, su: float = 1.0, sv: float = 1.0) -> Texels:
+    """The texels of a width × height image around the mesh's UV (s, t) (Blender's; glTF's v = 1 − t): texel
+    position x = clamp(s·σ_u·w − ½, 0, w − 1), likewise along v, clamped to the edge (sampling.texel_position);
+    σ is a dynamic-texture channel's scale W/(f·w), 1 for the displacement's full-size images."""
+    s, t, _ = g.separate(uv)
+    xs = g.madd(s, su * width, -0.5)
+    xt = g.madd(g.sub(1.0, t), sv * height, -0.5)
+    return texels(g, clamped_axis(g, xs, width), clamped_axis(g, xt, height), width, height, True)
+
+
 def channel_value(g: Graph, texture: DynamicTexture, index: int, images: Sequence, weights: Sequence, uv) -> object:
     """t_c = Σ_p w_p · (scale_p·(255·c_p − 128) + bias_p) at the mesh's UV (step 4), w_0 = 1."""
     channel = texture.channels[index]
-    s, t, _ = g.separate(uv)
-    su = texture.width / (channel.factor * channel.width)
-    sv = texture.height / (channel.factor * channel.height)
-    xs = g.madd(s, su * channel.width, -0.5)  # s·σ_u·w − ½
-    xt = g.madd(g.sub(1.0, t), sv * channel.height, -0.5)  # glTF's v = 1 − Blender's t
-    at = texels(g, clamped_axis(g, xs, channel.width), clamped_axis(g, xt, channel.height),
-                channel.width, channel.height, True)
+    at = uv_texels(g, uv, channel.width, channel.height, texture.width / (channel.factor * channel.width),
+                   texture.height / (channel.factor * channel.height))
     total = None
     for n, image in enumerate(images):
         for plane, c in enumerate(bilinear(g, image, at), start=4 * n):
@@ -256,25 +270,14 @@ def light_input(g: Graph, light: bpy.types.Object | None) -> object:
     return node.outputs[0]
 
 
-def build_material(material: bpy.types.Material, texture: DynamicTexture, plane_images: Sequence[Sequence],
-                   light: bpy.types.Object | None = None) -> None:
-    """Replace ``material``'s nodes by the dynamic texture's graph (module docstring) into an Emission shader.
-
-    ``plane_images[c]`` are channel c's RGBA byte images (Non-Color, channel-packed), four planes each.
-    """
-    tree = material.node_tree
-    tree.nodes.clear()
-    g = Graph(tree)
-    uv = g.node("ShaderNodeUVMap").outputs[0]
+def texture_colour(g: Graph, texture: DynamicTexture, plane_images: Sequence[Sequence], light, uv,
+                   name: str) -> object:
+    """The dynamic texture's linear RGB at the mesh's UV (module docstring, steps 1–5)."""
     k = 0 if texture.lut is None else texture.lut.shape[2]
     weights: list = []
     if k:
-        if texture.parameter == "view":
-            world = g.node("ShaderNodeNewGeometry").outputs["Incoming"]
-        else:
-            world = light_input(g, light)
-        weights = coefficients(g, mesh_direction(g, world), texture,
-                               lut_images(material.name, texture.lut, texture.domain))
+        world = g.node("ShaderNodeNewGeometry").outputs["Incoming"] if texture.parameter == "view" else light
+        weights = coefficients(g, mesh_direction(g, world), texture, lut_images(name, texture.lut, texture.domain))
     values, first = [], 0
     for index, channel in enumerate(texture.channels):
         basis = channel.planes - 1
@@ -284,8 +287,73 @@ def build_material(material: bpy.types.Material, texture: DynamicTexture, plane_
     r = g.madd(v, 1.5748, y)
     b = g.madd(u, 1.8556, y)
     green = g.math("DIVIDE", g.sub(g.sub(y, g.mul(r, 0.2126)), g.mul(b, 0.0722)), 0.7152)
+    return g.combine(r, green, b)
+
+
+def vector_math(g: Graph, operation: str, a, b=None, output: int = 0) -> bpy.types.NodeSocket:
+    node = g.node("ShaderNodeVectorMath", operation=operation)
+    g.link(node.inputs[0], a)
+    if b is not None:
+        g.link(node.inputs[1], b)
+    return node.outputs[output]
+
+
+def displacement_lambert(g: Graph, displacement: Displacement, normal_image: bpy.types.Image, light, uv) -> object:
+    """``strata render``'s grey of a displacement map without a dynamic texture (strata.render.frame_renderer):
+    c = ρ (a + (1 − a) max(n·l, 0)), ρ = 0.8, a = 0.15, n the normal image (n = 2c/255 − 1, glTF mesh frame)
+    bilinear at the UV, turned into Blender's object frame (x, −z, y), then to the world as a normal and
+    normalized; l the world direction toward the light (the driven ``light`` socket)."""
+    at = uv_texels(g, uv, displacement.width, displacement.height)
+    x, y, z, _ = (g.madd(c, 2.0, -1.0) for c in bilinear(g, normal_image, at))
+    node = g.node("ShaderNodeVectorTransform", vector_type="NORMAL", convert_from="OBJECT", convert_to="WORLD")
+    g.link(node.inputs[0], g.combine(x, g.mul(z, -1.0), y))
+    cos = vector_math(g, "DOT_PRODUCT", vector_math(g, "NORMALIZE", node.outputs[0]), light, output=1)
+    grey = g.madd(g.math("MAXIMUM", cos, 0.0), ALBEDO * (1.0 - AMBIENT), ALBEDO * AMBIENT)
+    return g.combine(grey, grey, grey)
+
+
+def displacement_vector(g: Graph, displacement: Displacement, height_image: bpy.types.Image, uv) -> object:
+    """The object-space displacement d·N of S = P + d N (docs/model_file.md): d = (2q − 1)·scale from the
+    height image's grey q ∈ [0, 1] (16-bit), bilinear at the UV; N the vertex normals interpolated linearly and
+    not renormalized (the mesh attribute :data:`NORMAL_ATTRIBUTE`, written by the importer)."""
+    at = uv_texels(g, uv, displacement.width, displacement.height)
+    d = g.madd(bilinear(g, height_image, at)[0], 2.0 * displacement.scale, -displacement.scale)
+    normal = g.node("ShaderNodeAttribute", attribute_type="GEOMETRY", attribute_name=NORMAL_ATTRIBUTE)
+    node = g.node("ShaderNodeVectorDisplacement", space="OBJECT")
+    scaled = g.node("ShaderNodeVectorMath", operation="SCALE")
+    g.link(scaled.inputs[0], normal.outputs["Vector"])
+    g.link(scaled.inputs["Scale"], d)
+    g.link(node.inputs["Vector"], scaled.outputs[0])
+    node.inputs["Midlevel"].default_value = 0.0
+    node.inputs["Scale"].default_value = 1.0
+    return node.outputs[0]
+
+
+def build_material(material: bpy.types.Material, texture: DynamicTexture | None, plane_images: Sequence[Sequence],
+                   light: bpy.types.Object | None = None, displacement: Displacement | None = None,
+                   displacement_images: Sequence = ()) -> None:
+    """Replace ``material``'s nodes by an Emission shader of the dynamic texture's graph (module docstring), or,
+    for a displacement map alone, of :func:`displacement_lambert`; a displacement map also drives the Material
+    Output's Displacement (:func:`displacement_vector`, true displacement: the object needs subdivision).
+
+    ``plane_images[c]`` are channel c's RGBA byte images (Non-Color, channel-packed), four planes each;
+    ``displacement_images`` the height and the normal image (Non-Color).
+    """
+    tree = material.node_tree
+    tree.nodes.clear()
+    g = Graph(tree)
+    uv = g.node("ShaderNodeUVMap").outputs[0]
+    light_socket = light_input(g, light) if texture is None or texture.parameter == "light" else None
+    if texture is not None:
+        colour = texture_colour(g, texture, plane_images, light_socket, uv, material.name)
+    else:
+        colour = displacement_lambert(g, displacement, displacement_images[1], light_socket, uv)
     emission = g.node("ShaderNodeEmission")
-    g.link(emission.inputs["Color"], g.combine(r, green, b))
+    g.link(emission.inputs["Color"], colour)
     emission.inputs["Strength"].default_value = 1.0
     output = g.node("ShaderNodeOutputMaterial")
     g.link(output.inputs["Surface"], emission.outputs[0])
+    if displacement is not None:
+        g.link(output.inputs["Displacement"], displacement_vector(g, displacement, displacement_images[0], uv))
+        material.displacement_method = "DISPLACEMENT"  # true displacement, not bump
+        material.max_vertex_displacement = displacement.scale  # EEVEE's bound for culling the moved vertices

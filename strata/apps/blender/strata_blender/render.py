@@ -3,14 +3,16 @@
     python render.py JOB.json        # with bpy importable (the .venv-blender environment)
 
 JOB is ``{"model", "cameras": [cameras.json entries], "light": [x, y, z] or null (Strata's world), "engine":
-"eevee" | "cycles", "samples", "output"}``. Each camera is written to ``output/<stem of file>.png`` as
-``strata render`` names it, and one line ``strata-progress <n> <file>`` goes to stdout after it, for the CLI's
-progress bar; a file that is not a Strata model ends it with ``strata-error <message>`` and exit status 2.
+"eevee" | "cycles", "samples", "dicing" (pixels, optional), "output"}``. Each camera is written to
+``output/<stem of file>.png`` as ``strata render`` names it, and one line ``strata-progress <n> <file>`` goes
+to stdout after it, for the CLI's progress bar; a file that is not a Strata model ends it with
+``strata-error <message>`` and exit status 2.
 
 The frame matches ``strata render``: 8-bit sRGB (view transform Standard, no look, exposure 0, gamma 1, no
 dither), a black background (the world's Background at strength 0), resolution 100 %. With one sample the pixel
 filter is shrunk to its minimum (0.01 px), so each pixel is the one sample at its centre, as the CPU reference
-draws; more samples use Blender's antialiasing filter (1.5 px) instead.
+draws; more samples use Blender's antialiasing filter (1.5 px) instead. A displaced model is diced by Cycles'
+adaptive subdivision into micropolygons of about ``dicing`` pixels (default 1); EEVEE subdivides it uniformly.
 """
 
 from __future__ import annotations
@@ -46,7 +48,7 @@ def black_world(scene: bpy.types.Scene) -> None:
     scene.world = world
 
 
-def set_up(scene: bpy.types.Scene, engine: str, samples: int) -> None:
+def set_up(scene: bpy.types.Scene, engine: str, samples: int, dicing: float = 1.0) -> None:
     """The render settings of the module docstring."""
     scene.render.engine = ENGINES[engine]
     scene.render.resolution_percentage = 100
@@ -68,6 +70,7 @@ def set_up(scene: bpy.types.Scene, engine: str, samples: int) -> None:
         scene.cycles.use_adaptive_sampling = False
         scene.cycles.use_denoising = False
         scene.cycles.filter_width = 0.01 if samples == 1 else 1.5
+        scene.cycles.dicing_rate = dicing
     else:
         scene.eevee.taa_render_samples = samples
         scene.render.filter_size = 0.0 if samples == 1 else 1.5
@@ -96,7 +99,7 @@ def run(job: dict) -> None:
     bpy.ops.wm.read_factory_settings(use_empty=True)
     scene = bpy.context.scene
     imported = import_model(bpy.context, job["model"], job.get("light"))
-    set_up(scene, job["engine"], int(job["samples"]))
+    set_up(scene, job["engine"], int(job["samples"]), float(job.get("dicing", 1.0)))
     obj = bpy.data.objects.new("Strata camera", bpy.data.cameras.new("Strata camera"))
     scene.collection.objects.link(obj)
     scene.camera = obj
