@@ -1,7 +1,8 @@
 """Displacement maps baked from a high-resolution mesh onto a coarse base mesh: the meso tier (thesis §5.2, §5.3).
 
-**Surface.** The base mesh carries texture coordinates (an atlas) and unit per-vertex normals nᵢ. At a point of
-a base triangle with barycentrics b, P(u, v) = Σ bᵢ pᵢ and the displacement direction is the *linearly*
+**Surface.** The base mesh carries texture coordinates (an atlas) and unit per-vertex normals nᵢ (area-weighted,
+welded across chart seams so the displaced surface stays closed). At a point of a base triangle with
+barycentrics b, P(u, v) = Σ bᵢ pᵢ and the displacement direction is the *linearly*
 interpolated normal N(u, v) = Σ bᵢ nᵢ, deliberately **not renormalized** (|N| ≤ 1 inside a triangle): this is
 the linear interpolation §5.2.2 assumes, so that a triangle's displacement volume splits into tetrahedra with
 a linear map to texture space. The displaced surface is S(u, v) = P(u, v) + d(u, v) N(u, v), and the height
@@ -51,6 +52,7 @@ from scipy.spatial import cKDTree
 from strata.core.errors import InputError
 from strata.core.mesh import TriangleMesh
 from strata.model.atlas import build_atlas
+from strata.model.orientation import welded_vertex_normals
 from strata.model.texture_warp import fill_gutters, surface_map
 
 DEFAULT_REACH = 0.05  # default max_distance as a fraction of the high mesh's bounding-box diagonal
@@ -371,7 +373,9 @@ def bake_displacement(high: TriangleMesh, base: TriangleMesh, texture: int = 512
         if base.uvs.min() < 0 or base.uvs.max() > 1:
             raise InputError(base_source, "uvs", "texture coordinates outside [0, 1]: not an atlas")
         size = (texture, texture)
-    base = TriangleMesh(base.positions, base.faces, base.uvs, base.vertex_normals())
+    # welded: an atlas splits each seam vertex once per chart, and normals averaged per copy would differ across
+    # the seam (by up to 1.8 in length on a 1000-face bunny base), so the displaced surface would crack open there
+    base = TriangleMesh(base.positions, base.faces, base.uvs, welded_vertex_normals(base.positions, base.faces))
     reach = max_distance if max_distance is not None else max(DEFAULT_REACH * diagonal, 1.5 * distance)
     if not reach > 0:
         raise InputError("--max-distance", "max_distance", f"must be positive, got {reach}")

@@ -58,7 +58,6 @@ from strata.core.mesh import TriangleMesh
 from strata.model.direction_lut import build_lut, lookup
 from strata.model.displacement_bake import DisplacementMap, bake_displacement, nonmanifold_edges
 from strata.model.dynamic_model import DynamicModel
-from strata.model.orientation import welded_vertex_normals
 from strata.model.relightable import DEFAULT_BUDGET, RelightFitReport, fit_relightable_report
 from strata.model.simplify import decimate
 from strata.model.texture_warp import SurfaceMap, WarpConfig, fill_gutters, surface_map, warp_views
@@ -278,16 +277,8 @@ def build_scan_model(scan: TriangleMesh, photos: LitPhotos, config: ScanConfig =
         progress(f"decimated {len(scan.faces)} → {len(f)} faces in {seconds['decimate']:.2f} s")
     started = time.perf_counter()
     base_source = f"{scan_source} decimated to {config.faces} faces"
-    first = bake_displacement(scan, TriangleMesh(v, f), config.texture, config.max_distance, progress, scan_source,
-                              base_source)
-    # The bake displaces along the atlased base's own vertex normals, and the atlas splits every seam vertex
-    # once per chart, so each copy's normal averages only its chart's faces (on the bunny's 1000-face base
-    # they differ by up to 1.8 in length across a seam): the displaced surface cracks open along the seams and
-    # the ray caster sees through. Baking again over the same atlas with the copies' normals welded closes them.
-    welded = TriangleMesh(first.base.positions, first.base.faces, first.base.uvs,
-                          welded_vertex_normals(first.base.positions, first.base.faces))
-    # (a base with texture coordinates is baked into a square map; the atlas's UVs span [0, 1] of its page)
-    dmap = bake_displacement(scan, welded, max(first.size), config.max_distance, None, scan_source, base_source)
+    dmap = bake_displacement(scan, TriangleMesh(v, f), config.texture, config.max_distance, progress, scan_source,
+                             base_source)
     seconds["bake"] = time.perf_counter() - started
     started = time.perf_counter()
     appearance = fit_light_appearance(dmap.base, scan, photos, dmap.size, displaced_surface(dmap), config.budget,

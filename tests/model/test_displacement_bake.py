@@ -133,7 +133,8 @@ def test_glb_round_trip_keeps_the_map_within_16_bit(tmp_path, bunny):
     path = write_displaced_glb(tmp_path / "b.glb", dmap)
     back = read_displaced_glb(path)
     assert abs(back.scale - dmap.scale) <= dmap.scale / 65535
-    assert np.abs(back.height - dmap.height).max() <= dmap.scale / 65535 * 1.0001
+    # half a 16-bit step of the [−scale, scale] range, plus float32 rounding (≈ 1e-3 of a step at these heights)
+    assert np.abs(back.height - dmap.height).max() <= dmap.scale / 65535 * 1.01
     np.testing.assert_array_equal(back.face_range, dmap.face_range)
     assert np.einsum("ijk,ijk->ij", back.normals, dmap.normals).min() > 0.99
     for name in ("positions", "faces", "uvs", "normals"):
