@@ -46,6 +46,9 @@ def add_capture_options(parser: argparse.ArgumentParser) -> None:
                         help="texels a view does not see: mean fill or EM (weighted) PCA")
     parser.add_argument("--no-exposure", dest="exposure", action="store_false",
                         help="fit the photos as they are, without equalizing their exposure and white balance")
+    parser.add_argument("--camera-space", action="store_true",
+                        help="fit the dynamic texture to the photos' pixels (each texel weighted by the pixels it "
+                             "covers) instead of the texels")
     parser.add_argument("--mvs", action="store_true",
                         help="carve the hull where multi-view stereo (plane sweep, ZNCC) sees empty space (off by "
                         "default)")
@@ -84,7 +87,8 @@ def config_of(args: argparse.Namespace, basis: tuple[int, int, int] | None = Non
         raise InputError("--faces" if args.faces < 4 else "--texture", "value", "need --faces ≥ 4, --texture ≥ 16")
     return CaptureConfig(resolution=args.resolution, faces=args.faces, texture=args.texture, basis=basis,
                          missing=args.missing, exposure=args.exposure,
-                         mvs=MVSConfig() if getattr(args, "mvs", False) else None)
+                         mvs=MVSConfig() if getattr(args, "mvs", False) else None,
+                         camera_space=getattr(args, "camera_space", False))
 
 
 # A view whose mask the model's silhouette matches worse than this is named (its mask or camera disagrees with

@@ -123,7 +123,7 @@ def run_views(args: argparse.Namespace) -> int:
                     views = corrected(views, estimate_exposure(views))
         finally:
             bars.close()
-        methods = methods_for(views, mesh, args.bases, args.missing, model, args.granularity)
+        methods = methods_for(views, mesh, args.bases, args.missing, model, args.granularity, args.camera_space)
         scores, tiles = score_views(methods, [capture.cameras[i] for i in held], [capture.image(i) for i in held],
                                     [masks[i] for i in held], keep=PICTURES if k == 0 else 0)
         merge(total, scores)
@@ -131,9 +131,9 @@ def run_views(args: argparse.Namespace) -> int:
         names = [m.name for m in methods]
     rows = summarize(total)
     print(f"held-out views of {args.capture}: {rows[0]['views']} views in {len(held_folds)} fold(s)")
-    print(f"  {'method':12s} {'PSNR dB':>8s} {'SSIM':>7s} {'bytes':>11s}")
+    print(f"  {'method':19s} {'PSNR dB':>8s} {'SSIM':>7s} {'bytes':>11s}")
     for r in rows:
-        print(f"  {r['method']:12s} {r['psnr']:8.2f} {r['ssim']:7.4f} {r['bytes']:11d}")
+        print(f"  {r['method']:19s} {r['psnr']:8.2f} {r['ssim']:7.4f} {r['bytes']:11d}")
     if args.output is not None:
         _write_outputs(args.output, rows, pictures, names, str(args.capture))
     return 0

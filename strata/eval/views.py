@@ -45,20 +45,22 @@ class Method:
 
 
 def methods_for(views: ViewTextures, mesh, bases: Sequence[tuple[int, int, int]] = DEFAULT_BASES,
-                missing: str = "mean", model: DynamicModel | None = None, granularity: Granularity = "object"
-                ) -> list[Method]:
+                missing: str = "mean", model: DynamicModel | None = None, granularity: Granularity = "object",
+                camera_space: bool = False) -> list[Method]:
     """DT at each basis size (or the given ``model``), flat texture and VDTM, all on ``mesh`` (atlased); the DT
-    drawn at ``granularity``."""
+    drawn at ``granularity``; with ``camera_space``, each size also fitted in camera space ("DT … camera")."""
     def dynamic(m: DynamicModel) -> Callable[[Camera], np.ndarray]:
         scene = Scene((SceneObject.dynamic(m),))
         return lambda camera: render(scene, camera, granularity).colour
 
     methods = []
-    models = [model] if model is not None else [
-        fit_view_dependent(views, mesh, DynamicTextureConfig(basis=b, missing=missing)).stored()
-        for b in fitting_bases(bases, len(views))]
-    for m in models:
-        methods.append(Method("DT " + "/".join(map(str, m.basis_counts)), dynamic(m), m.nbytes()))
+    spaces = (False, True) if camera_space else (False,)
+    models = [("", model)] if model is not None else [
+        (" camera" if space else "",
+         fit_view_dependent(views, mesh, DynamicTextureConfig(basis=b, missing=missing), camera_space=space).stored())
+        for b in fitting_bases(bases, len(views)) for space in spaces]
+    for suffix, m in models:
+        methods.append(Method("DT " + "/".join(map(str, m.basis_counts)) + suffix, dynamic(m), m.nbytes()))
     flat = flat_model(views, mesh).stored()
     methods.append(Method("flat", dynamic(flat), flat.nbytes()))
     filled = views.filled()

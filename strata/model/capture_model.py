@@ -57,7 +57,8 @@ def basis_for(views: int, largest: tuple[int, int, int] = LARGEST_BASIS) -> tupl
 class CaptureConfig:
     """Hull resolution (rays per axis), target faces, largest texture side, basis per channel (None: by the
     number of views, :func:`basis_for`), missing-texel fill, warping tolerances; ``mvs``: carve the hull by
-    multi-view stereo (None: the hull as it is, the default)."""
+    multi-view stereo (None: the hull as it is, the default); ``camera_space``: fit the dynamic texture to the
+    photos' pixels rather than the texels (thesis §7.1.3)."""
 
     resolution: int = 256
     faces: int = 20000
@@ -68,6 +69,7 @@ class CaptureConfig:
     exposure: bool = True
     refine: RefineConfig | None = None
     mvs: MVSConfig | None = None
+    camera_space: bool = False
 
 
 @dataclass(frozen=True, eq=False)
@@ -150,7 +152,8 @@ def build_capture_model(photos: Callable[[int], np.ndarray], masks: Sequence[np.
     with log.stage("texture") as entry:
         basis = config.basis if config.basis is not None else basis_for(len(cameras))
         smooth = replace(atlas.mesh, normals=welded_vertex_normals(atlas.mesh.positions, atlas.mesh.faces))
-        model = fit_view_dependent(views, smooth, DynamicTextureConfig(basis=basis, missing=config.missing)).stored()
+        model = fit_view_dependent(views, smooth, DynamicTextureConfig(basis=basis, missing=config.missing),
+                                   camera_space=config.camera_space).stored()
         entry["bytes"] = model.nbytes()
     lo, hi = mesh.bounds()
     return CaptureResult(model, views, atlas, log, capture_orientation(cameras, (lo + hi) / 2), exposure)

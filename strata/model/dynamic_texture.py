@@ -31,6 +31,17 @@ Missing texels (invalid in an image's mask, or outside it for every full-resolut
 
 Texels valid in no image at all get the value 0 (no observation to fill from).
 
+**Camera space** (thesis §7.1.3; ``texel_weights``). The fit above minimises the error of the *texels*, each
+texel counting once. What a viewer sees is the error of the *pictures*, in which a texel counts as often as
+the photo pixels it covers: with a per-texel weight w_t (the pixels it covers summed over the views,
+:attr:`strata.model.view_textures.ViewTextures.coverage`) the objective becomes Σ_t w_t ‖x_t − B_t y‖², x_t ∈
+ℝᵐ the texel's centred values over the images. With Z = X diag(√w) its minimiser is the projection of X onto
+the top-k eigenvectors M_k of the weighted Gram matrix G_w = Z Zᵀ = Σ_t w_t x_t x_tᵀ: X_k = M_k M_kᵀ X, so only
+G changes (B = Λ^(−1/2) M_kᵀ X as before, now orthonormal in the w-weighted inner product). A chroma texel of
+factor f takes the sum of its block's weights. The EM fill stays unweighted. It is exact for one photo per
+texel pixel-aligned; across views it weights every view of a texel alike (each view's own footprint would
+need per-view weights, which the Gram form does not allow).
+
 Reconstruction: per channel t̄ + B y, the channels of factor f > 1 upsampled bilinearly to full resolution
 (low-resolution texel i centred at full-resolution coordinate f·i + (f − 1)/2, clamped at the borders), then
 converted back to linear RGB.
@@ -195,13 +206,17 @@ def upsample_bilinear(image: np.ndarray, factor: int, size: tuple[int, int]) -> 
 # Linear algebra on image-major stacks A (m×n, A = Xᵀ).
 
 
-def gram_matrix(stack: np.ndarray, chunk_texels: int) -> np.ndarray:
-    """G = A Aᵀ (m×m float64) for an image-major stack A (m×n), accumulated over texel chunks."""
+def gram_matrix(stack: np.ndarray, chunk_texels: int, texel_weights: np.ndarray | None = None) -> np.ndarray:
+    """G = A diag(w) Aᵀ (m×m float64) for an image-major stack A (m×n) and texel weights w (n,) (default 1),
+    accumulated over texel chunks."""
     m, n = stack.shape
     g = np.zeros((m, m), dtype=np.float64)
     for s in range(0, n, chunk_texels):
         a = stack[:, s:s + chunk_texels]
-        g += (a @ a.T).astype(np.float64)
+        if texel_weights is None:
+            g += (a @ a.T).astype(np.float64)
+        else:
+            g += ((a * texel_weights[s:s + chunk_texels].astype(np.float32)) @ a.T).astype(np.float64)
     return g
 
 
@@ -284,11 +299,13 @@ def _load_checked(load: Callable[[int], np.ndarray], mask_of: Callable[[int], np
 
 def fit_dynamic_texture(load: Callable[[int], np.ndarray], count: int,
                         config: DynamicTextureConfig | None = None,
-                        masks: Callable[[int], np.ndarray] | Sequence[np.ndarray] | None = None) -> DynamicTexture:
+                        masks: Callable[[int], np.ndarray] | Sequence[np.ndarray] | None = None,
+                        texel_weights: np.ndarray | None = None) -> DynamicTexture:
     """Fit a dynamic texture to ``count`` images, ``load(i)`` → H×W×3 float32 linear RGB in texture space.
 
     ``masks`` (a callable or sequence, H×W bool, True = valid) marks the texels each image observes; the
-    others are missing and filled as ``config.missing`` says. Each image is loaded once. Raises
+    others are missing and filled as ``config.missing`` says. ``texel_weights`` (H×W, ≥ 0) fits in camera
+    space (see the module). Each image is loaded once. Raises
     :class:`InputError` naming the image index and field for images of different sizes, masks of the wrong
     shape and non-finite valid texels.
     """
@@ -299,6 +316,14 @@ def fit_dynamic_texture(load: Callable[[int], np.ndarray], count: int,
 
     first, mask0 = _load_checked(load, mask_of, 0, None)
     size = first.shape[:2]
+    channel_weights = [None] * 3
+    if texel_weights is not None:
+        tw = np.asarray(texel_weights, dtype=np.float64)
+        if tw.shape != size or not (np.isfinite(tw) & (tw >= 0)).all():
+            raise InputError("texel weights", "shape", f"expected finite weights ≥ 0 of shape {size}, got "
+                             f"{tw.shape}" + ("" if tw.shape != size else " with negative or non-finite values"))
+        # a low-resolution texel stands for its f×f block: the sum of their weights
+        channel_weights = [downsample_box(tw, tw, f)[1].ravel() for f in config.factor]  # summed weights
     low = [(-(-size[0] // f), -(-size[1] // f)) for f in config.factor]
     stacks = [np.empty((count, h * w), dtype=np.float32) for h, w in low]
     missing = [np.zeros((count, h * w), dtype=bool) for h, w in low] if mask_of is not None else None
@@ -334,7 +359,8 @@ def fit_dynamic_texture(load: Callable[[int], np.ndarray], count: int,
         rounds, change = 0, 0.0
         if config.missing == "em" and miss is not None:
             rounds, change = _em_fill(stack, miss, mean, k, config)
-        lam, vec = top_eigenpairs(gram_matrix(stack, chunk), k) if k else (np.zeros(0), np.zeros((count, 0)))
+        lam, vec = top_eigenpairs(gram_matrix(stack, chunk, channel_weights[c]), k) if k \
+            else (np.zeros(0), np.zeros((count, 0)))
         basis = _basis_from(stack, lam, vec) if len(lam) else np.zeros((0, h * w), dtype=np.float32)
         coeffs = (vec * np.sqrt(lam)).astype(np.float32)
         channels.append(ChannelBasis(mean=mean.reshape(h, w), basis=basis.reshape(-1, h, w), coefficients=coeffs,

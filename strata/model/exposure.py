@@ -26,7 +26,7 @@ The photos are divided by their gains before fitting, so the fit sees one exposu
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -96,4 +96,4 @@ def estimate_exposure(views: ViewTextures, samples: int = SAMPLES, seed: int = 0
 def corrected(views: ViewTextures, exposure: Exposure) -> ViewTextures:
     """The views with each photo divided by its gains (weights and everything else unchanged)."""
     textures = views.textures / exposure.gains[:, None, None, :]
-    return ViewTextures(textures.astype(np.float32), views.weights, views.directions, views.names, views.fill_from)
+    return replace(views, textures=textures.astype(np.float32))

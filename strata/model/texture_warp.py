@@ -18,8 +18,9 @@ A texel's point X is seen by c when all of these hold:
 **Sampling.** The photo is linearized (sRGB → linear) and sampled bilinearly. Where a texel covers many
 photo pixels (footprint ρ = (f/z)·√(cos θ)/t photo pixels per texel, t the atlas's texels per unit), the
 sample comes from level ⌊log₂ ρ⌋ of a pyramid of 2× box reductions, so the texel averages its footprint
-instead of aliasing. The texel's weight is cos θ = n_f·(C − X)/|C − X| (grazing views count less), 0 where
-unseen.
+instead of aliasing. ρ² is the number of photo pixels the texel covers; its sum over the views is the texel's
+``coverage``, the weight of a camera-space fit (:mod:`strata.model.dynamic_texture`). The texel's weight is
+cos θ = n_f·(C − X)/|C − X| (grazing views count less), 0 where unseen.
 
 For surface texels that no view sees, the result names the nearest seen surface point (in 3D), whose
 observations :meth:`ViewTextures.filled` lends them. The space between charts is filled after fitting by
@@ -110,8 +111,10 @@ def bilinear_at(image: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
 
 
 def warp_view(photo: np.ndarray, silhouette: np.ndarray, camera: Camera, mesh: TriangleMesh, surface: SurfaceMap,
-              texels_per_unit: float, config: WarpConfig = WarpConfig()) -> tuple[np.ndarray, np.ndarray]:
-    """One sRGB 8-bit photo (H×W×3) → its texture (n valid texels × 3, linear RGB) and weights (n,)."""
+              texels_per_unit: float, config: WarpConfig = WarpConfig()
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One sRGB 8-bit photo (H×W×3) → its texture (n valid texels × 3, linear RGB), weights (n,) and the photo
+    pixels each seen texel covers (n,): its projected area ρ² (0 where unseen)."""
     lo, hi = mesh.bounds()
     diagonal = float(np.linalg.norm(hi - lo))
     depth = rasterize(mesh.positions, mesh.faces, camera).depth
@@ -143,7 +146,8 @@ def warp_view(photo: np.ndarray, silhouette: np.ndarray, camera: Camera, mesh: T
             continue
         scale = 2.0 ** -lvl
         colour[pick] = bilinear_at(image, (u[pick] + 0.5) * scale - 0.5, (v[pick] + 0.5) * scale - 0.5)
-    return colour, np.where(visible, np.clip(cos, 0, 1), 0.0).astype(np.float32)
+    return (colour, np.where(visible, np.clip(cos, 0, 1), 0.0).astype(np.float32),
+            np.where(visible, footprint ** 2, 0.0).astype(np.float32))
 
 
 def warp_views(photos: Callable[[int], np.ndarray], silhouettes: Sequence[np.ndarray], cameras: Sequence[Camera],
@@ -159,11 +163,13 @@ def warp_views(photos: Callable[[int], np.ndarray], silhouettes: Sequence[np.nda
     h, w = size
     textures = np.zeros((len(cameras), h * w, 3), np.float32)
     weights = np.zeros((len(cameras), h * w), np.float32)
+    coverage = np.zeros(h * w, np.float64)
     lo, hi = mesh.bounds()
     centre = (lo + hi) / 2.0
     for i, camera in enumerate(cameras):
-        colour, weight = warp_view(photos(i), silhouettes[i], camera, mesh, surface, texels_per_unit, config)
+        colour, weight, area = warp_view(photos(i), silhouettes[i], camera, mesh, surface, texels_per_unit, config)
         textures[i, surface.texel], weights[i, surface.texel] = colour, weight
+        coverage[surface.texel] += area
         if not weight.any():
             raise InputError(camera.name or f"view {i}", "visibility", "this view sees none of the mesh")
         if progress is not None:
@@ -171,7 +177,8 @@ def warp_views(photos: Callable[[int], np.ndarray], silhouettes: Sequence[np.nda
     directions = np.array([c.centre - centre for c in cameras])
     directions /= np.linalg.norm(directions, axis=1, keepdims=True)
     return ViewTextures(textures.reshape(len(cameras), h, w, 3), weights.reshape(len(cameras), h, w), directions,
-                        tuple(c.name for c in cameras), _nearest_seen(weights, surface, h * w))
+                        tuple(c.name for c in cameras), _nearest_seen(weights, surface, h * w),
+                        coverage.reshape(h, w).astype(np.float32))
 
 
 def _nearest_seen(weights: np.ndarray, surface: SurfaceMap, texels: int) -> np.ndarray:

@@ -21,6 +21,7 @@ from dataclasses import replace
 import numpy as np
 
 from strata.core.colour import rgb_to_yuv
+from strata.core.errors import InputError
 from strata.core.mesh import TriangleMesh
 from strata.model.direction_lut import build_lut, fit
 from strata.model.dynamic_model import DynamicModel
@@ -62,12 +63,18 @@ def lut_resolution_for(directions: np.ndarray) -> int:
 
 
 def fit_view_dependent(views: ViewTextures, mesh: TriangleMesh, config: DynamicTextureConfig | None = None,
-                       lut_resolution: int | None = None, smoothing: float = SMOOTHING) -> DynamicModel:
+                       lut_resolution: int | None = None, smoothing: float = SMOOTHING, camera_space: bool = False
+                       ) -> DynamicModel:
     """The view-dependent dynamic model of ``mesh`` (atlased, UVs matching ``views``) from its warped views; the
-    LUT resolution by default from the views' spread (:func:`lut_resolution_for`)."""
+    LUT resolution by default from the views' spread (:func:`lut_resolution_for`). ``camera_space`` weights
+    each texel by the photo pixels it covers (the views' ``coverage``; thesis §7.1.3, see
+    :mod:`strata.model.dynamic_texture`)."""
     views = views.filled()
+    if camera_space and views.coverage is None:
+        raise InputError("view textures", "coverage", "a camera-space fit needs the texels' coverage of the photos")
     texture = fit_dynamic_texture(lambda i: views.textures[i], len(views), config,
-                                  masks=lambda i: views.weights[i] > 0)
+                                  masks=lambda i: views.weights[i] > 0,
+                                  texel_weights=views.coverage if camera_space else None)
     seen = (views.weights > 0).any(axis=0)
     coefficients = np.concatenate([ch.coefficients for ch in texture.channels], axis=1)
     resolution = lut_resolution or lut_resolution_for(views.directions)

@@ -19,13 +19,15 @@ class ViewTextures:
     (larger for views facing the surface); ``directions`` (m, 3) float64 unit vectors in the model's frame
     from the object toward each view's camera centre; ``names`` the views' image files; ``fill_from`` (H·W,)
     int64, for each surface texel that no view sees the texel whose observations it should borrow (−1
-    elsewhere), see :meth:`filled`."""
+    elsewhere), see :meth:`filled`; ``coverage`` (H, W) float32, the photo pixels each texel covers summed over
+    the views (None where unknown)."""
 
     textures: np.ndarray
     weights: np.ndarray
     directions: np.ndarray
     names: tuple[str, ...] = ()
     fill_from: np.ndarray | None = None
+    coverage: np.ndarray | None = None
 
     @property
     def size(self) -> tuple[int, int]:
@@ -44,7 +46,13 @@ class ViewTextures:
         textures, weights = self.textures.reshape(m, h * w, 3).copy(), self.weights.reshape(m, h * w).copy()
         source = self.fill_from[target]
         textures[:, target], weights[:, target] = textures[:, source], weights[:, source]
-        return ViewTextures(textures.reshape(m, h, w, 3), weights.reshape(m, h, w), self.directions, self.names)
+        coverage = None
+        if self.coverage is not None:
+            coverage = self.coverage.reshape(-1).copy()
+            coverage[target] = coverage[source]
+            coverage = coverage.reshape(h, w)
+        return ViewTextures(textures.reshape(m, h, w, 3), weights.reshape(m, h, w), self.directions, self.names,
+                            coverage=coverage)
 
     def flat(self) -> tuple[np.ndarray, np.ndarray]:
         """The flat texture: per-texel weighted mean (H, W, 3) of the views, and where any view saw it (H, W)."""

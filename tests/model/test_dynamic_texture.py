@@ -179,3 +179,34 @@ def test_bad_input_names_the_image_and_the_field():
     assert e.value.source == "mask 3" and e.value.field == "shape"
     with pytest.raises(InputError):
         DynamicTextureConfig(missing="median")
+
+
+def _weighted_error(dt, stack: np.ndarray, weights: np.ndarray) -> float:
+    y = rgb_to_yuv(stack)[..., 0]
+    rec = np.stack([rgb_to_yuv(dt.reconstruct_training(j))[..., 0] for j in range(len(stack))])
+    return float((weights * (rec - y) ** 2).sum())
+
+
+def test_camera_space_weights_give_the_weighted_best_rank_k_fit():
+    # Σ_t w_t ‖x_t − B_t y‖² is least for the weighted fit (its optimum is the SVD of X diag(√w)), and the unweighted
+    # error least for the unweighted fit: each is the optimum of its own norm, so both orders must hold
+    stack = low_rank_stack(14, 12, 15, 8, noise=0.02, seed=3)
+    weights = np.random.default_rng(4).uniform(0.0, 1.0, (12, 15)) ** 4 * 50  # strongly uneven coverage
+    config = DynamicTextureConfig(basis=(3, 0, 0), factor=(1, 1, 1), chunk_texels=37)
+    plain = fit_dynamic_texture(stack.__getitem__, len(stack), config)
+    camera = fit_dynamic_texture(stack.__getitem__, len(stack), config, texel_weights=weights)
+    assert _weighted_error(camera, stack, weights) < _weighted_error(plain, stack, weights)  # measured 370 < 404
+    assert _weighted_error(plain, stack, np.ones_like(weights)) < _weighted_error(camera, stack, np.ones_like(weights))
+    # and it is that optimum: the projection of X onto the leading left singular vectors of X diag(√w)
+    y = rgb_to_yuv(stack)[..., 0].reshape(len(stack), -1).astype(np.float64)
+    x = y - y.mean(axis=0)
+    u = np.linalg.svd(x * np.sqrt(weights.ravel()), full_matrices=False)[0][:, :3]
+    rec = np.stack([rgb_to_yuv(camera.reconstruct_training(j))[..., 0].ravel() for j in range(len(stack))])
+    np.testing.assert_allclose(rec - y.mean(axis=0), u @ u.T @ x, atol=1e-4)
+
+
+def test_bad_texel_weights_are_refused():
+    stack = low_rank_stack(4, 6, 7, 2)
+    for weights in (np.ones((6, 6)), np.full((6, 7), -1.0), np.full((6, 7), np.nan)):
+        with pytest.raises(InputError, match="texel weights"):
+            fit_dynamic_texture(stack.__getitem__, len(stack), texel_weights=weights)

@@ -8,7 +8,7 @@ import pytest
 from strata.core.camera import intrinsics, look_at
 from strata.core.colour import linear_to_srgb8, srgb_to_linear
 from strata.core.errors import InputError
-from strata.core.mesh import uv_sphere
+from strata.core.mesh import quad, uv_sphere
 from strata.model.texture_warp import fill_gutters, surface_map, warp_views
 from strata.render.scene import Material, Scene, SceneObject
 from strata.render.software import render
@@ -62,3 +62,21 @@ def test_gutters_take_the_nearest_valid_texel():
     filled = fill_gutters(image, valid)[..., 0]
     assert filled[0, 0] == 1 and filled[3, 4] == 2 and filled[1, 1] == 1 and filled[2, 3] == 2
     assert srgb_to_linear(0.0) == 0  # (the module's sampling runs in linear light)
+
+
+@pytest.mark.parametrize("distance", [4.0, 8.0])
+def test_coverage_counts_the_photo_pixels_the_texels_cover(distance):
+    # a 2×2 quad facing a camera on its axis, 32² texels over it (16 texels a unit): summed over the texels, the
+    # coverage is the quad's area in the photo, (f·2/z)² pixels, less the eroded rim of the silhouette
+    mesh = quad(2.0, 2.0)
+    camera = look_at([0, 0, distance], [0, 0, 0], [0, 1, 0], intrinsics(200, 160, 160), 160, 160, "front.png")
+    frame = render(Scene((SceneObject(mesh, material=Material((0.5, 0.5, 0.5), ambient=1, diffuse=0)),)), camera)
+    views = warp_views(lambda _: linear_to_srgb8(frame.colour), [frame.mask], [camera], mesh, (32, 32), 16.0)
+    f = camera.K[0, 0]
+    expected = (f * 2.0 / distance) ** 2
+    assert views.coverage.shape == (32, 32)
+    assert 0.8 * expected < views.coverage.sum() <= 1.01 * expected  # measured 0.98 and 0.87 of it (the erosion)
+    seen = views.weights[0] > 0
+    # nearly uniform over a facing quad: the footprint takes cos θ of the ray for the foreshortening, which a
+    # fronto-parallel plane does not have (0.94 at the corners here)
+    np.testing.assert_allclose(views.coverage[seen], expected / 32 ** 2, rtol=0.08)
