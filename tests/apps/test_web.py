@@ -10,6 +10,7 @@ chromium or the pinned three.js (``make web``) is missing.
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
 import os
@@ -41,6 +42,7 @@ from strata.model.image_plane import image_plane
 from strata.model.orientation import capture_orientation
 from strata.model.relief import relief_displacement
 from strata.model.relightable import fit_relightable
+from strata.render.gpu.context import UnsupportedTechnique, create_context
 from strata.synthetic.turntable import turntable_cameras
 from tests.fixtures.displacement_maps import sphere_map
 from tests.fixtures.gpu_scenes import view_dependent_model
@@ -86,22 +88,34 @@ def models(tmp_path_factory):
     write_displaced_glb(d / "displaced.glb", sphere_map(1, 64))
     y, x = np.mgrid[0:32, 0:40] / 40
     write_displaced_glb(d / "three.glb", relief_displacement(model.mesh, 0.08 * np.sin(9 * x) * np.cos(7 * y)), model)
+    # reliefs as `strata relief build` writes them: the displaced quad on CAPTURE's image plane (a parallelogram:
+    # CAPTURE has skew), shaded (no texture) and three-tier; steep enough that the planar caster's 32 fixed samples
+    # and the tetrahedral caster's variable rate differ (26–29 dB between them at the grazing view)
+    steep = relief_displacement(plane.quad(), 0.25 * np.sin(30 * x) * np.cos(25 * y))
+    placement = capture_orientation([CAPTURE], plane.translation)
+    write_displaced_glb(d / "relief.glb", steep, None, placement, plane)
+    write_displaced_glb(d / "relief3.glb", steep, replace(model, mesh=plane.quad()), placement, plane)
     return d
 
 
 def _reference(d, model, camera: Camera, light: np.ndarray | None, technique: str = "software") -> np.ndarray:
-    out = d / f"ref-{model.stem}-{camera.name}"
-    (d / "cams.json").write_text(json.dumps([camera.to_dict()]))
     extra = [f"--light={','.join(f'{v:.17g}' for v in light)}"] if light is not None else []
-    assert main(["render", str(model), "--cameras", str(d / "cams.json"), "--technique", technique, "-o", str(out),
-                 *extra]) == 0
+    # one folder per model, camera, light and technique, rendered once
+    key = hashlib.sha1(json.dumps([str(model), camera.to_dict(), extra, technique]).encode()).hexdigest()[:12]
+    out = d / f"ref-{model.stem}-{key}"
+    if not out.exists():
+        (d / "cams.json").write_text(json.dumps([camera.to_dict()]))
+        assert main(["render", str(model), "--cameras", str(d / "cams.json"), "--technique", technique, "-o",
+                     str(out), *extra]) == 0
     return np.asarray(Image.open(out / camera.name).convert("RGB"))
 
 
-def page_url(base: str, camera: Camera, light: np.ndarray | None = None) -> str:
+def page_url(base: str, camera: Camera, light: np.ndarray | None = None, technique: str | None = None) -> str:
     query = {"camera": json.dumps(camera.to_dict())}
     if light is not None:
         query["light"] = ",".join(f"{v:.17g}" for v in light)
+    if technique is not None:
+        query["technique"] = technique
     return base + "?" + urllib.parse.urlencode(query)
 
 
@@ -119,14 +133,16 @@ def browser():
         yield b
 
 
-def _compare(d, browser, model, cameras, light, technique="software"):
+def _compare(d, browser, model, cameras, light, technique="software", page_technique=None):
+    """PSNR of the page's picture (``?technique=page_technique``) against ``strata render --technique technique``
+    for each camera."""
     site = d / f"site-{model.stem}"
     if not site.exists():
         assert main(["web", str(model), "-o", str(site)]) == 0
     results = []
     with Served(site) as base:
         for camera in cameras:
-            shot = _screenshot(browser, page_url(base, camera, light), camera)
+            shot = _screenshot(browser, page_url(base, camera, light, page_technique), camera)
             ref = _reference(d, model, camera, light, technique)
             inside = shot[:camera.height, :camera.width]
             assert (ref.max(axis=2) > 0).mean() > 0.2  # the model fills a good part of the view
@@ -135,7 +151,8 @@ def _compare(d, browser, model, cameras, light, technique="software"):
             outside[:camera.height, :camera.width] = 0
             assert outside.max() == 0
             value = psnr(inside, ref, np.ones(ref.shape[:2], bool))
-            print(f"{model.name} {camera.name}: {value:.2f} dB against strata render --technique {technique}")
+            page = f" ?technique={page_technique}" if page_technique else ""
+            print(f"{model.name} {camera.name}{page}: {value:.2f} dB against strata render --technique {technique}")
             results.append(value)
     return results
 
@@ -186,6 +203,96 @@ def test_a_three_tier_model_in_the_browser_matches_the_tetrahedral_software_cast
         assert value >= MIN_PSNR
 
 
+def _has_gl() -> bool:
+    try:
+        create_context().release()
+    except UnsupportedTechnique:
+        return False
+    return True
+
+
+@needs_browser
+@pytest.mark.skipif(not _has_gl(), reason="strata render --technique planar needs an OpenGL 4.3 context")
+@pytest.mark.parametrize("name", ["relief.glb", "relief3.glb"])
+def test_a_relief_with_technique_planar_matches_the_planar_caster(models, browser, name):
+    """?technique=planar draws a one-rectangle base as `strata render --technique planar` does (§5.2.1), through
+    the capture camera and at a grazing angle where the tetrahedral caster's picture differs from it."""
+    light = CAPTURE.R.T @ LIGHT_CAMERA
+    target = CAPTURE.centre + image_plane(CAPTURE).depth * CAPTURE.R[2]
+    grazing = look_at(target + 1.1 * CAPTURE.R[1] - 0.5 * CAPTURE.R[2] + 0.2 * CAPTURE.R[0], target, -CAPTURE.R[2],
+                      intrinsics(60, 64, 48), 64, 48, "grazing.png")
+    for value in _compare(models, browser, models / name, [CAPTURE, grazing], light, "planar", "planar"):
+        assert value >= MIN_PSNR  # measured: identical in both views
+    # the page's default caster is `strata render`'s default one (tetra) on the same files
+    for value in _compare(models, browser, models / name, [CAPTURE, grazing], light, "software-tetra"):
+        assert value >= MIN_PSNR  # measured: 79.2 dB and identical through CAPTURE, identical at the grazing view
+    # the comparison tells the casters apart: the tetrahedral picture is not the planar one at the grazing view
+    tetra, planar = (_reference(models, models / name, grazing, light, t) for t in ("software-tetra", "planar"))
+    assert psnr(tetra, planar, np.ones(planar.shape[:2], bool)) < MIN_PSNR  # measured: 26.1 and 29.0 dB
+
+
+def _drag(browser: Chromium, points: list[tuple[float, float]], modifiers: int) -> None:
+    """A left-button drag through ``points`` (CSS pixels), as a user's mouse makes it (DevTools Input domain)."""
+    (x, y), rest = points[0], points[1:]
+    browser.call("Input.dispatchMouseEvent", type="mousePressed", x=x, y=y, button="left", buttons=1, clickCount=1,
+                 modifiers=modifiers)
+    for x, y in rest:
+        browser.call("Input.dispatchMouseEvent", type="mouseMoved", x=x, y=y, button="left", buttons=1,
+                     modifiers=modifiers)
+    browser.call("Input.dispatchMouseEvent", type="mouseReleased", x=x, y=y, button="left", buttons=0, clickCount=1,
+                 modifiers=modifiers)
+
+
+def _interactive_frame(browser: Chromium, width: int, height: int) -> tuple[Camera, np.ndarray, np.ndarray]:
+    """The interactive page's camera, light and picture once two more frames have been drawn since now."""
+    frames = browser.evaluate("strata.frames")
+    for _ in range(100):
+        if browser.evaluate("strata.frames") >= frames + 2:
+            break
+        time.sleep(0.05)
+    camera = Camera.from_dict({**browser.evaluate("strata.camera"), "file": "drag.png"}, "strata.camera")
+    light = np.array(browser.evaluate("strata.light"))
+    shot = np.asarray(Image.open(io.BytesIO(browser.screenshot(width, height))).convert("RGB"))
+    return camera, light, shot
+
+
+@needs_browser
+def test_shift_drag_moves_the_light_and_the_frame_matches_strata_render_with_that_light(models, browser):
+    """Shift-drag in the interactive page: the light goes where the pointer is (a direction on the hemisphere
+    toward the viewer, docs/web.md), the orbit stays put, and the frame before and after the drag is `strata render`
+    of the camera and light that window.strata reports."""
+    site = models / "site-drag"
+    assert main(["web", str(models / "relight.glb"), "-o", str(site)]) == 0
+    w, h = 96, 72
+    with Served(site) as base:
+        assert browser.load(base, w, h) == "strata:ready"
+        browser.evaluate("document.querySelector('.panel').style.visibility = 'hidden'")  # the picture only
+        framed, _, _ = _interactive_frame(browser, w, h)
+        # zoom in with the wheel (the default framing fits the whole box, the quad fills 16 % of the view)
+        browser.call("Input.dispatchMouseEvent", type="mouseWheel", x=w / 2, y=h / 2, deltaX=0, deltaY=-400)
+        camera, before, shot_before = _interactive_frame(browser, w, h)
+        assert np.linalg.norm(camera.centre - framed.centre) > 0.1  # the wheel zoomed
+        assert (camera.width, camera.height) == (w, h)
+        # from the centre to 0.7 of the half-width right and 0.5 of the half-height up, Shift held (modifier 8)
+        _drag(browser, [(w / 2 + k * 0.07 * w, h / 2 - k * 0.05 * h) for k in range(6)], modifiers=8)
+        moved, after, shot_after = _interactive_frame(browser, w, h)
+    assert np.allclose(moved.R, camera.R) and np.allclose(moved.t, camera.t)  # the drag moved the light, not the orbit
+    # the pointer at canvas (x, y) = (0.7, −0.5) of the half-extents: toward the light (x, y, −√(1 − x² − y²)) in
+    # the camera's frame (OpenCV: y down, z forward), i.e. to the right, up and toward the viewer
+    np.testing.assert_allclose(camera.R @ after, [0.7, -0.5, -np.sqrt(1 - 0.49 - 0.25)], atol=1e-9)
+    assert np.degrees(np.arccos(np.clip(before @ after, -1, 1))) > 30
+    for light, shot in ((before, shot_before), (after, shot_after)):
+        ref = _reference(models, models / "relight.glb", camera, light)
+        assert (ref.max(axis=2) > 0).mean() > 0.2
+        value = psnr(shot, ref, np.ones(ref.shape[:2], bool))
+        print(f"relight.glb interactive, light {np.round(light, 3)} ({(ref.max(axis=2) > 0).mean():.0%} covered): "
+              f"{value:.2f} dB against strata render")
+        assert value >= MIN_PSNR
+    change = psnr(shot_before, shot_after, np.ones((h, w), bool))
+    print(f"relight.glb interactive: before against after the drag {change:.2f} dB")
+    assert change < 25  # and the picture did change
+
+
 @needs_browser
 def test_bad_page_parameters_set_an_error_title(models, browser):
     site = models / "site-bad"
@@ -196,6 +303,14 @@ def test_bad_page_parameters_set_an_error_title(models, browser):
         query = urllib.parse.urlencode({"camera": json.dumps(CAPTURE.to_dict()), "light": "0,0"})
         title = browser.load(base + "?" + query, 64, 48)
         assert title.startswith("strata:error: light")
+        assert browser.load(page_url(base, CAPTURE, technique="pom"), 64, 48).startswith("strata:error: technique")
+        title = browser.load(page_url(base, CAPTURE, technique="planar"), 64, 48)
+        assert title == "strata:error: technique=planar: the model has no displacement"
+    site = models / "site-bad-planar"
+    assert main(["web", str(models / "displaced.glb"), "-o", str(site)]) == 0
+    with Served(site) as base:
+        title = browser.load(page_url(base, CAPTURE, technique="planar"), 64, 48)
+        assert title.startswith("strata:error: technique=planar: needs a model whose base is one rectangle"), title
 
 
 @needs_browser

@@ -8,8 +8,10 @@ view time. three.js comes from ``web/node_modules/three`` (``make web``: ``npm c
 
 The page reads the .glb itself (``glb.js``: chunks, accessors, and the PNGs decoded by hand so that the planes'
 bytes and the 16-bit heights reach the shaders unchanged), draws the dynamic texture with the single-pass shader
-(``dynamic.frag``, a port of ``strata/render/gpu/single.frag``) at pixel granularity, and takes the page contract
-of docs/web.md: ``?camera=`` (one cameras.json entry, URL-encoded JSON) and ``?light=x,y,z`` (world direction).
+(``dynamic.frag``, a port of ``strata/render/gpu/single.frag``) at pixel granularity, casts displacement through
+tetrahedra (``displacement.frag``) or, for one rectangle, over the plane (``planar.frag``; both share
+``raycast.glsl``), and takes the page contract of docs/web.md: ``?camera=`` (one cameras.json entry, URL-encoded
+JSON), ``?light=x,y,z`` (world direction) and ``?technique=tetra|planar``.
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ THREE_VERSION = "0.187.0"  # must equal web/package.json's pin
 HERE = Path(__file__).resolve().parent
 REPO_WEB = HERE.parents[2] / "web"
 SITE_FILES = ("index.html", "viewer.js", "glb.js", "camera.js", "dynamic.glsl", "dynamic.vert", "dynamic.frag",
-              "displacement.vert", "displacement.frag")
+              "displacement.vert", "displacement.frag", "raycast.glsl", "planar.vert", "planar.frag")
 THREE_FILES = ("build/three.module.js", "build/three.core.js", "examples/jsm/controls/OrbitControls.js", "LICENSE")
 
 

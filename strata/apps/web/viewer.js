@@ -6,8 +6,11 @@
 // frame, as `strata render --cameras` takes it) draws that view once on a width × height canvas at the top left,
 // no UI; ?light=x,y,z is the world direction toward the light (as `strata render --light`). When the frame is
 // complete document.title is "strata:ready" ("strata:error: <message>" on failure). ?material=mean draws three.js's
-// own MeshBasicMaterial with the mean texture instead (the benchmark's reference); window.strataBench(frames)
-// draws that many frames, each waited for, and returns the frames per second.
+// own MeshBasicMaterial with the mean texture instead (the benchmark's reference); ?technique=planar casts a
+// displaced base that is one rectangle with planar.frag (`strata render --technique planar`) instead of the
+// tetrahedra (tetra, the default, as `strata render`'s). window.strataBench(frames) draws that many frames, each
+// waited for, and returns the frames per second; window.strata.camera / .light / .frames are the last frame's
+// camera (a cameras.json entry), world light direction and the count of frames drawn.
 import * as THREE from "three";
 import { OrbitControls } from "./vendor/three/OrbitControls.js";
 import { ModelError, decodePng, halfToFloat, multiply, parseGlb } from "./glb.js";
@@ -17,6 +20,7 @@ const S = [1, 0, 0, 0, 0, -1, 0, 0, 0, 0, -1, 0, 0, 0, 0, 1];  // Strata camera 
 const FOV = 40;
 const DYNAMIC = "STRATA_dynamic_texture";
 const DISPLACEMENT = "STRATA_displacement";
+const TECHNIQUES = ["tetra", "planar"];  // ?technique=: the displacement casters, named as `strata render --technique`
 
 function matrix4(rowMajor) {
   return new THREE.Matrix4().set(...rowMajor);
@@ -248,7 +252,80 @@ function tetrahedra(prim, faceRange, scale) {
   return { tex, vertices, boxLo, boxHi };
 }
 
-async function displacement(glb, ext, prim) {
+const PLANAR_SAMPLES = 32;  // strata/render/displacement_volume.py INTERACTIVE.samples, what `planar` casts with
+// the 12 triangles of the box [0, 1]² × [−1, 1] (w scaled by s later) and each face's outward normal
+const BOX_FACES = [0, 1, 2].flatMap((axis) => [-1, 1].map((side) => {
+  const [a, b] = [0, 1, 2].filter((c) => c !== axis);
+  const quad = [[0, 0], [1, 0], [1, 1], [0, 1]].map(([i, j]) => {
+    const q = [0, 0, 0];
+    q[axis] = side > 0 ? 1 : axis === 2 ? -1 : 0;
+    q[a] = a === 2 ? 2 * i - 1 : i;
+    q[b] = b === 2 ? 2 * j - 1 : j;
+    return q;
+  });
+  const outward = [0, 0, 0];
+  outward[axis] = side;
+  return { triangles: [quad[0], quad[1], quad[2], quad[0], quad[2], quad[3]], outward };
+}));
+
+// The affine (u, v, w) → model map of a base that is one rectangle, as strata/render/displacement_volume.py's
+// rectangle_of: u, v along its texture coordinates (the plane through three corners, checked on all), w
+// along the mean vertex normal (the side the displacement goes; ∂u × ∂v may point the other way since v runs
+// down the image). Here w starts at the base (rectangle_of starts it at −s): the box is [0, 1]² × [−s, s] and the
+// surface is w = d, the same geometry. Row-major 4×4, or a message saying why the base is not one.
+function rectangle(prim) {
+  const faces = prim.index.length / 3;
+  if (faces !== 2) return { error: `needs a model whose base is one rectangle (2 triangles), this one has ${faces}` };
+  const p = prim.position;
+  const uv = prim.uv;
+  const i = [0, 1, 2];  // the first three vertices, as rectangle_of's fit
+  const A = inverse3(i.map((v) => [uv[2 * v], uv[2 * v + 1], 1]));
+  if (!A) return { error: "the base is not a flat parallelogram in its texture coordinates" };
+  const coeff = [0, 1, 2].map((r) => [0, 1, 2].map((a) => A[r][0] * p[3 * i[0] + a] + A[r][1] * p[3 * i[1] + a] + A[r][2] * p[3 * i[2] + a]));
+  const count = p.length / 3;
+  const lo = [Infinity, Infinity, Infinity];
+  const hi = [-Infinity, -Infinity, -Infinity];
+  const normal = [0, 0, 0];
+  let misfit = 0;
+  for (let v = 0; v < count; v++) {
+    for (let a = 0; a < 3; a++) {
+      const x = p[3 * v + a];
+      lo[a] = Math.min(lo[a], x);
+      hi[a] = Math.max(hi[a], x);
+      misfit = Math.max(misfit, Math.abs(uv[2 * v] * coeff[0][a] + uv[2 * v + 1] * coeff[1][a] + coeff[2][a] - x));
+      normal[a] += prim.normal[3 * v + a];
+    }
+  }
+  if (misfit > 1e-5 * Math.max(...hi.map((v, a) => v - lo[a]))) {
+    return { error: "the base is not a flat parallelogram in its texture coordinates" };
+  }
+  const n = normalize(normal);
+  return { matrix: [0, 1, 2].flatMap((r) => [coeff[0][r], coeff[1][r], n[r], coeff[2][r]]).concat([0, 0, 0, 1]) };
+}
+
+// The shading normals of the planar caster, strata/render/displacement_volume.py's planar_normals: on the heights
+// normalized to [0, 1] (as the caster's height texture holds them) the covector (−2s ∂h/∂u, −2s ∂h/∂v, 1), central
+// differences (one-sided at the edges, as numpy.gradient) with texel spacing (1/W, 1/H), in the (u, v, w) frame.
+function planarNormals(heights, width, height, s) {
+  const h = heights.map((x) => Math.fround((x + s) / (2 * s)));
+  const at = (x, y) => h[y * width + x];
+  const diff = (i, n, get) => (n < 2 ? 0 : i === 0 ? (get(1) - get(0)) * n : i === n - 1
+    ? (get(n - 1) - get(n - 2)) * n : (get(i + 1) - get(i - 1)) * n / 2);
+  const out = new Float32Array(width * height * 4);
+  for (let y = 0; y < height; y++) {
+    for (let x = 0; x < width; x++) {
+      const du = diff(x, width, (k) => at(k, y));
+      const dv = diff(y, height, (k) => at(x, k));
+      out.set(normalize([-2 * s * du, -2 * s * dv, 1]), 4 * (y * width + x));
+    }
+  }
+  return out;
+}
+
+// The displacement's textures and geometry for the chosen caster: "tetra" (the tetrahedra of every prism, shaded
+// by the file's normal map) or "planar" (one rectangle's box, shaded by the height's own normals, as
+// `strata render --technique planar`).
+async function displacement(glb, ext, prim, technique) {
   if (!prim.normal || !prim.uv) throw new ModelError("the displaced base mesh needs NORMAL and TEXCOORD_0");
   const heightPng = await decodePng(glb.imageBytes(ext.image));
   const normalPng = await decodePng(glb.imageBytes(ext.normalImage));
@@ -261,6 +338,40 @@ async function displacement(glb, ext, prim) {
     heights[i] = (2 * heightPng.data[i] / 65535 - 1) * ext.scale;
     maxAbs = Math.max(maxAbs, Math.abs(heights[i]));
   }
+  const nearest = (t) => Object.assign(t, { minFilter: THREE.NearestFilter, magFilter: THREE.NearestFilter,
+    generateMipmaps: false, unpackAlignment: 1, flipY: false, needsUpdate: true });
+  const uniforms = {
+    height: { value: nearest(new THREE.DataTexture(heights, heightPng.width, heightPng.height, THREE.RedFormat, THREE.FloatType)) },
+    pixel_to_dir: { value: new THREE.Matrix3() }, origin: { value: new THREE.Vector3() },
+    normal_matrix: { value: new THREE.Matrix3() }, canvas_height: { value: 1 }, near_t: { value: 1e-6 },
+    depth_far: { value: 1 }, entry_tol: { value: 1e-5 * (maxAbs + 1e-30) },
+  };
+  const normalTexture = (data, w, h) => nearest(new THREE.DataTexture(data, w, h, THREE.RGBAFormat, THREE.FloatType));
+  if (technique === "planar") {
+    const rect = rectangle(prim);
+    if (rect.error) throw new ModelError(`technique=planar: ${rect.error}`);
+    const s = Math.max(ext.scale, 1e-12);  // a flat map still draws its rectangle
+    const m = rect.matrix;
+    const L = [0, 1, 2].map((r) => [m[4 * r], m[4 * r + 1], m[4 * r + 2]]);
+    const Linv = inverse3(L);
+    const position = new Float32Array(36 * 3);
+    const outward = new Float32Array(36 * 3);
+    const corners = [];
+    BOX_FACES.forEach((face, f) => face.triangles.forEach((q, k) => {
+      const x = apply(m, [q[0], q[1], q[2] * s]);
+      position.set(x, 3 * (6 * f + k));
+      outward.set(face.outward, 3 * (6 * f + k));
+      corners.push(...x);
+    }));
+    Object.assign(uniforms, {
+      normals: { value: normalTexture(planarNormals(heights, heightPng.width, heightPng.height, s), heightPng.width, heightPng.height) },
+      box_lo: { value: new THREE.Vector3(0, 0, -s) }, box_hi: { value: new THREE.Vector3(1, 1, s) },
+      rect_linear: { value: new THREE.Matrix3().set(...L.flat()) }, samples: { value: PLANAR_SAMPLES },
+      entry_tol: { value: 1e-5 * 2 * s },
+    });
+    uniforms.normal_matrix.value.set(...[0, 1, 2].flatMap((r) => [0, 1, 2].map((c) => Linv[c][r])));  // L⁻ᵀ
+    return { technique, uniforms, attributes: { position, outward }, corners, toLocal: { Linv, offset: [m[3], m[7], m[11]] } };
+  }
   const normals = new Float32Array(normalPng.width * normalPng.height * 4);
   for (let i = 0; i < normalPng.width * normalPng.height; i++) {
     const v = [0, 1, 2].map((c) => normalPng.data[3 * i + c] * (2 / 255) - 1);
@@ -270,17 +381,12 @@ async function displacement(glb, ext, prim) {
   const view = glb.view(ext.faceRange.bufferView);
   const faceRange = new Float32Array(view.buffer.slice(view.byteOffset, view.byteOffset + view.byteLength));
   const tets = tetrahedra(prim, faceRange, ext.scale);
-  const nearest = (t) => Object.assign(t, { minFilter: THREE.NearestFilter, magFilter: THREE.NearestFilter,
-    generateMipmaps: false, unpackAlignment: 1, flipY: false, needsUpdate: true });
-  const uniforms = {
-    tets: { value: nearest(tets.tex) },
-    height: { value: nearest(new THREE.DataTexture(heights, heightPng.width, heightPng.height, THREE.RedFormat, THREE.FloatType)) },
-    normals: { value: nearest(new THREE.DataTexture(normals, normalPng.width, normalPng.height, THREE.RGBAFormat, THREE.FloatType)) },
-    pixel_to_dir: { value: new THREE.Matrix3() }, origin: { value: new THREE.Vector3() },
-    canvas_height: { value: 1 }, near_t: { value: 1e-6 }, depth_far: { value: 1 }, entry_tol: { value: 1e-5 * (maxAbs + 1e-30) },
+  Object.assign(uniforms, {
+    tets: { value: nearest(tets.tex) }, normals: { value: normalTexture(normals, normalPng.width, normalPng.height) },
     rate: { value: 1.0 }, min_samples: { value: 4 }, max_samples: { value: 512 },
-  };
-  return { uniforms, vertices: tets.vertices, boxLo: tets.boxLo, boxHi: tets.boxHi };
+  });
+  const corners = [0, 1, 2, 3, 4, 5, 6, 7].flatMap((c) => [0, 1, 2].map((a) => ((c >> a) & 1 ? tets.boxHi : tets.boxLo)[a]));
+  return { technique, uniforms, attributes: { position: tets.vertices }, corners, toLocal: null };
 }
 
 async function meanTexture(glb) {
@@ -334,12 +440,15 @@ async function main() {
   const fixed = params.has("camera") ? cam.parseCamera(params.get("camera")) : null;
   let light = params.has("light") ? cam.parseDirection(params.get("light")) : null;
   const materialName = params.get("material") || "strata";
+  const technique = params.get("technique") || "tetra";
+  if (!TECHNIQUES.includes(technique)) throw new Error(`technique: expected one of ${TECHNIQUES.join(", ")}, got ${JSON.stringify(technique)}`);
   const response = await fetch("model.glb");
   if (!response.ok) throw new Error(`model.glb: HTTP ${response.status}`);
   const glb = parseGlb(await response.arrayBuffer());
   const dynamicExt = glb.extension(DYNAMIC);
   const displacementExt = glb.extension(DISPLACEMENT);
   if (!dynamicExt && !displacementExt) throw new ModelError(`the file holds no Strata model (no ${DYNAMIC} or ${DISPLACEMENT})`);
+  if (technique === "planar" && !displacementExt) throw new ModelError("technique=planar: the model has no displacement");
 
   const canvas = document.createElement("canvas");
   const gl = canvas.getContext("webgl2", { antialias: false, alpha: false, depth: true, preserveDrawingBuffer: true,
@@ -372,14 +481,15 @@ async function main() {
     eye_model: { value: new THREE.Vector3() }, light_model: { value: new THREE.Vector3(0, 0, 1) } };
   let strataMaterial;
   let geometry = base;
-  let box = prim.position;  // model-frame points whose box bounds what is drawn
+  let corners = prim.position;  // model-frame points whose box bounds what is drawn
   let disp = null;
   if (displacementExt) {
-    disp = await displacement(glb, displacementExt, prim);
-    const [vert, frag] = await Promise.all([shaderSource("displacement.vert"), shaderSource("displacement.frag")]);
+    disp = await displacement(glb, displacementExt, prim, technique);
+    const program = disp.technique === "planar" ? "planar" : "displacement";
+    const [vert, frag] = await Promise.all([shaderSource(`${program}.vert`), shaderSource(`${program}.frag`)]);
     geometry = new THREE.BufferGeometry();
-    geometry.setAttribute("position", new THREE.BufferAttribute(disp.vertices, 3));
-    box = [...disp.boxLo, ...disp.boxHi];
+    for (const [name, data] of Object.entries(disp.attributes)) geometry.setAttribute(name, new THREE.BufferAttribute(data, 3));
+    corners = disp.corners;
     strataMaterial = new THREE.RawShaderMaterial({
       glslVersion: THREE.GLSL3, vertexShader: vert, fragmentShader: frag, side: THREE.DoubleSide,
       defines: { TETS_PER_ROW, ...(dynamic ? { APPEARANCE: 1, ...dynamic.defines } : {}) },
@@ -423,7 +533,6 @@ async function main() {
   // the world box of what is drawn and the world's up (the root's rotation maps it to glTF's +Y)
   const lo = [Infinity, Infinity, Infinity];
   const hi = [-Infinity, -Infinity, -Infinity];
-  const corners = disp ? [0, 1, 2, 3, 4, 5, 6, 7].map((c) => [0, 1, 2].map((a) => box[(c >> a) & 1 ? 3 + a : a])).flat() : box;
   for (let i = 0; i < corners.length; i += 3) {
     const q = apply(transform, [corners[i], corners[i + 1], corners[i + 2]]);
     for (let a = 0; a < 3; a++) { lo[a] = Math.min(lo[a], q[a]); hi[a] = Math.max(hi[a], q[a]); }
@@ -435,6 +544,21 @@ async function main() {
   const lit = disp ? !(dynamic && dynamic.parameter === "view") : relightable;
   // a relightable model is lit from its camera by default: the quad's normal, its mesh frame's +z
   if (!light) light = relightable ? normalize(apply(transform, [0, 0, 1], 0)) : normalize([0.3, 0.5, 0.81]);
+
+  // window.strata: what the last frame was drawn with, for scripts and tests (docs/web.md): its camera as a
+  // cameras.json entry and the world direction toward the light (which Shift-drag moves), both as `strata render`
+  // takes them, so any interactive frame can be reproduced with --cameras and --light.
+  let drawn = null;
+  window.strata = {
+    get camera() {
+      if (!drawn) return null;
+      const v = drawn.view;
+      return { K: drawn.K, R: [[v[0], v[1], v[2]], [v[4], v[5], v[6]], [v[8], v[9], v[10]]], t: [v[3], v[7], v[11]],
+        width: drawn.width, height: drawn.height };
+    },
+    get light() { return drawn ? [...drawn.light] : null; },
+    get frames() { return drawn ? drawn.frames : 0; },
+  };
 
   function draw(view, K, width, height) {
     const [near, far] = cam.depthRange(view, lo, hi);
@@ -455,8 +579,15 @@ async function main() {
       const LRt = L.map((row) => [0, 1, 2].map((j) => row[0] * R[j][0] + row[1] * R[j][1] + row[2] * R[j][2]));
       const P = LRt.map((row) => [0, 1, 2].map((j) => row[0] * Kinv[0][j] + row[1] * Kinv[1][j] + row[2] * Kinv[2][j]));
       const u = strataMaterial.uniforms;
-      u.pixel_to_dir.value.set(...P.flat());
-      u.origin.value.copy(u.eye_model.value);
+      if (disp.toLocal) {  // planar: the ray in the rectangle's (u, v, w) frame, t still camera depth
+        const { Linv, offset } = disp.toLocal;
+        const eye = [u.eye_model.value.x, u.eye_model.value.y, u.eye_model.value.z].map((v, a) => v - offset[a]);
+        u.pixel_to_dir.value.set(...Linv.flatMap((row) => [0, 1, 2].map((j) => row[0] * P[0][j] + row[1] * P[1][j] + row[2] * P[2][j])));
+        u.origin.value.set(...Linv.map((row) => row[0] * eye[0] + row[1] * eye[1] + row[2] * eye[2]));
+      } else {
+        u.pixel_to_dir.value.set(...P.flat());
+        u.origin.value.copy(u.eye_model.value);
+      }
       u.canvas_height.value = height;
       u.depth_far.value = far * 1.01 + 1e-6;  // beyond every prism vertex
     }
@@ -468,6 +599,7 @@ async function main() {
     drawCamera.projectionMatrixInverse.copy(drawCamera.projectionMatrix).invert();
     renderer.render(scene, drawCamera);
     if (shaderError) throw new Error(`shader: ${shaderError}`);
+    drawn = { view: [...view], K: K.map((row) => [...row]), width, height, light: [...light], frames: (drawn ? drawn.frames : 0) + 1 };
   }
 
   const pixel = new Uint8Array(4);
