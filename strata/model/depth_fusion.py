@@ -4,8 +4,8 @@ thesis §7.1.1), and the whole refinement: hull → depth maps (:mod:`strata.mod
 
 **Consistency.** A depth d_i(p) of view i back-projects to X. It is kept when at least ``consistent`` of i's
 neighbour views j have a depth at X's pixel q_j that agrees with X's own depth in j:
-|d_j(q_j) − z_j(X)| ≤ τ_c (τ_c = ``agreement`` voxels). A wrong match rarely lands on the same point in two
-other views, a right one does; what is left are depths that at least three views agree on.
+|d_j(q_j) − z_j(X)| ≤ τ_c (τ_c = ``agreement`` voxels, see below). A wrong match rarely lands on the
+same point in two other views, a right one does; what is left are depths that at least three views agree on.
 
 **Carving.** The volume is an isotropic grid of voxels over the hull's box (``resolution`` along its longest
 side), voxel centres X. The hull's occupancy is the voxels inside every silhouette they project into (as
@@ -62,10 +62,14 @@ BYTES_PER_VOXEL = 6  # occupancy, its float32 blur and marching cubes' working c
 @dataclass(frozen=True)
 class FusionConfig:
     """Voxels along the hull box's longest side, least agreeing neighbour views for a depth to be kept and how
-    close they must agree (voxels), least views that see a voxel as empty to carve it, how far behind a depth
-    a voxel still counts as that depth's surface (voxels), blur before marching cubes (voxels), and in how many
-    views a carved voxel must fall on a silhouette pixel the carved volume no longer covers to be put back (0:
-    never)."""
+    close they must agree, least views that see a voxel as empty to carve it, how far behind a depth a voxel
+    still counts as that depth's surface, blur before marching cubes, and in how many views a carved voxel
+    must fall on a silhouette pixel the carved volume no longer covers to be put back (0: never).
+
+    Agreement, margin and blur are lengths in voxels of the grid, or of a ``reference``-voxel grid over the same
+    box where the grid is finer: they describe the depth maps' noise, which does not shrink with the voxels.
+    (Counted in the grid's own voxels, a 384 grid tightened them by 1.5 and lego's held-out DT fell from 19.0 to
+    15.8 dB.) A coarser grid keeps them in its own voxels, which its discretization needs."""
 
     resolution: int = 256
     consistent: int = 2
@@ -74,10 +78,13 @@ class FusionConfig:
     margin: float = 3.0
     smooth: float = 0.5
     restore: int = 1
+    reference: int = 256
 
     def checked(self) -> FusionConfig:
         if not 16 <= self.resolution <= 1024:
             raise InputError("--mvs", "fusion resolution", f"{self.resolution} is outside 16..1024")
+        if not 16 <= self.reference <= 1024:
+            raise InputError("--mvs", "fusion reference", f"{self.reference} is outside 16..1024")
         if self.consistent < 0 or self.min_free < 1 or self.restore < 0:
             raise InputError("--mvs", "fusion votes", f"need consistent ≥ 0, min_free ≥ 1 and restore ≥ 0, got "
                              f"{self.consistent}, {self.min_free} and {self.restore}")
@@ -289,18 +296,19 @@ def fuse(cameras: Sequence[Camera], masks: Sequence[np.ndarray], depths: Sequenc
     if lo.shape != (3,) or hi.shape != (3,) or not np.all(np.isfinite(lo)) or not np.all(hi > lo):
         raise InputError("hull", "bounding box", "expected finite lo < hi")
     h = float((hi - lo).max()) / (config.resolution - 1)
+    unit = max(h, float((hi - lo).max()) / (config.reference - 1))  # the tolerances' unit (see FusionConfig)
     lo = lo - 2 * h
     shape = tuple(int(s) for s in np.ceil((hi - lo) / h).astype(np.int64) + 3)
     check_fits(int(np.prod(shape)) * BYTES_PER_VOXEL, "--mvs", "fusion resolution",
                f"the fusion grid {shape[0]}×{shape[1]}×{shape[2]} voxels")
-    kept = consistent_depths(depths, neighbours, config.agreement * h, config.consistent)
+    kept = consistent_depths(depths, neighbours, config.agreement * unit, config.consistent)
     total = sum(int(d.valid.sum()) for d in depths)
     mask_stack, mask_sizes = _stack([np.asarray(m, dtype=np.bool_) for m in masks], False, np.bool_)
     depth_stack, depth_sizes = _stack([d.depth for d in kept], np.nan, np.float32)
     occupancy = np.zeros(shape, dtype=np.bool_)
     carved = np.zeros(shape, dtype=np.bool_)
     _carve(lo, h, np.array(shape, dtype=np.int64), np.stack([c.P for c in cameras]), mask_stack, mask_sizes,
-           np.stack([d.camera.P for d in kept]), depth_stack, depth_sizes, config.margin * h, config.min_free,
+           np.stack([d.camera.P for d in kept]), depth_stack, depth_sizes, config.margin * unit, config.min_free,
            occupancy, carved)
     del mask_stack, depth_stack
     hull_voxels = int(occupancy.sum())
@@ -315,7 +323,7 @@ def fuse(cameras: Sequence[Camera], masks: Sequence[np.ndarray], depths: Sequenc
     volume = np.pad(solid, 1).astype(np.float32)
     del solid
     if config.smooth > 0:
-        volume = ndimage.gaussian_filter(volume, config.smooth)
+        volume = ndimage.gaussian_filter(volume, config.smooth * unit / h)
     verts, faces, _, _ = marching_cubes(volume, level=0.5, spacing=(h, h, h))
     del volume
     verts = verts + (lo - h)

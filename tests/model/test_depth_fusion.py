@@ -114,3 +114,32 @@ def test_the_cli_switch_turns_the_stage_on_and_it_is_off_by_default():
     assert config_of(parser.parse_args([])).mvs is None
     assert config_of(parser.parse_args(["--mvs"])).mvs == MVSConfig()
     assert CaptureConfig().mvs is None
+
+
+def test_a_finer_grid_keeps_the_tolerances_in_length_not_in_voxels(dented):
+    # The depth maps' noise does not shrink with the voxels. Depths made noisy by about one 80-grid voxel
+    # (real matches are that noisy; these synthetic ones are not): with the reference at 80, a 160 grid keeps
+    # the 80 grid's tolerances in length and carves as well as the 80 grid does; counted in its own voxels
+    # (reference 160, the old rule) they halve, fewer noisy depths agree, and the error grows.
+    cameras, images, masks, hull = dented
+    from dataclasses import replace
+
+    from strata.model.plane_sweep import prepare, sweep_depths
+
+    photos = lambda i: images[i][..., :3]  # noqa: E731
+    inputs = prepare(cameras, photos, hull, CONFIG.sweep)
+    clean, _ = sweep_depths(cameras, photos, hull, CONFIG.sweep, None, inputs)
+    rng = np.random.default_rng(0)
+    voxel = float(np.ptp(np.asarray(hull.bounds()), axis=0).max()) / 79
+    depths = [replace(d, depth=(d.depth + rng.normal(0, voxel, d.depth.shape)).astype(np.float32)) for d in clean]
+
+    def error(**fusion) -> float:
+        mesh = fuse(cameras, masks, depths, inputs.neighbours, hull.bounds(), FusionConfig(**fusion)).mesh
+        return float(np.abs(dented_box_sdf(_samples(mesh))).mean())
+
+    coarse, fine, tightened = error(resolution=80, reference=80), error(resolution=160, reference=80), \
+        error(resolution=160, reference=160)
+    print(f"mean |sdf|: 80 grid {coarse:.4f}, 160 grid {fine:.4f}, 160 grid with tolerances in its voxels "
+          f"{tightened:.4f}")
+    assert fine < 1.2 * coarse  # measured 0.0221 against 0.0224
+    assert tightened > 1.2 * fine  # measured 0.0362
