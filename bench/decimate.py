@@ -1,75 +1,154 @@
-"""Decimation of visual hulls: Strata's manifold-keeping quadric collapse against fast-simplification.
+"""Decimation of visual hulls: Strata's manifold-keeping quadric collapse against the libraries that do it.
 
 For the demo object's hull (N=192) and, where ../shared/data is present, the dino (recipe masks) and lego
-(alpha) hulls at N=256, each decimated to 2k, 10k and 50k faces: time, faces reached, watertightness, and
-volume IoU against the full surface. fast-simplification (Fast-Quadric-Mesh-Simplification) is the
-baseline; it is not a Strata dependency: `pip install fast-simplification` to include it.
+(alpha) hulls at N=256 (``--hulls``: ``name:N[:views]``, e.g. ``lego:512:40``, the hull of ``strata hull
+--resolution 512`` on 40 evenly spaced views), each decimated to 2k, 10k and 50k faces (``--targets``) by every
+candidate that is installed: time, peak memory above the RSS before the call, faces reached, watertightness
+(trimesh), non-manifold edges (edges of more than two faces, our own check), and volume IoU against the full
+surface. The candidates besides ours are not Strata dependencies; install them to include them:
+fast-simplification (Fast-Quadric-Mesh-Simplification), pyfqmr (the same algorithm, another binding),
+meshoptimizer (the PyPI wrapper of zeux's simplifier, whose collapses keep vertices in place).
 """
 
 from __future__ import annotations
 
 import argparse
+import gc
+import importlib
 import tempfile
-import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import trimesh
+from workers import rss_mb
 
 from strata.capture.formats import load_capture
 from strata.capture.hull import HullConfig, visual_hull
 from strata.capture.segment import threshold_recipe
+from strata.core.profile import StageLog
 from strata.eval.volume import volume_iou
+from strata.model.displacement_bake import nonmanifold_edges
 from strata.model.simplify import decimate
 from strata.synthetic.turntable import write_synthetic_capture
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
-
-try:
-    import fast_simplification
-except ImportError:  # the baseline is optional
-    fast_simplification = None
+FOLDERS = {"dino": "middlebury_dinoSparseRing", "lego": "nerf_synthetic_lego_train"}
 
 
-def hulls(data: Path, tmp: Path):
-    demo = load_capture(write_synthetic_capture(tmp / "demo"))
-    yield "demo N=192", visual_hull(demo.cameras, demo.all_masks(), HullConfig(resolution=192))
-    if (data / "middlebury_dinoSparseRing").is_dir():
-        dino = load_capture(data / "middlebury_dinoSparseRing")
-        masks = [threshold_recipe(dino.image(i)) for i in range(len(dino))]
-        yield "dino N=256", visual_hull(dino.cameras, masks, HullConfig(resolution=256))
-    if (data / "nerf_synthetic_lego_train").is_dir():
-        lego = load_capture(data / "nerf_synthetic_lego_train")
-        yield "lego N=256", visual_hull(lego.cameras, lego.all_masks(), HullConfig(resolution=256))
+def _optional(module: str):
+    try:
+        return importlib.import_module(module)
+    except ImportError:  # a baseline that is not installed is left out
+        return None
 
 
-def row(name: str, v: np.ndarray, f: np.ndarray, seconds: float, full) -> str:
-    mesh = trimesh.Trimesh(v, f, process=False)
-    return (f"{name} {seconds:5.2f} s, {len(f):6d} faces, watertight {'yes' if mesh.is_watertight else 'no '}, "
-            f"volume IoU {volume_iou(v, f, full.vertices, full.faces):.4f}")
+def _fast_simplification(v: np.ndarray, f: np.ndarray, target: int) -> tuple[np.ndarray, np.ndarray]:
+    return _optional("fast_simplification").simplify(v, f, target_reduction=1 - target / len(f))
+
+
+def _pyfqmr(v: np.ndarray, f: np.ndarray, target: int) -> tuple[np.ndarray, np.ndarray]:
+    simplifier = _optional("pyfqmr").Simplify()
+    simplifier.setMesh(v, f)
+    simplifier.simplify_mesh(target_count=target, preserve_border=True, verbose=False)
+    v2, f2, _ = simplifier.getMesh()
+    return v2, f2
+
+
+def _meshoptimizer(v: np.ndarray, f: np.ndarray, target: int) -> tuple[np.ndarray, np.ndarray]:
+    meshopt = _optional("meshoptimizer")
+    indices = np.ascontiguousarray(f, dtype=np.uint32).ravel()
+    out = np.empty_like(indices)
+    # the error bound is relative to the mesh's extent: 1 lets the face target alone decide where it stops
+    count = meshopt.simplify(out, indices, np.ascontiguousarray(v, dtype=np.float32), target_index_count=3 * target,
+                             target_error=1.0)
+    kept = out[:count].reshape(-1, 3).astype(np.int64)
+    used = np.zeros(len(v), dtype=bool)
+    used[kept.ravel()] = True  # it keeps the input's vertex array: drop the vertices no face uses
+    return np.asarray(v)[used], (np.cumsum(used) - 1)[kept]
+
+
+# name → (module it needs or None, decimate(vertices, faces, target faces) → (vertices, faces))
+CANDIDATES: dict[str, tuple[str | None, Callable[[np.ndarray, np.ndarray, int], tuple[np.ndarray, np.ndarray]]]] = {
+    "strata": (None, decimate),
+    "fast-simplification": ("fast_simplification", _fast_simplification),
+    "pyfqmr": ("pyfqmr", _pyfqmr),
+    "meshoptimizer": ("meshoptimizer", _meshoptimizer),
+}
+
+
+def _evenly_spaced(count: int, k: int | None) -> list[int]:
+    return list(range(count)) if k is None or k >= count else sorted({int(i * count / k) for i in range(k)})
+
+
+def hulls(data: Path, tmp: Path, specs: list[str]):
+    """(label, hull) for each ``name:N[:views]`` spec whose capture is present."""
+    for spec in specs:
+        name, n, *views = spec.split(":")
+        if name == "demo":
+            capture = load_capture(write_synthetic_capture(tmp / "demo"))
+        elif (data / FOLDERS[name]).is_dir():
+            capture = load_capture(data / FOLDERS[name])
+        else:
+            print(f"{spec}: {data / FOLDERS[name]} is absent, left out")
+            continue
+        chosen = _evenly_spaced(len(capture), int(views[0]) if views else None)
+        masks = [threshold_recipe(capture.image(i)) if name == "dino" else capture.mask(i) for i in chosen]
+        yield (f"{name} N={n}, {len(chosen)} views",
+               visual_hull([capture.cameras[i] for i in chosen], masks, HullConfig(resolution=int(n))))
+
+
+def measure(method: Callable, v: np.ndarray, f: np.ndarray, target: int, full) -> dict:
+    gc.collect()
+    before = rss_mb()
+    log = StageLog()  # resets the kernel's high-water mark first (ru_maxrss is never reset), then reads it
+    with log.stage("decimate"):
+        v2, f2 = method(v, f, target)
+    seconds, peak = log.stages["decimate"]["seconds"], log.stages["decimate"]["peak_mb"] - before
+    mesh = trimesh.Trimesh(v2, f2, process=False)
+    return {"seconds": seconds, "peak_mb": peak, "faces": len(f2), "watertight": bool(mesh.is_watertight),
+            "nonmanifold": nonmanifold_edges(np.asarray(f2)),
+            "iou": volume_iou(v2, f2, full.positions, full.faces)}
+
+
+def row(m: dict) -> str:
+    return (f"{m['seconds']:6.2f} s, {m['peak_mb']:6.0f} MB, {m['faces']:6d} faces, watertight "
+            f"{'yes' if m['watertight'] else 'no '}, non-manifold edges {m['nonmanifold']:4d}, volume IoU "
+            f"{m['iou']:.4f}")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", type=Path, default=DATA)
     parser.add_argument("--targets", default="2000,10000,50000")
+    parser.add_argument("--hulls", default="demo:192,dino:256,lego:256", help="name:N[:views], comma-separated "
+                        "(names: demo, dino, lego)")
+    parser.add_argument("--methods", default=",".join(CANDIDATES), help="candidates, comma-separated (ours first: "
+                        "the others' time ratios are against it)")
     args = parser.parse_args()
+    methods = {}
+    for name in args.methods.split(","):
+        module, method = CANDIDATES[name]
+        if module is None or _optional(module) is not None:
+            methods[name] = method
+        else:
+            print(f"{name}: not installed (pip install {name}), left out")
     box = trimesh.creation.icosphere(2)
-    decimate(box.vertices, box.faces, 100)  # compile outside the timing
+    for method in methods.values():  # compile and load outside the timing
+        method(np.asarray(box.vertices), np.asarray(box.faces), 100)
     with tempfile.TemporaryDirectory() as tmp:
-        for name, hull in hulls(args.data, Path(tmp)):
-            print(f"{name}: {len(hull.mesh.faces)} faces")
+        for label, hull in hulls(args.data, Path(tmp), args.hulls.split(",")):
+            full = trimesh.Trimesh(hull.mesh.positions, hull.mesh.faces, process=False)
+            print(f"{label}: {len(hull.mesh.faces)} faces, watertight {'yes' if full.is_watertight else 'no'}, "
+                  f"non-manifold edges {nonmanifold_edges(hull.mesh.faces)}, Euler characteristic "
+                  f"{full.euler_number}")
             for target in (int(t) for t in args.targets.split(",")):
-                t0 = time.perf_counter()
-                v, f = decimate(hull.mesh.positions, hull.mesh.faces, target)
-                ours = time.perf_counter() - t0
-                print(f"  -> {target:6d}  strata {row('', v, f, ours, hull)}")
-                if fast_simplification is not None:
-                    t0 = time.perf_counter()
-                    v2, f2 = fast_simplification.simplify(hull.mesh.positions, hull.mesh.faces,
-                                                          target_reduction=1 - target / len(hull.mesh.faces))
-                    fast = time.perf_counter() - t0
-                    print(f"          fast   {row('', v2, f2, fast, hull)}   (time ratio {ours / fast:.1f}×)")
+                first = None
+                for name, method in methods.items():
+                    m = measure(method, hull.mesh.positions, hull.mesh.faces, target, hull.mesh)
+                    first = first or m
+                    print(f"  -> {target:6d} {name:20s} {row(m)}   (time {m['seconds'] / first['seconds']:.2f}× the "
+                          f"first)")
 
 
 if __name__ == "__main__":

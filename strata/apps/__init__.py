@@ -1,2 +1,3 @@
-"""Apps: the interactive windows — ``strata view`` (viewer/) and ``strata edit-tracks`` (track_editor/) — on one
-GLFW window helper (window.py). They drive the renderers; no layer below imports them."""
+"""Apps: what users run on top of the renderers and the capture system — the interactive windows (``strata view``
+in viewer/, ``strata edit-tracks`` in track_editor/, on one GLFW window helper, window.py), the web viewer (web/),
+the Blender add-on (blender/) and batch capture on Dask (batch.py). No layer below imports them."""

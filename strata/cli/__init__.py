@@ -20,7 +20,7 @@ from strata.core.errors import InputError
 
 # Each entry is a module strata/cli/<name>.py; a new command is one new module and one entry here.
 COMMAND_MODULES: tuple[str, ...] = ("demo", "import_capture", "calibrate", "segment", "hull", "relight", "render",
-                                    "view", "planar", "blender", "scan", "cameras",
+                                    "view", "planar", "blender", "scan", "batch", "cameras",
                                     "capture", "eval", "track", "edit_tracks", "sfm", "displace", "relief", "web")
 
 
