@@ -1,5 +1,6 @@
-"""``strata blender addon -o FILE.zip`` and ``strata blender render MODEL --cameras C.json -o DIR``: Strata models in
-Blender (issue 16, docs/blender.md).
+"""Strata models in Blender: ``strata blender addon`` writes the add-on, ``strata blender render`` draws through it.
+
+Issue 16, docs/blender.md.
 
 ``addon`` writes the installable Blender add-on (Blender 4.2+: Edit → Preferences → Add-ons → Install from Disk),
 which imports a Strata ``.glb`` with its dynamic texture as a shader node graph. ``render`` draws each camera of a

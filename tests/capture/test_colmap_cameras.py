@@ -32,7 +32,9 @@ from strata.synthetic.textured_object import (  # noqa: E402
     textured_views,
 )
 
-TUNED = ["--camera-model", "SIMPLE_PINHOLE", "--shared-intrinsics"]
+# one thread: COLMAP's threaded matching and mapping order their work differently run to run, so only a single
+# thread makes the fixed seed give the same cameras (under the suite's load two threads gave a 5 % focal error)
+TUNED = ["--camera-model", "SIMPLE_PINHOLE", "--shared-intrinsics", "--threads", "1"]
 
 
 @pytest.fixture(scope="module")
