@@ -13,7 +13,6 @@ import os
 import re
 import subprocess
 import zipfile
-from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -26,20 +25,10 @@ from strata.apps.blender.strata_blender.cameras import blender_camera, projectio
 from strata.apps.blender.strata_blender.glb import padded_sphere_table
 from strata.cli import main
 from strata.core.camera import Camera, intrinsics, look_at
-from strata.core.colour import srgb_to_linear
 from strata.core.errors import InputError
-from strata.eval.relight import psnr, to_surface_frame
-from strata.exchange.model_file import write_displaced_glb, write_model_glb
+from strata.eval.relight import psnr
 from strata.model import direction_lut
-from strata.model.dynamic_texture import DynamicTextureConfig
-from strata.model.image_plane import image_plane
-from strata.model.orientation import capture_orientation
-from strata.model.relief import relief_displacement
-from strata.model.relightable import fit_relightable
-from strata.synthetic.turntable import turntable_cameras
-from tests.fixtures.displacement_maps import sphere_map
-from tests.fixtures.gpu_scenes import view_dependent_model
-from tests.fixtures.lit_captures import relief_capture
+from tests.fixtures.model_kinds import write_model_kinds
 
 pytestmark = pytest.mark.slow
 MIN_PSNR = 30.0
@@ -66,16 +55,7 @@ def models(tmp_path_factory):
     """A view-dependent sphere under a turntable's +Y-up root rotation, a relightable relief on CAPTURE's image
     plane, a displacement map without a dynamic texture and one with (three tiers)."""
     d = tmp_path_factory.mktemp("blender")
-    write_model_glb(d / "view.glb", view_dependent_model(), capture_orientation(turntable_cameras(12), np.zeros(3)))
-    photos, lights = relief_capture(count=12, size=40)
-    linear = np.stack([srgb_to_linear(p[:32] / 255.0) for p in photos]).astype(np.float32)
-    model = fit_relightable(linear, to_surface_frame(lights), DynamicTextureConfig(basis=(5, 2, 2)), 12).stored()
-    plane = image_plane(CAPTURE)
-    write_model_glb(d / "relight.glb", replace(model, mesh=plane.quad()),
-                    capture_orientation([CAPTURE], plane.translation), plane)
-    write_displaced_glb(d / "displaced.glb", sphere_map(1, 64))
-    y, x = np.mgrid[0:32, 0:40] / 40
-    write_displaced_glb(d / "three.glb", relief_displacement(model.mesh, 0.08 * np.sin(9 * x) * np.cos(7 * y)), model)
+    write_model_kinds(d, CAPTURE)
     return d
 
 

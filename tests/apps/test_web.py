@@ -33,20 +33,14 @@ from strata.apps.web.chromium import Chromium, find_chromium
 from strata.apps.web.server import Served
 from strata.cli import main
 from strata.core.camera import Camera, intrinsics, look_at
-from strata.core.colour import srgb_to_linear
 from strata.core.errors import InputError
-from strata.eval.relight import psnr, to_surface_frame
-from strata.exchange.model_file import write_displaced_glb, write_model_glb
-from strata.model.dynamic_texture import DynamicTextureConfig
+from strata.eval.relight import psnr
+from strata.exchange.model_file import write_displaced_glb
 from strata.model.image_plane import image_plane
 from strata.model.orientation import capture_orientation
 from strata.model.relief import relief_displacement
-from strata.model.relightable import fit_relightable
 from strata.render.gpu.context import UnsupportedTechnique, create_context
-from strata.synthetic.turntable import turntable_cameras
-from tests.fixtures.displacement_maps import sphere_map
-from tests.fixtures.gpu_scenes import view_dependent_model
-from tests.fixtures.lit_captures import relief_capture
+from tests.fixtures.model_kinds import write_model_kinds
 
 pytestmark = pytest.mark.web
 
@@ -76,18 +70,8 @@ def models(tmp_path_factory):
     """A view-dependent sphere (with a turntable's +Y-up rotation on its root) and a relightable relief placed in
     CAPTURE's world (the node tree with the capture camera)."""
     d = tmp_path_factory.mktemp("web")
-    orientation = capture_orientation(turntable_cameras(12), np.zeros(3))
-    write_model_glb(d / "view.glb", view_dependent_model(), orientation)
-    photos, lights = relief_capture(count=12, size=40)
-    photos = [p[:32] for p in photos]
-    linear = np.stack([srgb_to_linear(p / 255.0) for p in photos]).astype(np.float32)
-    model = fit_relightable(linear, to_surface_frame(lights), DynamicTextureConfig(basis=(5, 2, 2)), 12).stored()
-    plane = image_plane(CAPTURE)
-    write_model_glb(d / "relight.glb", replace(model, mesh=plane.quad()),
-                    capture_orientation([CAPTURE], plane.translation), plane)
-    write_displaced_glb(d / "displaced.glb", sphere_map(1, 64))
+    model, plane = write_model_kinds(d, CAPTURE)
     y, x = np.mgrid[0:32, 0:40] / 40
-    write_displaced_glb(d / "three.glb", relief_displacement(model.mesh, 0.08 * np.sin(9 * x) * np.cos(7 * y)), model)
     # reliefs as `strata relief build` writes them: the displaced quad on CAPTURE's image plane (a parallelogram:
     # CAPTURE has skew), shaded (no texture) and three-tier; steep enough that the planar caster's 32 fixed samples
     # and the tetrahedral caster's variable rate differ (26–29 dB between them at the grazing view)
