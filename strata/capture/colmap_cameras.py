@@ -133,7 +133,8 @@ def compare_cameras(estimated: Sequence[Camera], reference: Sequence[Camera]) ->
     return CameraComparison(float(focal), errors, radius)
 
 
-def _pycolmap() -> ModuleType:
+def import_pycolmap() -> ModuleType:
+    """pycolmap, or an InputError saying how to install it (public: the COLMAP reader undistorts through it)."""
     # Imported where used: pycolmap is a large wheel, and the rest of strata works without it.
     try:
         import pycolmap
@@ -153,7 +154,7 @@ def pinhole_camera(R: np.ndarray, t: np.ndarray, pinhole: pycolmap.Camera, name:
 def undistorted(camera: pycolmap.Camera, pixels: np.ndarray, mask: np.ndarray | None = None
                 ) -> tuple[pycolmap.Camera, np.ndarray, np.ndarray | None]:
     """(PINHOLE camera, undistorted pixels, undistorted mask or None) of a pycolmap camera and its photo."""
-    pycolmap = _pycolmap()
+    pycolmap = import_pycolmap()
     if camera.model.name in DISTORTION_FREE:
         fx, fy, cx, cy = (camera.params[0], camera.params[0], *camera.params[1:3]) if len(camera.params) == 3 \
             else camera.params
@@ -287,7 +288,7 @@ def _similarity(a: pycolmap.Reconstruction, b: pycolmap.Reconstruction, common: 
 def _merge(models: list[pycolmap.Reconstruction], database: Path, image_dir: Path, work: Path,
            options: pycolmap.IncrementalPipelineOptions) -> pycolmap.Reconstruction:
     """The largest model with every other model that shares ≥ 2 views with it merged in (docstring, step 4)."""
-    pycolmap = _pycolmap()
+    pycolmap = import_pycolmap()
     base, rest = models[0], list(models[1:])
     db = pycolmap.Database.open(database)
     merged_any = True
@@ -345,7 +346,7 @@ def estimate_cameras(folder: str | Path, work: Path, config: CamerasConfig | Non
     InputError when no model registers.
     """
     config = (config or CamerasConfig()).validated()
-    pycolmap = _pycolmap()
+    pycolmap = import_pycolmap()
     folder = Path(folder)
     photos, masks = photos_in(folder)
     image_dir = photos[0].parent

@@ -84,7 +84,7 @@ def _replace(path: Path, line: int, index: int, value: str) -> None:
 
 
 @pytest.mark.parametrize(("file", "line", "index", "value", "field", "message"), [
-    ("cameras.txt", 3, 1, "FULL_OPENCV", "line 3 (camera 1).MODEL", "not supported"),
+    ("cameras.txt", 3, 1, "FISH", "line 3 (camera 1).MODEL", "FISH is not"),
     ("cameras.txt", 4, 7, "1e400", "line 4 (camera 2).PARAMS", "non-finite"),
     ("cameras.txt", 4, 7, "x", "line 4 (camera 2).PARAMS", "not a number"),
     ("cameras.txt", 3, 2, "-14", "line 3 (camera 1).WIDTH", "whole number"),
@@ -117,6 +117,19 @@ def test_distortion_and_parameter_count(tmp_path: Path) -> None:
     assert (err.value.source, err.value.field) == (str(cameras_txt), "line 1 (camera 1).PARAMS")
     cameras_txt.write_text(f"1 PINHOLE {W} {H} 30 7 4.5\n")
     with pytest.raises(InputError, match="takes 4 parameters"):
+        read_colmap(tmp_path)
+
+
+def test_other_pycolmap_models_are_read_but_left_to_strata_import(tmp_path: Path) -> None:
+    pytest.importorskip("pycolmap")
+    source = write_colmap(tmp_path, random_cameras(np.random.default_rng(19), ["a.png"], W, H))
+    cameras_txt = source.parent / "cameras.txt"
+    cameras_txt.write_text(f"1 FULL_OPENCV {W} {H} 30 30 7 4.5 0 0 0 0 0 0 0 0\n")
+    with pytest.raises(InputError, match=r"FULL_OPENCV model\) is not read here: `strata import` undistorts") as err:
+        read_colmap(tmp_path)
+    assert (err.value.source, err.value.field) == (str(cameras_txt), "line 1 (camera 1).MODEL")
+    cameras_txt.write_text(f"1 FULL_OPENCV {W} {H} 30 30 7 4.5\n")  # its parameter list comes from pycolmap
+    with pytest.raises(InputError, match=r"takes 12 parameters \(fx fy cx cy k1 k2 p1 p2 k3 k4 k5 k6\)"):
         read_colmap(tmp_path)
 
 
