@@ -388,7 +388,10 @@ def test_serve_prints_the_url_serves_the_site_and_stops_on_ctrl_c(models):
         glb = urllib.request.urlopen(url + "model.glb", timeout=10).read()
         assert glb == (models / "view.glb").read_bytes()
         proc.send_signal(signal.SIGINT)
-        assert proc.wait(20) == 0
+        # communicate, not wait: it drains the pipes, so the server can never block on a full stderr while it
+        # stops; 60 s because a loaded 2-core CI machine once took more than 20
+        _, err = proc.communicate(timeout=60)
+        assert proc.returncode == 0, err
     finally:
         if proc.poll() is None:
             proc.kill()
