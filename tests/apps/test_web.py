@@ -377,9 +377,13 @@ def test_web_says_in_one_line_when_three_is_missing(models, tmp_path, capsys, mo
 def test_serve_prints_the_url_serves_the_site_and_stops_on_ctrl_c(models):
     if not _three_available():
         pytest.skip("three.js is not installed (make web)")
+    # SIGINT at its default in the child, as an interactive shell gives it: a suite started as a background job of
+    # a non-interactive shell (`make test &` in a script) has SIGINT ignored, that is inherited through exec, and
+    # Python then installs no KeyboardInterrupt handler, so the server would never stop
     proc = subprocess.Popen([sys.executable, "-m", "strata", "serve", str(models / "view.glb"), "--port", "0"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
+                            env={**os.environ, "PYTHONUNBUFFERED": "1"},
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         line = proc.stdout.readline()
         assert line.startswith("serving ") and "http://127.0.0.1:" in line, line
@@ -388,9 +392,8 @@ def test_serve_prints_the_url_serves_the_site_and_stops_on_ctrl_c(models):
         glb = urllib.request.urlopen(url + "model.glb", timeout=10).read()
         assert glb == (models / "view.glb").read_bytes()
         proc.send_signal(signal.SIGINT)
-        # communicate, not wait: it drains the pipes, so the server can never block on a full stderr while it
-        # stops; 60 s because a loaded 2-core CI machine once took more than 20
-        _, err = proc.communicate(timeout=60)
+        # communicate, not wait: it drains the pipes, so the server can never block on a full stderr while it stops
+        _, err = proc.communicate(timeout=30)
         assert proc.returncode == 0, err
     finally:
         if proc.poll() is None:
