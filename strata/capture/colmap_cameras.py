@@ -23,7 +23,17 @@
    the shared centres, T = mean(C_a − s Q C_b). The smaller model's other views are added to the larger one
    with their poses carried over, every point is re-triangulated from the database's matches and the whole
    is bundle adjusted (Cauchy loss). Repeated until no model can be merged; the largest model is kept.
-5. *Undistortion* to PINHOLE: COLMAP's undistorted pinhole (same focal, the largest image without blank
+5. *Turntable* (with the turntable prior): the cameras are adjusted as one camera before an object turned
+   about one axis, R_i = Rot(b, θ_i), t_i = q (:mod:`strata.capture.turntable`), every point re-triangulated
+   from the database through the adjusted cameras and adjusted again, until no view turns by more than
+   :data:`TURNTABLE_STILL`. A partial model the merge left out (sharing fewer than two views) is adjusted as
+   a turntable of its own and joined through one shared view, the scale given by the camera's distance from
+   the axis (:func:`_join_on_axis`). On a narrow field of view the free adjustment of a merged ring does not converge
+   and leaves the views' silhouettes disagreeing (the dino: hull reprojection IoU 0.71) while its features
+   reproject to 0.66 px; the axis takes that freedom away. The result is kept only where it explains the
+   features nearly as well as the free cameras (mean error ≤ :data:`TURNTABLE_MAX_RATIO` times theirs, keeping
+   ≥ :data:`TURNTABLE_MIN_KEPT` of their observations): a ring that is no turntable keeps its free cameras.
+6. *Undistortion* to PINHOLE: COLMAP's undistorted pinhole (same focal, the largest image without blank
    pixels); each output pixel p is mapped to the distorted photo by u = π_d(π_p⁻¹(p)) and sampled (bilinear
    for colour, nearest for masks). Cameras without distortion parameters are copied as they are.
 
@@ -47,6 +57,7 @@ import numpy as np
 from strata.capture.capture import Capture
 from strata.capture.factorization import align_similarity
 from strata.capture.segment import threshold_recipe
+from strata.capture.turntable import PRINCIPAL_POINT, Turntable, adjust_turntable, fit_turntable
 from strata.core.camera import Camera
 from strata.core.errors import InputError
 from strata.core.images import list_images, read_image, read_mask, write_png
@@ -61,6 +72,15 @@ DISTORTION_FREE = ("SIMPLE_PINHOLE", "PINHOLE")
 MIN_PHOTOS = 3
 BA_ITERATIONS = 500  # the merged model's adjustment: COLMAP's 100 stop short of convergence on the dino
 MERGE_MAX_ERROR = 2.0  # px: a merged model whose mean reprojection error exceeds this is refused
+# The turntable adjustment is kept when its mean reprojection error is at most this many times the free
+# model's: 0.87–0.89 on the dino ring and 0.40–0.72 on the synthetic box's ring (turntables), against 2.0 (and
+# 59 % of the observations kept) and 1.4 (85 % kept) on a synthetic ring alternating between two elevations.
+TURNTABLE_MAX_RATIO = 1.5
+TURNTABLE_MIN_KEPT = 0.9  # ... and it keeps at least this fraction of the free model's observations
+TURNTABLE_ROUNDS = 3  # re-triangulations: the dino's worst seed settled after two (centres 5.7 → 0.4 → 0.3 %)
+AXIS_AGREEMENT = 2.0  # degrees: partial turntables are joined only if their axes agree so well (dino: 0.09°)
+TURNTABLE_STILL = 0.01  # degrees: a round that turns no view by more than this ends them
+FILTER_MAX_ERROR = 4.0  # px: COLMAP's mapper drops observations farther than this from their projection
 
 
 @dataclass(frozen=True)
@@ -82,6 +102,7 @@ class CamerasConfig:
     init_min_inliers: int = 50  # verified matches of the initial pair (COLMAP: 100)
     abs_pose_min_inliers: int = 12
     merge: bool = True
+    turntable_adjust: bool = True  # with `turntable`: adjust as one camera turning about one axis, if that fits
     threads: int = 2
     seed: int = 1
 
@@ -111,6 +132,8 @@ class CamerasResult:
     focal: float  # px, median f_x of the output cameras
     models: list[int]  # views in each model the mapper made (before merging), largest first
     pairs: int  # verified image pairs
+    free_error: float | None = None  # px, before the turntable adjustment, where it was tried
+    turntable: bool = False  # whether the turntable adjustment was kept
 
 
 @dataclass(frozen=True)
@@ -285,11 +308,26 @@ def _similarity(a: pycolmap.Reconstruction, b: pycolmap.Reconstruction, common: 
     return s, Q, (Ca - s * (Q @ Cb.T).T).mean(axis=0)
 
 
-def _merge(models: list[pycolmap.Reconstruction], database: Path, image_dir: Path, work: Path,
-           options: pycolmap.IncrementalPipelineOptions) -> pycolmap.Reconstruction:
-    """The largest model with every other model that shares ≥ 2 views with it merged in (docstring, step 4)."""
+def _add_views(base: pycolmap.Reconstruction, moved: pycolmap.Reconstruction, new: Sequence[int],
+               db: pycolmap.Database) -> None:
+    """Add the views ``new`` of ``moved`` (already in ``base``'s frame) to ``base`` with their poses, no points."""
     pycolmap = import_pycolmap()
-    base, rest = models[0], list(models[1:])
+    for i in new:
+        image = moved.image(i)
+        if not base.exists_camera(image.camera_id):  # per-photo intrinsics: bring its camera along
+            base.add_camera_with_trivial_rig(moved.cameras[image.camera_id])
+        added = pycolmap.Image(name=image.name, keypoints=db.read_keypoints(i)[:, :2], camera_id=image.camera_id,
+                               image_id=i)
+        base.add_image_with_trivial_frame(added, image.cam_from_world())
+
+
+def _merge(models: list[pycolmap.Reconstruction], database: Path, image_dir: Path, work: Path,
+           options: pycolmap.IncrementalPipelineOptions
+           ) -> tuple[pycolmap.Reconstruction, list[pycolmap.Reconstruction]]:
+    """The largest model with every other model that shares ≥ 2 views with it merged in (docstring, step 4),
+    and the models left out."""
+    pycolmap = import_pycolmap()
+    base, rest, refused = models[0], list(models[1:]), []
     db = pycolmap.Database.open(database)
     merged_any = True
     while merged_any and rest:
@@ -304,13 +342,7 @@ def _merge(models: list[pycolmap.Reconstruction], database: Path, image_dir: Pat
             kept = pycolmap.Reconstruction(base)
             moved = pycolmap.Reconstruction(other)
             moved.transform(pycolmap.Sim3d(s, pycolmap.Rotation3d(Q), T))
-            for i in new:
-                image = moved.image(i)
-                if not base.exists_camera(image.camera_id):  # per-photo intrinsics: bring its camera along
-                    base.add_camera_with_trivial_rig(moved.cameras[image.camera_id])
-                added = pycolmap.Image(name=image.name, keypoints=db.read_keypoints(i)[:, :2],
-                                       camera_id=image.camera_id, image_id=i)
-                base.add_image_with_trivial_frame(added, image.cam_from_world())
+            _add_views(base, moved, new, db)
             rest.remove(other)
             merged_any = True
             out = work / f"merged{len(rest)}"
@@ -329,11 +361,128 @@ def _merge(models: list[pycolmap.Reconstruction], database: Path, image_dir: Pat
                 base = candidate
             else:
                 base = kept
+                refused.append(other)
     db.close()
-    return base
+    return base, rest + refused
 
 
-STAGES = ("features", "matching", "mapping", "merging", "undistorting")
+def turntable_adjusted(model: pycolmap.Reconstruction, order: Sequence[str]
+                       ) -> tuple[pycolmap.Reconstruction, Turntable] | None:
+    """A copy of ``model`` adjusted as a turntable (:mod:`strata.capture.turntable`) and the turntable (in the
+    copy's frame, view i at R = Rot(b, θ_i), t = q), or None where its camera model has no turntable
+    projection, the views do not turn far enough to find an axis, or it has no points.
+
+    ``order`` names the photos in ring order; the first registered one is the reference view.
+    """
+    pycolmap = import_pycolmap()
+    ids = sorted(model.reg_image_ids(), key=lambda i: order.index(model.image(i).name))
+    cam_ids = sorted({model.image(i).camera_id for i in ids})
+    models = {model.cameras[c].model.name for c in cam_ids}
+    if len(models) != 1 or next(iter(models)) not in PRINCIPAL_POINT or not model.num_points3D():
+        return None
+    poses = [model.image(i).cam_from_world() for i in ids]
+    R = [p.rotation.matrix() for p in poses]
+    t = [np.asarray(p.translation) for p in poses]
+    start = fit_turntable(R, t)
+    if start is None:
+        return None
+    view_of = {image_id: v for v, image_id in enumerate(ids)}
+    point_ids = list(model.point3D_ids())
+    views, point_index, uv, elements = [], [], [], []
+    for j, pid in enumerate(point_ids):
+        for el in model.point3D(pid).track.elements:
+            views.append(view_of[el.image_id])
+            point_index.append(j)
+            uv.append(model.image(el.image_id).point2D(el.point2D_idx).xy)
+            elements.append((pid, el.image_id, el.point2D_idx))
+    X = np.array([model.point3D(pid).xyz for pid in point_ids])
+    Y = X @ R[0].T + t[0]  # into the reference view's camera frame
+    result = adjust_turntable(next(iter(models)), [np.asarray(model.cameras[c].params) for c in cam_ids],
+                              np.array([cam_ids.index(model.image(i).camera_id) for i in ids]), np.array(views),
+                              np.array(point_index), np.array(uv), Y, start)
+    out = pycolmap.Reconstruction(model)
+    for c, params in zip(cam_ids, result.params, strict=True):
+        out.cameras[c].params = params
+    for image_id, (rot, trans) in zip(ids, result.poses(), strict=True):
+        image = out.image(image_id)
+        out.frame(image.frame_id).set_cam_from_world(image.camera_id,
+                                                     pycolmap.Rigid3d(pycolmap.Rotation3d(rot), trans))
+    for pid, x in zip(point_ids, result.points, strict=True):
+        out.point3D(pid).xyz = x
+    # As COLMAP's mapper does after each adjustment, observations the cameras no longer explain are dropped
+    # (a point left with fewer than two goes with them).
+    for (pid, image_id, idx), error in zip(elements, result.errors, strict=True):
+        if error > FILTER_MAX_ERROR and out.exists_point3D(pid):
+            if out.point3D(pid).track.length() <= 2:
+                out.delete_point3D(pid)
+            else:
+                out.delete_observation(image_id, idx)
+    out.update_point_3d_errors()
+    return out, result.turntable
+
+
+def _join_on_axis(model: pycolmap.Reconstruction, table: Turntable, other: pycolmap.Reconstruction,
+                  other_table: Turntable, database: Path) -> list[int]:
+    """Add to ``model`` the views of ``other`` (a partial model, adjusted as a turntable too) it lacks, when the
+    two share at least one view, and return their ids.
+
+    Both are turntables seen by one camera, so one shared view i relates them: X_a = s Q X_b + T with
+    Q = R_a,iᵀ R_b,i, s = |q_a| / |q_b| (q ⟂ b: the camera's distance from the axis, the same in both) and
+    T = R_a,iᵀ (s q_b − q_a); with several shared views Q is their chordal mean and T their mean. Refused
+    when Q does not carry one axis onto the other within :data:`AXIS_AGREEMENT`.
+    """
+    pycolmap = import_pycolmap()
+    common = model.find_common_reg_image_ids(other)
+    new = [i for i in other.reg_image_ids() if not model.exists_image(i)]
+    if not common or not new:
+        return []
+    Ra = [model.image(i).cam_from_world().rotation.matrix() for i, _ in common]
+    Rb = [other.image(j).cam_from_world().rotation.matrix() for _, j in common]
+    U, _, Vt = np.linalg.svd(sum(ra.T @ rb for ra, rb in zip(Ra, Rb, strict=True)))
+    Q = U @ np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))]) @ Vt
+    if np.degrees(np.arccos(min(1.0, abs(float((Q @ other_table.axis) @ table.axis))))) > AXIS_AGREEMENT:
+        return []
+    s = float(np.linalg.norm(table.centre) / np.linalg.norm(other_table.centre))
+    T = np.mean([ra.T @ (s * other_table.centre - table.centre) for ra in Ra], axis=0)
+    moved = pycolmap.Reconstruction(other)
+    moved.transform(pycolmap.Sim3d(s, pycolmap.Rotation3d(Q), T))
+    db = pycolmap.Database.open(database)
+    try:
+        _add_views(model, moved, new, db)
+    finally:
+        db.close()
+    return new
+
+
+def _turntable(model: pycolmap.Reconstruction, left: Sequence[pycolmap.Reconstruction], order: Sequence[str],
+               database: Path, image_dir: Path, work: Path, options: pycolmap.IncrementalPipelineOptions,
+               ) -> pycolmap.Reconstruction | None:
+    """The turntable adjustment, then rounds of: the partial models ``left`` out of the merge joined on the
+    axis, every point re-triangulated from the database's matches through the adjusted cameras, and adjusted
+    again (module docstring, step 5)."""
+    pycolmap = import_pycolmap()
+    adjusted = turntable_adjusted(model, order)
+    others = [a for a in (turntable_adjusted(m, order) for m in left) if a is not None]
+    for k in range(TURNTABLE_ROUNDS):
+        if adjusted is None:
+            return None
+        adjusted, table = adjusted
+        before = {i: adjusted.image(i).cam_from_world().rotation.matrix() for i in adjusted.reg_image_ids()}
+        joined = [i for other, other_table in others for i in _join_on_axis(adjusted, table, other, other_table,
+                                                                             database)]
+        out = work / f"turntable{k}"
+        out.mkdir()
+        points = pycolmap.triangulate_points(adjusted, database, image_dir, out, clear_points=True,
+                                             options=options, refine_intrinsics=False)
+        adjusted = turntable_adjusted(points, order)
+        if adjusted is not None and not joined and max(
+                np.degrees(np.arccos(np.clip((np.trace(adjusted[0].image(i).cam_from_world().rotation.matrix().T @ r)
+                                              - 1) / 2, -1, 1))) for i, r in before.items()) < TURNTABLE_STILL:
+            break
+    return None if adjusted is None else adjusted[0]
+
+
+STAGES = ("features", "matching", "mapping", "merging", "turntable", "undistorting")
 
 
 def estimate_cameras(folder: str | Path, work: Path, config: CamerasConfig | None = None,
@@ -411,11 +560,19 @@ def estimate_cameras(folder: str | Path, work: Path, config: CamerasConfig | Non
                          f"({n_pairs} matched pairs); try --turntable, --threshold or more overlap")
     stage("merging")
     sizes = [r.num_reg_images() for r in models]
-    model = _merge(models, database, image_dir, work, options) if config.merge else models[0]
+    model, left = _merge(models, database, image_dir, work, options) if config.merge else (models[0], [])
+    stage("turntable")
+    free_error, turned = None, False
+    if config.turntable and config.turntable_adjust:
+        adjusted = _turntable(model, left, names, database, image_dir, work, options)
+        free_error = float(model.compute_mean_reprojection_error())
+        if adjusted is not None and adjusted.compute_mean_reprojection_error() <= TURNTABLE_MAX_RATIO * free_error \
+                and adjusted.compute_num_observations() >= TURNTABLE_MIN_KEPT * model.compute_num_observations():
+            model, turned = adjusted, True
     registered = {model.image(i).name for i in model.reg_image_ids()}
     kept = [n for n in names if n in registered]
     stage("undistorting")
     capture = write_undistorted(model, image_dir, kept, dest, masks, str(folder))
     error = float(model.compute_mean_reprojection_error())
     return CamerasResult(capture, len(photos), [n for n in names if n not in registered], error,
-                         float(np.median([c.K[0, 0] for c in capture.cameras])), sizes, n_pairs)
+                         float(np.median([c.K[0, 0] for c in capture.cameras])), sizes, n_pairs, free_error, turned)

@@ -43,9 +43,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help=f"sequential matching: photos matched after each (default {DEFAULTS.overlap})")
     parser.add_argument("--turntable", action="store_true",
                         help="the photos go round the object in name order (a closed ring): match each with its "
-                             "--neighbours nearest on either side, around the loop")
+                             "--neighbours nearest on either side, around the loop, and adjust the cameras as one "
+                             "camera turning about one axis where that fits the features")
     parser.add_argument("--neighbours", type=int, default=DEFAULTS.neighbours, metavar="K",
                         help=f"turntable: ring neighbours matched on each side (default {DEFAULTS.neighbours})")
+    parser.add_argument("--no-turntable-adjust", dest="turntable_adjust", action="store_false",
+                        help="turntable: keep the free cameras (six numbers a view) instead of one axis")
     parser.add_argument("--shared-intrinsics", action="store_true",
                         help="one camera (focal, distortion) for all photos, as from one fixed lens")
     parser.add_argument("--camera-model", choices=CAMERA_MODELS, default=DEFAULTS.camera_model,
@@ -72,7 +75,7 @@ def run(args: argparse.Namespace) -> int:
                            neighbours=args.neighbours, shared_intrinsics=args.shared_intrinsics,
                            camera_model=args.camera_model, threshold=args.threshold,
                            peak_threshold=args.peak_threshold, max_features=args.max_features, merge=args.merge,
-                           threads=args.threads, seed=args.seed).validated()
+                           turntable_adjust=args.turntable_adjust, threads=args.threads, seed=args.seed).validated()
     with tempfile.TemporaryDirectory(prefix="strata-cameras-") as tmp, \
             tqdm(total=len(STAGES), desc="cameras", unit="stage", leave=False, disable=None) as bar:
         def stage(name: str) -> None:
@@ -88,6 +91,10 @@ def run(args: argparse.Namespace) -> int:
           f"(mapper models: {models} views{', merged' if len(result.models) > 1 and config.merge else ''}; "
           f"{result.pairs} matched pairs), mean reprojection error {result.reprojection_error:.3f} px, "
           f"focal {result.focal:.1f} px, masks: {'yes' if result.capture.masks is not None else 'no'}")
+    if result.free_error is not None:
+        kept = "cameras adjusted on one axis" if result.turntable else \
+            "free cameras kept (one axis does not fit their features)"
+        print(f"turntable: {kept}; the free cameras' error was {result.free_error:.3f} px")
     if result.unregistered:
         shown = ", ".join(result.unregistered[:5]) + (", …" if len(result.unregistered) > 5 else "")
         print(f"not registered (left out): {shown}")

@@ -23,8 +23,11 @@ from strata.capture.colmap_cameras import (  # noqa: E402 (after the skip: the m
 )
 from strata.capture.formats.middlebury import read_middlebury  # noqa: E402
 from strata.capture.formats.native import read_native  # noqa: E402
+from strata.capture.hull import HullConfig, visual_hull  # noqa: E402
+from strata.capture.segment import threshold_recipe  # noqa: E402
 from strata.cli import main  # noqa: E402
 from strata.core.images import write_png  # noqa: E402
+from strata.eval.silhouette import reprojection_iou  # noqa: E402
 from strata.synthetic.textured_object import (  # noqa: E402
     dented_box_sdf,
     ring_cameras,
@@ -68,6 +71,50 @@ def test_synthetic_box_cameras_come_back(box_photos: tuple[Path, list], tmp_path
     # The same photos' masks came through unchanged (no distortion: the photos are copied byte for byte).
     assert (tmp_path / "cap" / "masks" / "view_000.png").read_bytes() == (folder / "masks" / "view_000.png"
                                                                           ).read_bytes()
+
+
+def _hull_iou(capture) -> np.ndarray:
+    """Per view, the reprojection IoU of the visual hull of the capture's own masks through its cameras."""
+    masks = capture.all_masks()
+    hull = visual_hull(capture.cameras, masks, HullConfig(resolution=64))
+    return reprojection_iou(hull.mesh.positions, hull.mesh.faces, capture.cameras, masks)
+
+
+def test_turntable_capture_agrees_with_its_silhouettes(box_photos: tuple[Path, list], tmp_path: Path,
+                                                       capsys: pytest.CaptureFixture) -> None:
+    """End to end: the capture `strata cameras --turntable` writes must carve a hull that reproduces every mask.
+
+    Matched around the ring only, the free cameras of this box fold (seeds 1, 3, 4: centres 44–79 % of the radius
+    off, hull IoU 0.81–0.86); the turntable adjustment brings them to ≤ 0.2 % and IoU 0.996 (docs/architecture.md).
+    """
+    folder, truth = box_photos
+    assert main(["cameras", str(folder), "-o", str(tmp_path / "cap"), "--turntable", *TUNED]) == 0
+    out = capsys.readouterr().out
+    assert "12/12 views registered" in out and "cameras adjusted on one axis" in out
+    capture = read_native(tmp_path / "cap")
+    ious = _hull_iou(capture)
+    assert ious.min() > 0.98, ious
+    by_name = {cam.name: cam for cam in truth}
+    c = compare_cameras(capture.cameras, [by_name[cam.name] for cam in capture.cameras])
+    assert abs(c.focal_error) < 0.01 and c.centre_errors.max() < 0.01
+
+
+def test_turntable_adjustment_is_refused_off_a_turntable(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    """A ring that is no turntable (views alternating between 30° and 45° elevation) keeps its free cameras."""
+    folder = tmp_path / "photos"
+    (folder / "images").mkdir(parents=True)
+    mesh = sdf_mesh(dented_box_sdf, np.full(3, -0.6), np.full(3, 0.6), n=48)
+    cameras = ring_cameras(12, (320, 240), elevations=(30.0, 45.0))
+    for cam, rgba in zip(cameras, textured_views(mesh, cameras, feature=0.03), strict=True):
+        write_png(folder / "images" / cam.name, rgba[:, :, :3])
+    assert main(["cameras", str(folder), "-o", str(tmp_path / "cap"), "--turntable", "--neighbours", "5",
+                 "--seed", "2", *TUNED]) == 0
+    out = capsys.readouterr().out
+    assert "free cameras kept" in out, out
+    capture = read_native(tmp_path / "cap")
+    by_name = {cam.name: cam for cam in cameras}
+    c = compare_cameras(capture.cameras, [by_name[cam.name] for cam in capture.cameras])
+    assert c.centre_errors.max() < 0.02
 
 
 def test_turntable_pairs_close_the_ring() -> None:
@@ -135,14 +182,18 @@ def test_output_is_not_overwritten(box_photos: tuple[Path, list], tmp_path: Path
 
 
 def test_dino_ring_against_middlebury(dino_dir: Path, tmp_path: Path) -> None:
-    """Issue 17's targets: ≥ 14 of 16 views, focal within 5 %, centres within 2 % of the ring's radius (mean;
-    the worst view is allowed 3 %: docs/architecture.md gives the measured table)."""
+    """Issue 17's targets: ≥ 14 of 16 views, focal within 5 %, every centre within 2 % of the ring's radius; and
+    the silhouettes agree through the cameras as well as through Middlebury's (hull IoU min 0.972 there).
+    Measured over seeds 1–4: 16/16, focal within 1 %, worst centre 0.54–0.62 %, IoU min 0.973–0.975."""
     config = CamerasConfig(camera_model="SIMPLE_PINHOLE", shared_intrinsics=True, turntable=True)
     result = estimate_cameras(dino_dir, tmp_path, config)
     truth = {p.name: cam for p, cam in zip(*(lambda c: (c.images, c.cameras))(read_middlebury(dino_dir)),
                                             strict=True)}
     cams = result.capture.cameras
-    assert len(cams) >= 14
+    assert len(cams) >= 14 and result.turntable
     c = compare_cameras(cams, [truth[cam.name] for cam in cams])
     assert abs(c.focal_error) < 0.05
-    assert c.centre_errors.mean() < 0.02 and c.centre_errors.max() < 0.03
+    assert c.centre_errors.max() < 0.02
+    masks = [threshold_recipe(result.capture.image(i), 0.19) for i in range(len(cams))]
+    hull = visual_hull(cams, masks, HullConfig(resolution=64))
+    assert reprojection_iou(hull.mesh.positions, hull.mesh.faces, cams, masks).min() > 0.95
