@@ -66,9 +66,15 @@ class Relief:
 
 def photos_through_relief(images: np.ndarray, plane: ImagePlane, height: np.ndarray) -> np.ndarray:
     """The photos resampled to the relief's texels: texel (i, j) is the base point P of the quad, its surface
-    point S = P + h e_z (surface frame), and the photo is sampled (bilinearly) where the capture's camera sees
-    S. On the flat quad texel and pixel coincide; a relief seen in perspective moves each surface point by
-    about h / D of its distance from the principal point, which the appearance must follow."""
+    point S = P + h e_z (surface frame), and the photo is sampled where the capture's camera sees S. On the flat
+    quad texel and pixel coincide; a relief seen in perspective moves each surface point by about h / D of its
+    distance from the principal point, which the appearance must follow.
+
+    The texels sit on a grid fixed in the base plane, so a raised surface, nearer the camera, is magnified by
+    D / (D − h) and the texels on it are sparser than the photo's pixels (UW buddha: 0.84 texel a pixel); a
+    renderer at the capture's view then samples the texture bilinearly between them again. The photo is
+    therefore sampled by a cubic B-spline (interpolating, sharper than bilinear: bilinear on both sides lost
+    2 dB more of the photo's detail on the buddha), clamped at 0 where its ringing undershoots."""
     camera, (m, h, w) = plane.camera, images.shape[:3]
     lo, hi = plane.quad().bounds()
     cols, rows = np.meshgrid(np.arange(w), np.arange(h))
@@ -80,8 +86,8 @@ def photos_through_relief(images: np.ndarray, plane: ImagePlane, height: np.ndar
     out = np.empty_like(images, dtype=np.float32)
     for i in range(m):
         for c in range(images.shape[3]):
-            out[i, ..., c] = ndimage.map_coordinates(images[i, ..., c], [v, u], order=1, mode="nearest")
-    return out
+            out[i, ..., c] = ndimage.map_coordinates(images[i, ..., c], [v, u], order=3, mode="nearest")
+    return np.maximum(out, 0.0, out=out)
 
 
 def build_relief(images: np.ndarray, lights: np.ndarray, plane: ImagePlane, mask: np.ndarray | None = None,
