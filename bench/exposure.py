@@ -75,7 +75,7 @@ def main() -> None:
             def photo(j, gains=gains, train=train, linear=linear):
                 return linear_to_srgb8(np.clip(linear[int(train[j])] * gains[j], 0, 1))
 
-            atlas, views, _ = texture_views(mesh, photo, train_masks, cams, config, StageLog())
+            atlas, views, _, _ = texture_views(mesh, photo, train_masks, cams, config, StageLog())
             exposure = estimate_exposure(views)
             if drift == 0:
                 truth_none = exposure.gains

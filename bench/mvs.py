@@ -119,7 +119,7 @@ def lego(path: Path, faces: int, mvs_on: MVSConfig) -> None:
         start = time.perf_counter()
         config = CaptureConfig(faces=faces, mvs=mvs)
         mesh = capture_mesh(cams, train_masks, config, log, photos=photo)
-        atlas, views, _ = texture_views(mesh, photo, train_masks, cams, config, log)
+        atlas, views, _, _ = texture_views(mesh, photo, train_masks, cams, config, log)
         methods = methods_for(views, atlas.mesh, ((16, 4, 4),))[:1]
         scores, _ = score_views(methods, [capture.cameras[i] for i in held], [capture.image(i) for i in held],
                                 [masks[i] for i in held])

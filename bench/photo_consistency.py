@@ -75,7 +75,7 @@ def lego(args) -> None:
         start = time.time()
         config = CaptureConfig(refine=refine)
         mesh = refine_mesh(hull, photo, masks, cams, config, StageLog())
-        atlas, views, _ = texture_views(mesh, photo, masks, cams, config, StageLog())
+        atlas, views, _, _ = texture_views(mesh, photo, masks, cams, config, StageLog())
         methods = [m for m in methods_for(views, atlas.mesh, [basis_for(len(train))]) if m.name != "VDTM"]
         scores, _ = score_views(methods, [cap.cameras[i] for i in held], [cap.image(int(i)) for i in held],
                                 [cap.mask(int(i)) for i in held])

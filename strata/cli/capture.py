@@ -5,14 +5,18 @@ writes them) or ``--threshold T`` (grey > T, the Middlebury recipe for dark back
 hull by marching intersections, decimation to ``--faces``, a texture atlas at the photos' footprint (at most
 ``--texture`` texels a side), occlusion-aware warping of every photo, each photo's exposure and white balance
 equalized (``--no-exposure``: as shot), and the view-dependent dynamic texture
-with ``--basis`` Y,U,V images. Prints the time, peak memory and bytes of every stage, and the capture's up axis
-(from the cameras), which the model file's root node turns to glTF's +Y up.
+with ``--basis`` Y,U,V images. The texture stages stream the views (one photo decoded and warped at a time,
+kept in a scratch file) and hold at most ``--memory`` (:mod:`strata.model.texture_memory`), saying how they
+split the work. Prints the time, peak memory and bytes of every stage and the largest peak (also in
+MODEL.json), and the capture's up axis (from the cameras), which the model file's root node turns to glTF's +Y
+up.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -24,12 +28,14 @@ from strata.capture.segment import threshold_recipe
 from strata.cli.outputs import FILE, Output, add_overwrite_option, capture_inputs, plan
 from strata.cli.relight import parse_basis
 from strata.core.errors import InputError
+from strata.core.memory import parse_size, size_text
 from strata.core.outputs import atomic_path
 from strata.core.profile import StageLog
 from strata.eval.silhouette import reprojection_iou
-from strata.exchange.model_file import write_model_glb
+from strata.exchange.model_file import write_displaced_glb, write_model_glb
 from strata.model.capture_model import LARGEST_BASIS, CaptureConfig, build_capture_model
 from strata.model.depth_fusion import MVSConfig
+from strata.model.texture_memory import PHOTO_BYTES_PER_PIXEL
 
 
 def add_capture_options(parser: argparse.ArgumentParser) -> None:
@@ -52,6 +58,9 @@ def add_capture_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--mvs", action="store_true",
                         help="carve the hull where multi-view stereo (plane sweep, ZNCC) sees empty space (off by "
                         "default)")
+    parser.add_argument("--meso", action="store_true",
+                        help="three tiers: bake the full-resolution surface (the hull's, or the carved one with --mvs) "
+                             "onto the --faces base as a displacement map, and warp the photos through it")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -64,8 +73,23 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--basis", type=parse_basis, default=None, metavar="Y,U,V",
                         help=f"basis images per channel (default {','.join(map(str, LARGEST_BASIS))}, fewer with fewer "
                              f"views: Y = min({LARGEST_BASIS[0]}, views − 1), U = V = ⌈Y/4⌉)")
+    parser.add_argument("--memory", type=memory_size, default=DEFAULT_MEMORY, metavar="SIZE",
+                        help=f"memory the texture stages may hold (e.g. 1500M, 4G; default "
+                             f"{size_text(DEFAULT_MEMORY)}): the views stream through scratch files in TMPDIR, the "
+                             "fit's stacks too where they do not fit")
     add_capture_options(parser)
     parser.set_defaults(func=run)
+
+
+# The texture stages' default bound: lego's 100 views at 800² (a 1008² atlas) fit their stacks in it in one pass.
+DEFAULT_MEMORY = 2 << 30
+
+
+def memory_size(text: str) -> int:
+    try:
+        return parse_size(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a size such as 1500M or 2G, got {text!r}") from None
 
 
 def silhouettes(capture: Capture, args: argparse.Namespace) -> list[np.ndarray]:
@@ -88,7 +112,7 @@ def config_of(args: argparse.Namespace, basis: tuple[int, int, int] | None = Non
     return CaptureConfig(resolution=args.resolution, faces=args.faces, texture=args.texture, basis=basis,
                          missing=args.missing, exposure=args.exposure,
                          mvs=MVSConfig() if getattr(args, "mvs", False) else None,
-                         camera_space=getattr(args, "camera_space", False))
+                         camera_space=getattr(args, "camera_space", False), meso=getattr(args, "meso", False))
 
 
 # A view whose mask the model's silhouette matches worse than this is named (its mask or camera disagrees with
@@ -144,6 +168,12 @@ def run(args: argparse.Namespace) -> int:
     config = config_of(args, args.basis)
     if config.basis is not None and max(config.basis) >= len(capture):
         raise InputError("--basis", "basis", f"at most {len(capture) - 1} basis images from {len(capture)} views")
+    config = replace(config, memory=getattr(args, "memory", DEFAULT_MEMORY))  # strata batch passes no --memory
+    largest = max(capture.cameras, key=lambda c: c.width * c.height)
+    least = PHOTO_BYTES_PER_PIXEL * largest.width * largest.height
+    if config.memory < least:  # before the hull: the texture stages would refuse it only minutes later
+        raise InputError("--memory", "memory", f"{size_text(config.memory)} cannot hold one view: warping a "
+                         f"{largest.width}×{largest.height} photo needs at least {size_text(least)}")
     masks = silhouettes(capture, args)
     bars = StageBars()
     try:
@@ -153,19 +183,30 @@ def run(args: argparse.Namespace) -> int:
         bars.close()
     ious, check = silhouette_check(result.model.mesh, capture.cameras, masks, result.log)
     with result.log.stage("write") as entry:
-        write_model_glb(args.output, result.model, result.orientation)
+        if result.displacement is not None:
+            write_displaced_glb(args.output, result.displacement, result.model, result.orientation)
+        else:
+            write_model_glb(args.output, result.model, result.orientation)
         entry["bytes"] = args.output.stat().st_size
     print(f"model {args.output}: {len(capture)} views, {len(result.model.mesh.faces)} faces, "
           f"{result.atlas.summary()}, basis {'/'.join(map(str, result.model.basis_counts))}")
+    if result.displacement is not None:
+        dmap = result.displacement
+        print(f"  meso: displacement {dmap.size[1]}×{dmap.size[0]}, scale {dmap.scale:.4g}, "
+              f"{100 * dmap.hit_fraction:.1f} % of texels hit the full-resolution surface")
     print(f"  {result.orientation.summary()}")
     if result.exposure is not None:
         print(f"  {result.exposure.summary()}")
     print(f"  {check}")
+    if "split" in result.log.stages.get("texture", {}):
+        print(f"  {result.log.stages['texture']['split']}")
     for line in result.log.table():
         print(line)
+    peak, stage = max((e["peak_mb"], name) for name, e in result.log.stages.items())
+    print(f"  peak memory {peak:.0f} MB ({stage})")
     with atomic_path(summary) as tmp:
         up = result.orientation.up
-        tmp.write_text(json.dumps({"stages": result.log.stages, "atlas": result.atlas.summary(),
+        tmp.write_text(json.dumps({"stages": result.log.stages, "peak_mb": round(peak), "atlas": result.atlas.summary(),
                                    "up": None if up is None else [float(v) for v in up],
                                    "exposure_gains": None if result.exposure is None else {
                                        c.name: [round(float(g), 4) for g in gains]

@@ -33,7 +33,7 @@ from strata.eval.plots import plot_psnr_vs_size
 from strata.eval.relight import folds
 from strata.eval.views import DEFAULT_BASES, merge, methods_for, score_views, summarize
 from strata.exchange.model_file import read_model_glb
-from strata.model.capture_model import capture_mesh, texture_views
+from strata.model.capture_model import capture_surfaces, texture_views
 from strata.model.exposure import corrected, estimate_exposure
 from strata.model.texture_warp import WarpConfig, warp_views
 from strata.render.preview import contact_sheet
@@ -112,18 +112,20 @@ def run_views(args: argparse.Namespace) -> int:
         bars = StageBars()
         try:
             if model is None:
-                mesh = capture_mesh(cams, train_masks, config, log, bars, capture.source, photo)
-                atlas, views, _ = texture_views(mesh, photo, train_masks, cams, config, log, bars)
+                mesh, full = capture_surfaces(cams, train_masks, config, log, bars, capture.source, photo)
+                atlas, views, _, displacement = texture_views(mesh, photo, train_masks, cams, config, log, bars,
+                                                              high=full if config.meso else None)
                 mesh = atlas.mesh
             else:
-                mesh = model.mesh
+                mesh, displacement = model.mesh, None
                 views = warp_views(photo, train_masks, cams, mesh, model.texture.size,
                                    _texel_density(mesh, model.texture.size), WarpConfig(), None)
                 if config.exposure:
                     views = corrected(views, estimate_exposure(views))
         finally:
             bars.close()
-        methods = methods_for(views, mesh, args.bases, args.missing, model, args.granularity, args.camera_space)
+        methods = methods_for(views, mesh, args.bases, args.missing, model, args.granularity, args.camera_space,
+                              displacement)
         scores, tiles = score_views(methods, [capture.cameras[i] for i in held], [capture.image(i) for i in held],
                                     [masks[i] for i in held], keep=PICTURES if k == 0 else 0)
         merge(total, scores)

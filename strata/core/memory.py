@@ -24,6 +24,20 @@ def size_text(nbytes: float) -> str:
     raise AssertionError("unreachable")
 
 
+_UNITS = {"": 1, "k": 1 << 10, "m": 1 << 20, "g": 1 << 30, "t": 1 << 40}
+
+
+def parse_size(text: str) -> int:
+    """Bytes from ``2G``, ``1500M``, ``2.5GiB``, ``512MB`` or a plain number of bytes (K, M, G, T are powers of
+    1024, with or without ``iB`` or ``B``); ValueError otherwise."""
+    t = text.strip().lower().removesuffix("b").removesuffix("i")
+    unit = t[-1:] if t[-1:] in _UNITS and t[-1:] else ""
+    value = float(t[:len(t) - len(unit)])
+    if not value >= 0 or value == float("inf"):
+        raise ValueError(f"not a size: {text!r}")
+    return int(value * _UNITS[unit])
+
+
 def _meminfo(key: str) -> int | None:
     try:
         with open("/proc/meminfo") as f:

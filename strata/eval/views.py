@@ -24,10 +24,12 @@ from strata.core.camera import Camera
 from strata.core.colour import linear_to_srgb8
 from strata.eval.relight import masked_ssim, psnr
 from strata.model.capture_model import basis_for
+from strata.model.displacement_bake import DisplacementMap
 from strata.model.dynamic_model import DynamicModel
 from strata.model.dynamic_texture import DynamicTextureConfig
 from strata.model.view_dependent import fit_view_dependent, flat_model
 from strata.model.view_textures import ViewTextures
+from strata.render.frame_renderer import FrameRenderer
 from strata.render.scene import Granularity, Scene, SceneObject
 from strata.render.software import render
 from strata.render.vdtm import render_vdtm, vdtm_nbytes
@@ -46,10 +48,17 @@ class Method:
 
 def methods_for(views: ViewTextures, mesh, bases: Sequence[tuple[int, int, int]] = DEFAULT_BASES,
                 missing: str = "mean", model: DynamicModel | None = None, granularity: Granularity = "object",
-                camera_space: bool = False) -> list[Method]:
+                camera_space: bool = False, displacement: DisplacementMap | None = None) -> list[Method]:
     """DT at each basis size (or the given ``model``), flat texture and VDTM, all on ``mesh`` (atlased); the DT
-    drawn at ``granularity``; with ``camera_space``, each size also fitted in camera space ("DT … camera")."""
+    drawn at ``granularity``; with ``camera_space``, each size also fitted in camera space ("DT … camera"); with
+    ``displacement`` (over ``mesh``), DT and flat are drawn as three-tier models, looked up where each pixel's ray
+    hits the displaced surface (the CPU ``software-tetra`` caster; VDTM stays on ``mesh``)."""
+    caster = FrameRenderer("software-tetra") if displacement is not None else None
+
     def dynamic(m: DynamicModel) -> Callable[[Camera], np.ndarray]:
+        if caster is not None:
+            displaced = Scene((SceneObject.displaced(displacement, appearance=m),))
+            return lambda camera: caster.render(displaced, camera).colour
         scene = Scene((SceneObject.dynamic(m),))
         return lambda camera: render(scene, camera, granularity).colour
 

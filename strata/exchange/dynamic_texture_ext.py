@@ -20,13 +20,14 @@ whenever there is a basis. Each image's PNG header must give the channel's size 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
 from strata.core.colour import linear_to_srgb8
 from strata.exchange.gltf_container import GlbBuilder, GlbFile, image_size
 from strata.model.direction_lut import DirectionLUT
-from strata.model.dynamic_model import PARAMETERS, DynamicModel, channel_planes
+from strata.model.dynamic_model import PARAMETERS, DynamicModel
 from strata.model.dynamic_texture import ChannelBasis, DynamicTexture, QuantizedBasis, quantize_basis
 from strata.model.octahedral import DOMAINS
 
@@ -44,18 +45,20 @@ RGBA = 6
 # ------------------------------------------------------------------------------------------------ writing
 
 
-def packed_images(b: GlbBuilder, planes: np.ndarray) -> tuple[list[int], QuantizedBasis]:
-    """Quantize ``planes`` (p, h, w) to 8 bits and append them four to an RGBA PNG; the image indices and the
-    quantization (its scales and biases)."""
-    q = quantize_basis(planes)
-    codes = (q.data.astype(np.int16) + 128).astype(np.uint8)
-    images = []
-    for start in range(0, len(codes), 4):
-        group = codes[start:start + 4]
-        rgba = np.full((*codes.shape[1:], 4), 128, dtype=np.uint8)
+def packed_images(b: GlbBuilder, planes: Sequence[np.ndarray]) -> tuple[list[int], np.ndarray, np.ndarray]:
+    """Quantize ``planes`` (each h×w) to 8 bits and append them four to an RGBA PNG; the image indices and the
+    quantization's scales and biases. Four planes are quantized at a time (each has its own scale and bias, so
+    the codes are those of all at once): a 4096² basis's float temporaries would be gigabytes."""
+    images, scales, biases = [], [], []
+    for start in range(0, len(planes), 4):
+        q = quantize_basis(np.stack([np.asarray(p, np.float32) for p in planes[start:start + 4]]))
+        group = (q.data.astype(np.int16) + 128).astype(np.uint8)
+        rgba = np.full((*group.shape[1:], 4), 128, dtype=np.uint8)
         rgba[..., : len(group)] = np.moveaxis(group, 0, -1)
         images.append(b.image(rgba))
-    return images, q
+        scales.append(q.scale)
+        biases.append(q.bias)
+    return images, np.concatenate(scales), np.concatenate(biases)
 
 
 def build_dynamic_texture(b: GlbBuilder, model: DynamicModel) -> tuple[int, dict]:
@@ -65,11 +68,12 @@ def build_dynamic_texture(b: GlbBuilder, model: DynamicModel) -> tuple[int, dict
     h, w = tex.size
     base = b.image(linear_to_srgb8(tex.reconstruct([np.zeros(len(ch.basis)) for ch in tex.channels])))
     channels = []
-    for name, ch, planes in zip(CHANNELS, tex.channels, channel_planes(tex), strict=True):
-        images, q = packed_images(b, planes)
+    for name, ch in zip(CHANNELS, tex.channels, strict=True):
+        planes = [ch.mean, *ch.basis]  # channel_planes' order, without stacking them
+        images, scale, bias = packed_images(b, planes)
         channels.append({"name": name, "width": int(ch.mean.shape[1]), "height": int(ch.mean.shape[0]),
                          "factor": int(ch.factor), "planes": len(planes), "images": images,
-                         "scale": q.scale.tolist(), "bias": q.bias.tolist()})
+                         "scale": scale.tolist(), "bias": bias.tolist()})
     extension = {"width": w, "height": h, "parameter": model.parameter, "colorSpace": COLOR_SPACE,
                  "channels": channels, "frame": FRAME}
     if model.fit is not None:

@@ -30,14 +30,17 @@ from strata.core.mesh import TriangleMesh
 from strata.core.profile import StageLog
 from strata.model.atlas import Atlas, build_atlas
 from strata.model.depth_fusion import MVSConfig, refine_by_stereo
+from strata.model.displacement_bake import DisplacementMap, bake_displacement, displaced_surface
 from strata.model.dynamic_model import DynamicModel
 from strata.model.dynamic_texture import DynamicTextureConfig
 from strata.model.exposure import Exposure, corrected, estimate_exposure
 from strata.model.orientation import Orientation, capture_orientation, welded_vertex_normals
 from strata.model.photo_consistency import RefineConfig, refine_by_photo_consistency
 from strata.model.simplify import decimate
+from strata.model.texture_memory import texture_plan
 from strata.model.texture_warp import WarpConfig, texels_per_unit_of, warp_views
 from strata.model.view_dependent import fit_view_dependent
+from strata.model.view_store import ViewStore, store_views
 from strata.model.view_textures import ViewTextures
 
 # The basis of a capture with many views; fewer views get fewer (:func:`basis_for`).
@@ -58,7 +61,10 @@ class CaptureConfig:
     """Hull resolution (rays per axis), target faces, largest texture side, basis per channel (None: by the
     number of views, :func:`basis_for`), missing-texel fill, warping tolerances; ``mvs``: carve the hull by
     multi-view stereo (None: the hull as it is, the default); ``camera_space``: fit the dynamic texture to the
-    photos' pixels rather than the texels (thesis §7.1.3)."""
+    photos' pixels rather than the texels (thesis §7.1.3); ``meso``: bake the full-resolution surface onto the
+    decimated base as a displacement map and warp the photos through it (thesis §6.2's three tiers);
+    ``memory``: the bytes the texture stages may hold, the views streamed through scratch files
+    (:mod:`strata.model.view_store`; None: every view in memory, which the result then keeps for baselines)."""
 
     resolution: int = 256
     faces: int = 20000
@@ -70,23 +76,27 @@ class CaptureConfig:
     refine: RefineConfig | None = None
     mvs: MVSConfig | None = None
     camera_space: bool = False
+    memory: float | None = None
+    meso: bool = False
 
 
 @dataclass(frozen=True, eq=False)
 class CaptureResult:
     model: DynamicModel
-    views: ViewTextures
+    views: ViewTextures | None  # None where they were streamed
     atlas: Atlas
     log: StageLog
     orientation: Orientation
     exposure: Exposure | None = None
+    displacement: DisplacementMap | None = None  # the meso tier, over the model's mesh (``config.meso``)
 
 
-def capture_mesh(cameras: Sequence[Camera], masks: Sequence[np.ndarray], config: CaptureConfig, log: StageLog,
-                 progress: Callable[[str, int, int], object] | None = None, source: str = "capture",
-                 photos: Callable[[int], np.ndarray] | None = None) -> TriangleMesh:
+def capture_surfaces(cameras: Sequence[Camera], masks: Sequence[np.ndarray], config: CaptureConfig, log: StageLog,
+                     progress: Callable[[str, int, int], object] | None = None, source: str = "capture",
+                     photos: Callable[[int], np.ndarray] | None = None) -> tuple[TriangleMesh, TriangleMesh]:
     """Hull and decimate: the macro-scale mesh of the silhouettes; with ``config.mvs``, carved where the sRGB
-    ``photos(i)`` show empty space inside it (stages ``sweep``, ``fuse``, ``simplify``)."""
+    ``photos(i)`` show empty space inside it (stages ``sweep``, ``fuse``, ``simplify``). Returns the decimated
+    mesh and the full-resolution surface it was decimated from (the meso tier's source)."""
     if config.mvs is not None and photos is None:
         raise InputError(source, "photos", "multi-view stereo (mvs) needs the photos")
     with log.stage("hull") as entry:
@@ -96,12 +106,19 @@ def capture_mesh(cameras: Sequence[Camera], masks: Sequence[np.ndarray], config:
     with log.stage("simplify") as entry:
         vertices, faces = decimate(hull.mesh.positions, hull.mesh.faces, min(config.faces, len(hull.mesh.faces)))
         entry["faces"] = len(faces)
-    mesh = TriangleMesh(vertices, faces)
+    mesh, full = TriangleMesh(vertices, faces), hull.mesh
     if config.mvs is not None:
         hull_log = StageLog()
-        mesh = refine_by_stereo(mesh, photos, masks, cameras, config.faces, config.mvs, hull_log, progress)
+        mesh, full = refine_by_stereo(mesh, photos, masks, cameras, config.faces, config.mvs, hull_log, progress)
         log.stages.update({("mvs " + k if k == "simplify" else k): e for k, e in hull_log.stages.items()})
-    return mesh.validated(source)
+    return mesh.validated(source), full
+
+
+def capture_mesh(cameras: Sequence[Camera], masks: Sequence[np.ndarray], config: CaptureConfig, log: StageLog,
+                 progress: Callable[[str, int, int], object] | None = None, source: str = "capture",
+                 photos: Callable[[int], np.ndarray] | None = None) -> TriangleMesh:
+    """The decimated mesh of :func:`capture_surfaces`."""
+    return capture_surfaces(cameras, masks, config, log, progress, source, photos)[0]
 
 
 def refine_mesh(mesh: TriangleMesh, photos: Callable[[int], np.ndarray], masks: Sequence[np.ndarray],
@@ -117,43 +134,84 @@ def refine_mesh(mesh: TriangleMesh, photos: Callable[[int], np.ndarray], masks: 
     return refined.mesh
 
 
+def fitting_of(config: CaptureConfig, views: int) -> DynamicTextureConfig:
+    """The dynamic texture's fit for ``views`` photos: the basis asked for or :func:`basis_for` them."""
+    return DynamicTextureConfig(basis=config.basis if config.basis is not None else basis_for(views),
+                                missing=config.missing)
+
+
 def texture_views(mesh: TriangleMesh, photos: Callable[[int], np.ndarray], masks: Sequence[np.ndarray],
                   cameras: Sequence[Camera], config: CaptureConfig, log: StageLog,
-                  progress: Callable[[str, int, int], object] | None = None
-                  ) -> tuple[Atlas, ViewTextures, Exposure | None]:
+                  progress: Callable[[str, int, int], object] | None = None, stream: bool = False,
+                  high: TriangleMesh | None = None
+                  ) -> tuple[Atlas, ViewTextures | ViewStore, Exposure | None, DisplacementMap | None]:
     """Atlas the mesh at the photos' footprint, warp every photo into it and (``config.exposure``) divide each
-    by its exposure and white-balance gains (:mod:`strata.model.exposure`)."""
+    by its exposure and white-balance gains (:mod:`strata.model.exposure`); all views in memory, or with
+    ``stream`` one at a time into a :class:`~strata.model.view_store.ViewStore` within ``config.memory``.
+
+    With ``high`` (the surface ``mesh`` was decimated from), the meso tier: ``high`` is baked onto the atlased
+    mesh as a displacement map over the texture's own texels (stage ``bake``), and the photos are warped through
+    the displaced surface, ``high`` deciding what each camera sees, so the texture registers with what a ray
+    caster draws (as the scan route does, :mod:`strata.model.scan_model`)."""
     lo, hi = mesh.bounds()
     with log.stage("atlas") as entry:
         atlas = build_atlas(mesh, config.texture, texels_per_unit_of(cameras, (lo + hi) / 2))
         entry["charts"] = atlas.charts
+    dmap, surface, occluder = None, None, atlas.mesh
+    if high is not None:
+        with log.stage("bake") as entry:
+            dmap = bake_displacement(high, atlas.mesh, atlas.size, high_source="the full-resolution surface",
+                                     base_source="the decimated mesh")
+            surface, occluder = displaced_surface(dmap), high
+            entry["scale"] = round(dmap.scale, 6)
+            entry["hit"] = round(dmap.hit_fraction, 4)
+        atlas = replace(atlas, mesh=dmap.base)
     with log.stage("warp") as entry:
-        views = warp_views(photos, masks, cameras, atlas.mesh, atlas.size, atlas.texels_per_unit, config.warp,
-                           None if progress is None else lambda n: progress("warp", n, len(cameras)))
-        entry["bytes"] = views.textures.nbytes + views.weights.nbytes
+        bar = None if progress is None else lambda n: progress("warp", n, len(cameras))
+        if stream:
+            texture_plan(config.memory, cameras, atlas.size, fitting_of(config, len(cameras)))  # refuse before warping
+            views = store_views(photos, masks, cameras, occluder, atlas.size, atlas.texels_per_unit, config.warp,
+                                bar, surface=surface)
+            entry["bytes"] = views.nbytes
+        else:
+            views = warp_views(photos, masks, cameras, occluder, atlas.size, atlas.texels_per_unit, config.warp, bar,
+                               surface=surface)
+            entry["bytes"] = views.textures.nbytes + views.weights.nbytes
     exposure = None
     if config.exposure:
         with log.stage("exposure") as entry:
             exposure = estimate_exposure(views)
             views = corrected(views, exposure)
             entry["pairs"] = exposure.pairs
-    return atlas, views, exposure
+    return atlas, views, exposure, dmap
 
 
 def build_capture_model(photos: Callable[[int], np.ndarray], masks: Sequence[np.ndarray], cameras: Sequence[Camera],
                         config: CaptureConfig = CaptureConfig(),
                         progress: Callable[[str, int, int], object] | None = None,
                         source: str = "capture") -> CaptureResult:
-    """Every stage, from sRGB photos (``photos(i)``), silhouettes and cameras to the stored model."""
+    """Every stage, from sRGB photos (``photos(i)``), silhouettes and cameras to the stored model; with
+    ``config.memory`` the views are streamed (and the result keeps none); with ``config.meso`` three tiers."""
     log = StageLog()
-    mesh = refine_mesh(capture_mesh(cameras, masks, config, log, progress, source, photos), photos, masks, cameras,
-                       config, log)
-    atlas, views, exposure = texture_views(mesh, photos, masks, cameras, config, log, progress)
+    mesh, full = capture_surfaces(cameras, masks, config, log, progress, source, photos)
+    mesh = refine_mesh(mesh, photos, masks, cameras, config, log)
+    stream = config.memory is not None
+    atlas, views, exposure, dmap = texture_views(mesh, photos, masks, cameras, config, log, progress, stream,
+                                                 full if config.meso else None)
+    del full
     with log.stage("texture") as entry:
-        basis = config.basis if config.basis is not None else basis_for(len(cameras))
         smooth = replace(atlas.mesh, normals=welded_vertex_normals(atlas.mesh.positions, atlas.mesh.faces))
-        model = fit_view_dependent(views, smooth, DynamicTextureConfig(basis=basis, missing=config.missing),
-                                   camera_space=config.camera_space).stored()
+        fitting = fitting_of(config, len(cameras))
+        plan = texture_plan(config.memory, cameras, atlas.size, fitting) if stream else None
+        try:
+            model = fit_view_dependent(views, smooth, fitting, camera_space=config.camera_space,
+                                       memory=None if plan is None else plan.stack_memory).stored(in_place=True)
+        finally:
+            if stream:
+                views.close()
         entry["bytes"] = model.nbytes()
+        if plan is not None:
+            entry["split"] = plan.summary()
     lo, hi = mesh.bounds()
-    return CaptureResult(model, views, atlas, log, capture_orientation(cameras, (lo + hi) / 2), exposure)
+    return CaptureResult(model, None if stream else views, atlas, log, capture_orientation(cameras, (lo + hi) / 2),
+                         exposure, dmap)

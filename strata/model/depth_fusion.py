@@ -27,8 +27,12 @@ surface voxels are splatted into every view (a disc of 0.75 voxel's projected si
 **Why carving, not TSDF fusion.** Carving only removes what at least two views see through, so where the
 photos have no texture, or disagree, the result is the hull, never worse than it and never outside it; a TSDF
 (a weighted mean of truncated signed distances) averages the bad depths in with the good and needs the hull as
-a fallback wherever no view has a depth anyway. TSDF would give a smoother, sub-voxel surface where the depths
-are good; it was not measured here.
+a fallback wherever no view has a depth anyway. A sub-voxel surface from the same kept depths was measured and
+lost: on lego (80 build / 20 held out, DT 16/4/4) carving gives 18.91 dB, a TSDF over the carved surface's band
+(μ = 3 voxels, the solid's own clipped distance as a prior, clipped to the hull) 17.99, its per-voxel median
+18.05, and the median with the silhouette restore re-applied 18.46; on a dented box it did follow the bowl
+closer (mean error in the bowl 0.0083 → 0.0032), so averaging depths helps where they are good and hurts where
+they are wrong, and lego's are wrong often enough (docs/architecture.md, issue 12).
 
 **Surface.** The occupancy, blurred by a Gaussian of σ = ``smooth`` voxels, is meshed by scikit-image's
 marching cubes at ½ (padded, so the mesh is closed) and decimated like the hull
@@ -334,9 +338,10 @@ def fuse(cameras: Sequence[Camera], masks: Sequence[np.ndarray], depths: Sequenc
 def refine_by_stereo(mesh: TriangleMesh, photos: Callable[[int], np.ndarray], masks: Sequence[np.ndarray],
                      cameras: Sequence[Camera], faces: int, config: MVSConfig = MVSConfig(),
                      log: StageLog | None = None, progress: Callable[[str, int, int], object] | None = None
-                     ) -> TriangleMesh:
-    """The hull ``mesh`` carved where the photos agree there is empty space, decimated to ``faces``: depth maps by
-    plane sweep (stage ``sweep``), fused into the hull's volume (``fuse``), decimated (``simplify``)."""
+                     ) -> tuple[TriangleMesh, TriangleMesh]:
+    """The hull ``mesh`` carved where the photos agree there is empty space, decimated to ``faces``, and the carved
+    surface at the grid's full resolution: depth maps by plane sweep (stage ``sweep``), fused into the hull's
+    volume (``fuse``), decimated (``simplify``)."""
     log = log if log is not None else StageLog()
     if len(cameras) != len(masks):
         raise InputError("capture", "masks", f"{len(masks)} masks for {len(cameras)} cameras")
@@ -358,5 +363,5 @@ def refine_by_stereo(mesh: TriangleMesh, photos: Callable[[int], np.ndarray], ma
     with log.stage("simplify") as entry:
         vertices, tris = decimate(fused.mesh.positions, fused.mesh.faces, min(faces, len(fused.mesh.faces)))
         entry["faces"] = len(tris)
-    return TriangleMesh(vertices, tris)
+    return TriangleMesh(vertices, tris), fused.mesh
 

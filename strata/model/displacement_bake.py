@@ -53,10 +53,11 @@ from strata.core.errors import InputError
 from strata.core.mesh import TriangleMesh
 from strata.model.atlas import build_atlas
 from strata.model.orientation import welded_vertex_normals
-from strata.model.texture_warp import fill_gutters, surface_map
+from strata.model.texture_warp import SurfaceMap, fill_gutters, surface_map
 
 DEFAULT_REACH = 0.05  # default max_distance as a fraction of the high mesh's bounding-box diagonal
 FAR_LIMIT = 0.10  # refuse when a base vertex is farther than this fraction of the diagonal from the high mesh
+SLIP = 3.0  # a hit farther along the line than this many times the nearest surface vertex is another sheet's
 BAKE_BYTES_PER_TEXEL = 256  # peak memory of a bake per texel of the texture (measured: about 250 at 1024²)
 
 
@@ -334,10 +335,11 @@ def _closest_by_candidates(tm, points: np.ndarray) -> tuple[None, np.ndarray, No
 # ---------------------------------------------------------------------------------------------------- bake
 
 
-def bake_displacement(high: TriangleMesh, base: TriangleMesh, texture: int = 512, max_distance: float | None = None,
-                      progress: Callable[[str], object] | None = None, high_source: object = "high",
-                      base_source: object = "base") -> DisplacementMap:
-    """Bake ``high`` onto ``base`` (atlased here when it has no UVs) into a ``texture``-sided map."""
+def bake_displacement(high: TriangleMesh, base: TriangleMesh, texture: int | tuple[int, int] = 512,
+                      max_distance: float | None = None, progress: Callable[[str], object] | None = None,
+                      high_source: object = "high", base_source: object = "base") -> DisplacementMap:
+    """Bake ``high`` onto ``base`` into a ``texture``-sided map (a base without UVs is atlased here), or one of
+    ``texture`` = (height, width) texels over the base's own atlas (to share a dynamic texture's size)."""
     high = high.validated(high_source)
     base = base.validated(base_source)
     bad = nonmanifold_edges(base.faces)
@@ -360,7 +362,7 @@ def bake_displacement(high: TriangleMesh, base: TriangleMesh, texture: int = 512
         # 512²), so it parametrizes a copy scaled by a power of two (exact) to a diagonal of about 100 units
         power = 2.0 ** round(math.log2(100.0 / max(float(np.linalg.norm(np.ptp(base.positions, axis=0))), 1e-30)))
         try:
-            atlas = build_atlas(TriangleMesh(base.positions * np.float32(power), base.faces), texture)
+            atlas = build_atlas(TriangleMesh(base.positions * np.float32(power), base.faces), int(np.max(texture)))
         except InputError as exc:
             raise InputError(base_source, "uvs", f"the base has no texture coordinates and cannot be atlased "
                              f"({exc.message})") from None
@@ -372,7 +374,7 @@ def bake_displacement(high: TriangleMesh, base: TriangleMesh, texture: int = 512
     else:
         if base.uvs.min() < 0 or base.uvs.max() > 1:
             raise InputError(base_source, "uvs", "texture coordinates outside [0, 1]: not an atlas")
-        size = (texture, texture)
+        size = (texture, texture) if np.ndim(texture) == 0 else (int(texture[0]), int(texture[1]))
     # welded: an atlas splits each seam vertex once per chart, and normals averaged per copy would differ across
     # the seam (by up to 1.8 in length on a 1000-face bunny base), so the displaced surface would crack open there
     base = TriangleMesh(base.positions, base.faces, base.uvs, welded_vertex_normals(base.positions, base.faces))
@@ -389,6 +391,13 @@ def bake_displacement(high: TriangleMesh, base: TriangleMesh, texture: int = 512
     grid = TriangleGrid.build(high)
     t, face, uv = grid.cast(surface.points, directions, reach)
     hit = face >= 0
+    # a line that crosses the surface far beyond the nearest surface point has missed the sheet the base point
+    # stands for (it slips past a fold and meets another part): such hits become spikes when drawn, so they are
+    # treated as holes (a noisy carved surface gave 1 % of them on a 400-face base)
+    near, _ = cKDTree(high.positions).query(surface.points)
+    corners = high.positions.astype(np.float64)[high.faces]
+    edge = float(np.linalg.norm(corners - np.roll(corners, 1, axis=1), axis=2).mean())
+    hit &= np.abs(t) * np.linalg.norm(directions, axis=1) <= SLIP * near + 2 * edge
     if not hit.any():
         raise InputError(high_source, "faces", f"no ray from the base within {reach:.4g} meets the high mesh")
     hv = high.vertex_normals().astype(np.float64)
@@ -413,6 +422,16 @@ def bake_displacement(high: TriangleMesh, base: TriangleMesh, texture: int = 512
     face_range = face_ranges(base, height)
     return DisplacementMap(base, height.astype(np.float32), normals.astype(np.float32), face_range,
                            float(hit.mean()), time.perf_counter() - started, distance)
+
+
+def displaced_surface(dmap: DisplacementMap) -> SurfaceMap:
+    """The texel → surface map of the displaced surface over the base's atlas: X = P + d N at each texel centre,
+    with the scan's normals (the normal map) in place of face normals."""
+    surface = surface_map(dmap.base, dmap.size)
+    d = dmap.height.reshape(-1)[surface.texel].astype(np.float64)
+    normals = dmap.normals.reshape(-1, 3)[surface.texel].astype(np.float64)
+    normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
+    return replace(surface, points=dmap.surface_at(surface.face, surface.bary, d), face_normals=normals)
 
 
 @njit(cache=True)

@@ -57,16 +57,23 @@ class DynamicModel:
         """The linear RGB texture H×W×3 for one model-frame direction (at texel centres)."""
         return self.texture.reconstruct(self.coefficients(direction))
 
-    def stored(self) -> DynamicModel:
-        """The model as its file gives it back: 8-bit planes with per-plane scale and bias, a float16 LUT."""
+    def stored(self, in_place: bool = False) -> DynamicModel:
+        """The model as its file gives it back: 8-bit planes with per-plane scale and bias, a float16 LUT.
+        ``in_place`` writes the planes back into this model's own basis arrays (for a model nothing else holds:
+        a 4096² basis is a gigabyte, and a copy would be another)."""
+        def back(plane: np.ndarray) -> np.ndarray:  # each plane has its own scale and bias: one at a time
+            return quantize_basis(plane.astype(np.float32)[None]).unpack()[0]
+
         channels = []
-        for ch, planes in zip(self.texture.channels, channel_planes(self.texture), strict=True):
-            back = quantize_basis(planes).unpack()
-            channels.append(replace(ch, mean=back[0], basis=back[1:]))
+        for ch in self.texture.channels:
+            basis = ch.basis if in_place and ch.basis.dtype == np.float32 else np.empty(ch.basis.shape, np.float32)
+            for j, plane in enumerate(ch.basis):
+                basis[j] = back(plane)
+            channels.append(replace(ch, mean=back(ch.mean), basis=basis))
         lut = self.lut and replace(self.lut, table=self.lut.table.astype(np.float16).astype(np.float32))
         return replace(self, texture=replace(self.texture, channels=tuple(channels)), lut=lut)
 
     def nbytes(self) -> int:
         """Bytes of the stored form: 8-bit planes with a float32 scale and bias each, the LUT at float16."""
-        planes = sum(len(p) * (p[0].size + 8) for p in channel_planes(self.texture))
+        planes = sum((1 + len(ch.basis)) * (ch.mean.size + 8) for ch in self.texture.channels)
         return planes + (0 if self.lut is None else 2 * self.lut.table.size)

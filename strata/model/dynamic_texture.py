@@ -16,9 +16,14 @@ orthonormal, which makes the per-basis 8-bit scales of §4.5.2 comparable). Eige
 dropped, so k may come out below the requested count: the float32 chunk products put errors of ~10⁻⁷ λ_1 into
 G, so such directions are not determined by the data (their σ is under 0.1 % of σ_1).
 
-The stack is built in one pass over the images (each image loaded once), stored once, image-major (m×n
-float32 per channel); the Gram matrix, the basis and the EM updates work on texel chunks of it, so besides
-the stack only O(m·chunk) temporaries exist. (A full SVD of T needs T plus its n×m factor plus workspace.)
+The stack is built in one pass over the images (each image loaded once, and converted to YUV and box-averaged
+a band of rows at a time), stored once, image-major (m×n float32 per channel; which entries are missing, one
+bit each); the Gram matrix, the basis and the EM updates work on texel chunks of it, so besides the stack
+only O(m·chunk) temporaries exist. (A full SVD of T needs T plus its n×m factor plus workspace.) Where the
+stacks would pass a memory bound (:func:`fit_plan`) they live in scratch files instead
+(:class:`~strata.core.scratch.ScratchMatrix`), read one block of whole chunks at a time: G and the centring
+see the same chunks in the same order, so mean, G and the coefficients come out the same to the bit, and the
+basis Λ^(−1/2) Mᵀ A, a product per block, to rounding.
 
 Missing texels (invalid in an image's mask, or outside it for every full-resolution texel of a block):
 
@@ -54,7 +59,7 @@ reconstruction of the training images, in linear RGB.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, replace
 from typing import Literal
 
@@ -62,6 +67,8 @@ import numpy as np
 
 from strata.core.colour import rgb_to_yuv, yuv_to_rgb
 from strata.core.errors import InputError
+from strata.core.memory import size_text
+from strata.core.scratch import ScratchMatrix
 
 CHANNELS = ("Y", "U", "V")
 Quantization = Literal["float32", "float16", "int8"]
@@ -203,20 +210,37 @@ def upsample_bilinear(image: np.ndarray, factor: int, size: tuple[int, int]) -> 
 
 
 # ---------------------------------------------------------------------------------------------------------
-# Linear algebra on image-major stacks A (m×n, A = Xᵀ).
+# Linear algebra on image-major stacks A (m×n, A = Xᵀ): in memory, or a ScratchMatrix read in column blocks.
+
+Stack = np.ndarray | ScratchMatrix
 
 
-def gram_matrix(stack: np.ndarray, chunk_texels: int, texel_weights: np.ndarray | None = None) -> np.ndarray:
+def column_blocks(stack: Stack, write: bool = False) -> Iterator[tuple[int, np.ndarray]]:
+    """(start, columns) over a stack: an array is one block (a view, so edits land in it); a scratch matrix is
+    read a block at a time and, with ``write``, each block is written back as the caller left it."""
+    if isinstance(stack, np.ndarray):
+        yield 0, stack
+    else:
+        yield from stack.blocks(write)
+
+
+def _chunks(block: np.ndarray, chunk: int) -> Iterator[tuple[int, np.ndarray]]:
+    for s in range(0, block.shape[1], chunk):
+        yield s, block[:, s:s + chunk]
+
+
+def gram_matrix(stack: Stack, chunk_texels: int, texel_weights: np.ndarray | None = None) -> np.ndarray:
     """G = A diag(w) Aᵀ (m×m float64) for an image-major stack A (m×n) and texel weights w (n,) (default 1),
-    accumulated over texel chunks."""
-    m, n = stack.shape
+    accumulated over texel chunks (a scratch matrix's blocks are whole chunks, so the sums are the same)."""
+    m = stack.shape[0]
     g = np.zeros((m, m), dtype=np.float64)
-    for s in range(0, n, chunk_texels):
-        a = stack[:, s:s + chunk_texels]
-        if texel_weights is None:
-            g += (a @ a.T).astype(np.float64)
-        else:
-            g += ((a * texel_weights[s:s + chunk_texels].astype(np.float32)) @ a.T).astype(np.float64)
+    for start, block in column_blocks(stack):
+        for s, a in _chunks(block, chunk_texels):
+            if texel_weights is None:
+                g += (a @ a.T).astype(np.float64)
+            else:
+                w = texel_weights[start + s:start + s + a.shape[1]].astype(np.float32)
+                g += ((a * w) @ a.T).astype(np.float64)
     return g
 
 
@@ -230,38 +254,45 @@ def top_eigenpairs(gram: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
     return lam[:keep].copy(), vec[:, :keep].copy()
 
 
-def _basis_from(stack: np.ndarray, lam: np.ndarray, vec: np.ndarray) -> np.ndarray:
+def _basis_from(stack: Stack, lam: np.ndarray, vec: np.ndarray) -> np.ndarray:
     """B (k×n) = Λ^(−1/2) Mᵀ A: orthonormal basis images as rows."""
     w = (vec / np.sqrt(lam)).T.astype(np.float32)
-    return w @ stack
+    if isinstance(stack, np.ndarray):
+        return w @ stack
+    basis = np.empty((len(w), stack.shape[1]), np.float32)
+    for start, block in column_blocks(stack):
+        basis[:, start:start + block.shape[1]] = w @ block
+    return basis
 
 
-def _recentre(stack: np.ndarray, mean: np.ndarray, chunk: int) -> None:
-    for s in range(0, stack.shape[1], chunk):
-        d = stack[:, s:s + chunk].mean(axis=0)
-        stack[:, s:s + chunk] -= d
-        mean[s:s + chunk] += d
+def _missing_at(missing: np.ndarray, start: int, width: int) -> np.ndarray:
+    """Columns [start, start + width) of a bit-packed m×n missing-entry mask, as bool (m, width)."""
+    first = start // 8
+    bits = np.unpackbits(missing[:, first:(start + width + 7) // 8], axis=1)
+    return bits[:, start - 8 * first:start - 8 * first + width].astype(bool)
 
 
-def _em_fill(stack: np.ndarray, missing: np.ndarray, mean: np.ndarray, k: int, config: DynamicTextureConfig
+def _recentre(stack: Stack, mean: np.ndarray, chunk: int) -> None:
+    for start, block in column_blocks(stack, write=True):
+        for s, a in _chunks(block, chunk):
+            d = a.mean(axis=0)
+            a -= d
+            mean[start + s:start + s + a.shape[1]] += d
+
+
+def _em_fill(stack: Stack, missing: np.ndarray, mean: np.ndarray, k: int, config: DynamicTextureConfig
              ) -> tuple[int, float]:
-    """Iterative rank-k imputation of the missing entries of a centred stack, in place; (rounds, last change)."""
+    """Iterative rank-k imputation of the missing entries (bit-packed) of a centred stack, in place; (rounds,
+    last change)."""
     chunk = config.chunk_texels
-    n_missing = int(np.count_nonzero(missing))
-    valid_sq = sum(float(np.sum(np.where(missing[:, s:s + chunk], 0, stack[:, s:s + chunk]) ** 2, dtype=np.float64))
-                   for s in range(0, stack.shape[1], chunk))
-    scale = np.sqrt(valid_sq / max(1, missing.size - n_missing))
+    m, n = stack.shape
+    n_missing, valid_sq = _missing_stats(stack, missing, chunk)
+    scale = np.sqrt(valid_sq / max(1, m * n - n_missing))
     rounds, change = 0, 0.0
     while n_missing and k and rounds < config.em_iterations:
         rounds += 1
         _, vec = top_eigenpairs(gram_matrix(stack, chunk), k)
-        proj = (vec @ vec.T).astype(np.float32)
-        sq = 0.0
-        for s in range(0, stack.shape[1], chunk):
-            a, miss = stack[:, s:s + chunk], missing[:, s:s + chunk]
-            new = np.where(miss, proj @ a, a)
-            sq += float(np.sum((new - a) ** 2, dtype=np.float64))
-            a[...] = new
+        sq = _impute(stack, missing, (vec @ vec.T).astype(np.float32), chunk)
         _recentre(stack, mean, chunk)
         change = float(np.sqrt(sq / n_missing))
         if change <= config.em_tolerance * scale:
@@ -269,8 +300,120 @@ def _em_fill(stack: np.ndarray, missing: np.ndarray, mean: np.ndarray, k: int, c
     return rounds, change
 
 
+def _missing_stats(stack: Stack, missing: np.ndarray, chunk: int) -> tuple[int, float]:
+    """The number of missing entries and the sum of squares of the others."""
+    n_missing, valid_sq = 0, 0.0
+    for start, block in column_blocks(stack):
+        for s, a in _chunks(block, chunk):
+            miss = _missing_at(missing, start + s, a.shape[1])
+            n_missing += int(np.count_nonzero(miss))
+            valid_sq += float(np.sum(np.where(miss, 0, a) ** 2, dtype=np.float64))
+    return n_missing, valid_sq
+
+
+def _impute(stack: Stack, missing: np.ndarray, proj: np.ndarray, chunk: int) -> float:
+    """Missing entries replaced by their rank-k reconstruction ``proj`` A, in place; the sum of squared changes."""
+    sq = 0.0
+    for start, block in column_blocks(stack, write=True):
+        for s, a in _chunks(block, chunk):
+            new = np.where(_missing_at(missing, start + s, a.shape[1]), proj @ a, a)
+            sq += float(np.sum((new - a) ** 2, dtype=np.float64))
+            a[...] = new
+    return sq
+
+
+def _centre(stack: Stack, mean: np.ndarray, missing: np.ndarray | None, chunk: int) -> None:
+    """A ← A − t̄ᵀ, and 0 at the missing entries (their mean fill, centred)."""
+    for start, block in column_blocks(stack, write=True):
+        for s, a in _chunks(block, chunk):
+            a -= mean[start + s:start + s + a.shape[1]]
+            if missing is not None:
+                a[_missing_at(missing, start + s, a.shape[1])] = 0.0
+
+
 # ---------------------------------------------------------------------------------------------------------
 # Fitting.
+
+# Per full-resolution texel, the bytes one image's load holds at once (the image and its mask, its finiteness,
+# its rows in the stacks' resolutions, a stored view's unpacking; the conversion takes only a band of rows).
+IMAGE_BYTES_PER_TEXEL = 32
+# A scratch block is read into one buffer, then centred or multiplied a chunk at a time (chunk temporaries aside).
+BLOCK_COPIES = 1
+
+
+@dataclass(frozen=True)
+class FitPlan:
+    """Where the stacks of a fit live: ``count`` images of ``texels`` values (all channels, at their own
+    resolutions), ``stack_bytes`` in all; in memory, or (``block`` > 0) in a scratch file read in blocks of
+    ``block`` texels, ``passes`` of them over the largest channel."""
+
+    count: int
+    texels: int
+    stack_bytes: int
+    block: int = 0
+    passes: int = 1
+
+    bits: int = 0
+
+    @property
+    def in_memory(self) -> bool:
+        return self.block == 0
+
+    @property
+    def least_bytes(self) -> int:
+        """What the stacks hold in memory at the most: all of them, or the masks and one block."""
+        return self.stack_bytes if self.in_memory else self.bits + BLOCK_COPIES * 4 * self.count * self.block
+
+    def summary(self) -> str:
+        if self.in_memory:
+            return f"{self.count} views × {self.texels / 1e6:.2f} M texels in memory ({size_text(self.stack_bytes)})"
+        return (f"{self.passes} passes of {self.block / 1e6:.2f} M texels × {self.count} views through "
+                f"{size_text(self.stack_bytes - self.bits)} of scratch files")
+
+
+def _low_sizes(size: tuple[int, int], config: DynamicTextureConfig) -> list[tuple[int, int]]:
+    return [(-(-size[0] // f), -(-size[1] // f)) for f in config.factor]
+
+
+# Texels of an image converted at once (a band of whole rows), when loading it into the stacks, and what a
+# band's conversion holds a texel (its YUV, weights, and a channel's float64 box sums).
+BAND_TEXELS = 1 << 20
+BAND_BYTES_PER_TEXEL = 64
+
+
+def _band_rows(size: tuple[int, int], config: DynamicTextureConfig) -> int:
+    """Rows of a conversion band: about :data:`BAND_TEXELS` texels, a multiple of every factor."""
+    step = int(np.lcm.reduce(config.factor))
+    return max(1, BAND_TEXELS // (size[1] * step)) * step
+
+
+def fit_plan(count: int, size: tuple[int, int], config: DynamicTextureConfig, memory: float | None = None,
+             masks: bool = True) -> FitPlan:
+    """How a fit of ``count`` H×W images lays out its stacks within ``memory`` bytes (None: no bound): in memory
+    when they fit, else in scratch files read in blocks of as many whole chunks as fit (at least one).
+
+    The stacks take 4 bytes per image and texel of every channel (their bit-packed missing-entry masks one more
+    bit, in memory either way); a block of b texels takes :data:`BLOCK_COPIES` · 4 · m · b bytes."""
+    texels = sum(h * w for h, w in _low_sizes(size, config))
+    values = 4 * count * texels
+    bits = count * sum(-(-h * w // 8) for h, w in _low_sizes(size, config)) if masks else 0
+    if memory is None or values + bits <= memory:
+        return FitPlan(count, texels, values + bits, bits=bits)
+    chunk = config.chunk_texels
+    largest = max(h * w for h, w in _low_sizes(size, config))
+    chunks = int(max(memory - bits, 0) // (BLOCK_COPIES * 4 * count * chunk))
+    block = min(max(1, chunks) * chunk, -(-largest // chunk) * chunk)
+    return FitPlan(count, texels, values + bits, block, -(-largest // block), bits)
+
+
+def fit_bytes(size: tuple[int, int], config: DynamicTextureConfig) -> int:
+    """Bytes a fit holds besides its stacks: one image's load (:data:`IMAGE_BYTES_PER_TEXEL`) and the
+    conversion of a band of it (:data:`BAND_BYTES_PER_TEXEL` a texel), each channel's sums,
+    counts and mean (at most 20 bytes a texel) and its basis (4 bytes a texel an image)."""
+    low = _low_sizes(size, config)
+    band = min(_band_rows(size, config), size[0]) * size[1]
+    return (IMAGE_BYTES_PER_TEXEL * size[0] * size[1] + BAND_BYTES_PER_TEXEL * band
+            + sum((20 + 4 * k) * h * w for k, (h, w) in zip(config.basis, low, strict=True)))
 
 
 def _load_checked(load: Callable[[int], np.ndarray], mask_of: Callable[[int], np.ndarray] | None, i: int,
@@ -292,7 +435,7 @@ def _load_checked(load: Callable[[int], np.ndarray], mask_of: Callable[[int], np
     bad = np.count_nonzero(~finite if mask is None else (~finite & mask))
     if bad:
         raise InputError(f"image {i}", "pixels", f"{bad} valid texel(s) are not finite (NaN or infinity)")
-    if mask is not None or not finite.all():
+    if not finite.all():
         img = np.where(finite[..., None], img, 0.0).astype(np.float32)
     return img, mask
 
@@ -300,12 +443,13 @@ def _load_checked(load: Callable[[int], np.ndarray], mask_of: Callable[[int], np
 def fit_dynamic_texture(load: Callable[[int], np.ndarray], count: int,
                         config: DynamicTextureConfig | None = None,
                         masks: Callable[[int], np.ndarray] | Sequence[np.ndarray] | None = None,
-                        texel_weights: np.ndarray | None = None) -> DynamicTexture:
+                        texel_weights: np.ndarray | None = None, memory: float | None = None) -> DynamicTexture:
     """Fit a dynamic texture to ``count`` images, ``load(i)`` → H×W×3 float32 linear RGB in texture space.
 
     ``masks`` (a callable or sequence, H×W bool, True = valid) marks the texels each image observes; the
     others are missing and filled as ``config.missing`` says. ``texel_weights`` (H×W, ≥ 0) fits in camera
-    space (see the module). Each image is loaded once. Raises
+    space (see the module). ``memory`` bounds the stacks' bytes in memory (:func:`fit_plan`; None: no bound):
+    past it they go to scratch files, with the same result. Each image is loaded once. Raises
     :class:`InputError` naming the image index and field for images of different sizes, masks of the wrong
     shape and non-finite valid texels.
     """
@@ -324,49 +468,71 @@ def fit_dynamic_texture(load: Callable[[int], np.ndarray], count: int,
                              f"{tw.shape}" + ("" if tw.shape != size else " with negative or non-finite values"))
         # a low-resolution texel stands for its f×f block: the sum of their weights
         channel_weights = [downsample_box(tw, tw, f)[1].ravel() for f in config.factor]  # summed weights
-    low = [(-(-size[0] // f), -(-size[1] // f)) for f in config.factor]
-    stacks = [np.empty((count, h * w), dtype=np.float32) for h, w in low]
-    missing = [np.zeros((count, h * w), dtype=bool) for h, w in low] if mask_of is not None else None
+    low = _low_sizes(size, config)
+    plan = fit_plan(count, size, config, memory, mask_of is not None)
+    stacks: list[Stack | None] = [np.empty((count, h * w), dtype=np.float32) if plan.in_memory
+                                  else ScratchMatrix(count, h * w, plan.block) for h, w in low]
+    # bit-packed: a mask costs an eighth of a bool array, and the fit reads it a chunk at a time
+    missing = [np.zeros((count, -(-h * w // 8)), dtype=np.uint8) for h, w in low] if mask_of is not None else None
     sums = [np.zeros(h * w, dtype=np.float64) for h, w in low]
-    counts = [np.zeros(h * w, dtype=np.int64) for h, w in low]
+    counts = [np.zeros(h * w, dtype=np.int32) for h, w in low]
+    rows = _band_rows(size, config)
+    try:
+        for i in range(count):
+            img, mask = (first, mask0) if i == 0 else _load_checked(load, mask_of, i, size)
+            first = mask0 = None
+            low_values = [np.empty(h * w, np.float32) for h, w in low]
+            low_valid = [np.empty(h * w, bool) for h, w in low]
+            # converted a band of rows at a time (the blocks of every factor lie inside one band), so a large
+            # texture's YUV and box sums are never all in memory at once
+            for r in range(0, size[0], rows):
+                yuv = rgb_to_yuv(img[r:r + rows])
+                weights = None if mask is None else mask[r:r + rows].astype(np.float32)
+                for c, f in enumerate(config.factor):
+                    # an unmasked image that its factor does not divide is averaged with unit weights as a whole:
+                    # so is each band of it (not by the faster mean that a band's whole blocks would allow)
+                    whole = weights is not None or (size[0] % f == 0 and size[1] % f == 0)
+                    values, n = downsample_box(yuv[..., c], weights if whole else np.ones(yuv.shape[:2], np.float32),
+                                               f)
+                    at = r // f * low[c][1]
+                    low_values[c][at:at + values.size], low_valid[c][at:at + values.size] = values.ravel(), \
+                        n.ravel() > 0
+            del img, mask, yuv
+            for c in range(3):
+                stacks[c][i] = low_values[c]
+                sums[c] += low_values[c]
+                counts[c] += low_valid[c]
+                if missing is not None:
+                    missing[c][i] = np.packbits(~low_valid[c])
+        return DynamicTexture(channels=tuple(_fit_channel(stacks, c, missing, sums[c], counts[c],
+                                                          channel_weights[c], low[c], count, config)
+                                             for c in range(3)), size=size)
+    finally:
+        for s in stacks:
+            if isinstance(s, ScratchMatrix):
+                s.close()
 
-    for i in range(count):
-        img, mask = (first, mask0) if i == 0 else _load_checked(load, mask_of, i, size)
-        yuv = rgb_to_yuv(img)
-        weights = None if mask is None else mask.astype(np.float32)
-        for c, f in enumerate(config.factor):
-            values, n = downsample_box(yuv[..., c], weights, f)
-            values, valid = values.ravel(), n.ravel() > 0
-            stacks[c][i] = values
-            sums[c] += values
-            counts[c] += valid
-            if missing is not None:
-                missing[c][i] = ~valid
-        del img, yuv
 
-    channels = []
-    chunk = config.chunk_texels
-    for c, (h, w) in enumerate(low):
-        stack = stacks[c]
-        mean = np.divide(sums[c], counts[c], out=np.zeros_like(sums[c]), where=counts[c] > 0).astype(np.float32)
-        miss = None if missing is None else missing[c]
-        for s in range(0, stack.shape[1], chunk):
-            a = stack[:, s:s + chunk]
-            a -= mean[s:s + chunk]
-            if miss is not None:
-                a[miss[:, s:s + chunk]] = 0.0
-        k = min(config.basis[c], count)
-        rounds, change = 0, 0.0
-        if config.missing == "em" and miss is not None:
-            rounds, change = _em_fill(stack, miss, mean, k, config)
-        lam, vec = top_eigenpairs(gram_matrix(stack, chunk, channel_weights[c]), k) if k \
-            else (np.zeros(0), np.zeros((count, 0)))
-        basis = _basis_from(stack, lam, vec) if len(lam) else np.zeros((0, h * w), dtype=np.float32)
-        coeffs = (vec * np.sqrt(lam)).astype(np.float32)
-        channels.append(ChannelBasis(mean=mean.reshape(h, w), basis=basis.reshape(-1, h, w), coefficients=coeffs,
-                                     eigenvalues=lam, factor=config.factor[c], em_rounds=rounds, em_change=change))
-        stacks[c] = None  # free the stack before the next channel's work
-    return DynamicTexture(channels=tuple(channels), size=size)
+def _fit_channel(stacks: list[Stack | None], c: int, missing: list[np.ndarray] | None, sums: np.ndarray,
+                 counts: np.ndarray, weights: np.ndarray | None, shape: tuple[int, int], count: int,
+                 config: DynamicTextureConfig) -> ChannelBasis:
+    """Channel c's mean, basis and coefficients from its stack, which is centred in place and then let go."""
+    stack, chunk = stacks[c], config.chunk_texels
+    mean = np.divide(sums, counts, out=np.zeros_like(sums), where=counts > 0).astype(np.float32)
+    miss = None if missing is None else missing[c]
+    _centre(stack, mean, miss, chunk)
+    k = min(config.basis[c], count)
+    rounds, change = 0, 0.0
+    if config.missing == "em" and miss is not None:
+        rounds, change = _em_fill(stack, miss, mean, k, config)
+    lam, vec = top_eigenpairs(gram_matrix(stack, chunk, weights), k) if k else (np.zeros(0), np.zeros((count, 0)))
+    basis = _basis_from(stack, lam, vec) if len(lam) else np.zeros((0, shape[0] * shape[1]), dtype=np.float32)
+    if isinstance(stack, ScratchMatrix):
+        stack.close()
+    stacks[c] = None  # free the stack before the next channel's work
+    coeffs = (vec * np.sqrt(lam)).astype(np.float32)
+    return ChannelBasis(mean=mean.reshape(shape), basis=basis.reshape(-1, *shape), coefficients=coeffs,
+                        eigenvalues=lam, factor=config.factor[c], em_rounds=rounds, em_change=change)
 
 
 # ---------------------------------------------------------------------------------------------------------

@@ -26,10 +26,11 @@ The photos are divided by their gains before fitting, so the fit sees one exposu
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
+from strata.model.view_store import ViewStore
 from strata.model.view_textures import ViewTextures
 
 SAMPLES = 100_000
@@ -54,19 +55,26 @@ class Exposure:
                 f"views, misfit {self.spread:.3f}")
 
 
-def estimate_exposure(views: ViewTextures, samples: int = SAMPLES, seed: int = 0) -> Exposure:
-    """Per-view, per-channel gains of the warped ``views`` (see the module text)."""
+def estimate_exposure(views: ViewTextures | ViewStore, samples: int = SAMPLES, seed: int = 0) -> Exposure:
+    """Per-view, per-channel gains of the warped ``views`` (see the module text); they are read one view at a
+    time (``views.observed(i)``: where view i sees and its colours over one set of texels), twice each."""
     m = len(views)
-    flat_w = views.weights.reshape(m, -1)
-    flat_c = views.textures.reshape(m, -1, 3)
-    usable = (flat_w > 0) & (flat_c > DARK).all(axis=2)
-    linked = np.flatnonzero(usable.sum(axis=0) >= 2)
+
+    def usable(i: int) -> tuple[np.ndarray, np.ndarray]:
+        seen, colours = views.observed(i)
+        return seen & (colours > DARK).all(axis=1), colours
+
+    counts = sum(usable(i)[0].astype(np.int32) for i in range(m))
+    linked = np.flatnonzero(counts >= 2)
     if m < 2 or len(linked) == 0:
         return Exposure(np.ones((m, 3), np.float32), 0, 0.0)
     if len(linked) > samples:
         linked = np.sort(np.random.default_rng(seed).choice(linked, samples, replace=False))
-    seen = usable[:, linked]
-    logs = np.log(np.maximum(flat_c[:, linked], DARK))
+    seen = np.empty((m, len(linked)), bool)
+    logs = np.empty((m, len(linked), 3), np.float32)
+    for i in range(m):
+        u, colours = usable(i)
+        seen[i], logs[i] = u[linked], np.log(np.maximum(colours[linked], DARK))
     angle = np.arccos(np.clip(views.directions @ views.directions.T, -1, 1))
     np.fill_diagonal(angle, np.inf)
     nearest = np.argsort(angle, axis=1)[:, :NEIGHBOURS]
@@ -93,7 +101,6 @@ def estimate_exposure(views: ViewTextures, samples: int = SAMPLES, seed: int = 0
                     float(np.median(np.abs(misfit))))
 
 
-def corrected(views: ViewTextures, exposure: Exposure) -> ViewTextures:
+def corrected(views: ViewTextures | ViewStore, exposure: Exposure) -> ViewTextures | ViewStore:
     """The views with each photo divided by its gains (weights and everything else unchanged)."""
-    textures = views.textures / exposure.gains[:, None, None, :]
-    return replace(views, textures=textures.astype(np.float32))
+    return views.divided(exposure.gains)

@@ -47,7 +47,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import ndimage
@@ -56,7 +56,7 @@ from strata.core.camera import Camera
 from strata.core.errors import InputError
 from strata.core.mesh import TriangleMesh
 from strata.model.direction_lut import build_lut, lookup
-from strata.model.displacement_bake import DisplacementMap, bake_displacement, nonmanifold_edges
+from strata.model.displacement_bake import DisplacementMap, bake_displacement, displaced_surface, nonmanifold_edges
 from strata.model.dynamic_model import DynamicModel
 from strata.model.relightable import DEFAULT_BUDGET, RelightFitReport, fit_relightable_report
 from strata.model.simplify import decimate
@@ -182,16 +182,6 @@ def check_in_view(scan: TriangleMesh, photos: LitPhotos, scan_source: object = "
             raise InputError(photos.source, f"{name}.R/t", f"object outside the cameras: only {100 * on.mean():.0f} % "
                              f"of {scan_source} projects onto this photo's silhouette (the cameras must be in the "
                              "scan's frame)")
-
-
-def displaced_surface(dmap: DisplacementMap) -> SurfaceMap:
-    """The texel → surface map of the displaced surface over the base's atlas: X = P + d N at each texel centre,
-    with the scan's normals (the normal map) in place of face normals."""
-    surface = surface_map(dmap.base, dmap.size)
-    d = dmap.height.reshape(-1)[surface.texel].astype(np.float64)
-    normals = dmap.normals.reshape(-1, 3)[surface.texel].astype(np.float64)
-    normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
-    return replace(surface, points=dmap.surface_at(surface.face, surface.bary, d), face_normals=normals)
 
 
 def texels_per_unit_of_atlas(mesh: TriangleMesh, surface: SurfaceMap) -> float:

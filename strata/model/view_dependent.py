@@ -16,6 +16,7 @@ After fitting, every plane is extended into the texels no view saw and the gutte
 
 from __future__ import annotations
 
+import functools
 from dataclasses import replace
 
 import numpy as np
@@ -26,7 +27,8 @@ from strata.core.mesh import TriangleMesh
 from strata.model.direction_lut import build_lut, fit
 from strata.model.dynamic_model import DynamicModel
 from strata.model.dynamic_texture import ChannelBasis, DynamicTexture, DynamicTextureConfig, fit_dynamic_texture
-from strata.model.texture_warp import fill_gutters
+from strata.model.texture_warp import fill_gutters, gutter_sources
+from strata.model.view_store import ViewStore
 from strata.model.view_textures import ViewTextures
 
 LUT_RESOLUTION = 32
@@ -46,10 +48,14 @@ def _seen_at(seen: np.ndarray, factor: int, shape: tuple[int, int]) -> np.ndarra
 def _filled(texture: DynamicTexture, seen: np.ndarray) -> DynamicTexture:
     channels = []
     for ch in texture.channels:
-        valid = _seen_at(seen, ch.factor, ch.mean.shape)
-        planes = np.concatenate([ch.mean[None], ch.basis])
-        planes = np.moveaxis(fill_gutters(np.moveaxis(planes, 0, -1), valid), -1, 0)
-        channels.append(replace(ch, mean=np.ascontiguousarray(planes[0]), basis=np.ascontiguousarray(planes[1:])))
+        source = gutter_sources(_seen_at(seen, ch.factor, ch.mean.shape))
+        if source is None:
+            channels.append(ch)
+            continue
+        # a plane at a time, in place (the fit's own arrays): a 4096² channel's planes are a gigabyte
+        for plane in ch.basis:
+            plane[...] = plane[source]
+        channels.append(replace(ch, mean=ch.mean[source]))
     return replace(texture, channels=tuple(channels))
 
 
@@ -62,25 +68,27 @@ def lut_resolution_for(directions: np.ndarray) -> int:
     return int(np.clip(20.0 / max(spread, 1e-6), LUT_RESOLUTION, 128))
 
 
-def fit_view_dependent(views: ViewTextures, mesh: TriangleMesh, config: DynamicTextureConfig | None = None,
-                       lut_resolution: int | None = None, smoothing: float = SMOOTHING, camera_space: bool = False
-                       ) -> DynamicModel:
-    """The view-dependent dynamic model of ``mesh`` (atlased, UVs matching ``views``) from its warped views; the
+def fit_view_dependent(views: ViewTextures | ViewStore, mesh: TriangleMesh, config: DynamicTextureConfig | None = None,
+                       lut_resolution: int | None = None, smoothing: float = SMOOTHING, camera_space: bool = False,
+                       memory: float | None = None) -> DynamicModel:
+    """The view-dependent dynamic model of ``mesh`` (atlased, UVs matching ``views``) from its warped views (in
+    memory or a :class:`~strata.model.view_store.ViewStore`: the fit reads one filled view at a time); the
     LUT resolution by default from the views' spread (:func:`lut_resolution_for`). ``camera_space`` weights
     each texel by the photo pixels it covers (the views' ``coverage``; thesis §7.1.3, see
-    :mod:`strata.model.dynamic_texture`)."""
-    views = views.filled()
-    if camera_space and views.coverage is None:
+    :mod:`strata.model.dynamic_texture`). ``memory`` bounds the fit's stacks
+    (:func:`~strata.model.dynamic_texture.fit_plan`)."""
+    coverage = views.filled_coverage()
+    if camera_space and coverage is None:
         raise InputError("view textures", "coverage", "a camera-space fit needs the texels' coverage of the photos")
-    texture = fit_dynamic_texture(lambda i: views.textures[i], len(views), config,
-                                  masks=lambda i: views.weights[i] > 0,
-                                  texel_weights=views.coverage if camera_space else None)
-    seen = (views.weights > 0).any(axis=0)
+    view = functools.lru_cache(maxsize=1)(views.view)  # the fit asks for each view's texture, then its mask
+    texture = fit_dynamic_texture(lambda i: view(i)[0], len(views), config, masks=lambda i: view(i)[1],
+                                  texel_weights=coverage if camera_space else None, memory=memory)
+    view.cache_clear()
     coefficients = np.concatenate([ch.coefficients for ch in texture.channels], axis=1)
     resolution = lut_resolution or lut_resolution_for(views.directions)
     lut = build_lut(fit(views.directions, coefficients, smoothing), resolution, "sphere") \
         if coefficients.shape[1] else None
-    return DynamicModel(mesh, _filled(texture, seen), lut, "view")
+    return DynamicModel(mesh, _filled(texture, views.seen()), lut, "view")
 
 
 def flat_model(views: ViewTextures, mesh: TriangleMesh) -> DynamicModel:

@@ -3,18 +3,24 @@
 from __future__ import annotations
 
 import json
+import re
 import struct
 
 import numpy as np
 import pytest
 import trimesh
 
+from strata.capture.formats import load_capture
 from strata.cli import main
+from strata.core.colour import linear_to_srgb8
 from strata.core.errors import InputError
 from strata.core.images import read_image, read_mask, write_png
 from strata.eval.relight import psnr
 from strata.eval.silhouette import mask_iou
-from strata.exchange.model_file import read_model_glb, read_model_rotation, write_model_glb
+from strata.exchange.model_file import read_any_glb, read_model_glb, read_model_rotation, write_model_glb
+from strata.model.displacement_bake import DisplacementMap
+from strata.render.frame_renderer import FrameRenderer
+from strata.render.scene import Scene, SceneObject
 from strata.synthetic.turntable import write_synthetic_capture
 
 SMALL = ["--resolution", "64", "--faces", "1500", "--texture", "128"]
@@ -36,9 +42,14 @@ def test_capture_writes_a_view_dependent_model_and_its_stage_table(model_file):
     model = read_model_glb(model_file)
     assert model.parameter == "view" and model.lut.domain == "sphere" and model.basis_counts == (4, 1, 1)
     assert 1000 < len(model.mesh.faces) <= 1550 and max(model.texture.size) <= 128  # the decimator stops near F
-    stages = json.loads(model_file.with_suffix(".json").read_text())["stages"]
+    summary = json.loads(model_file.with_suffix(".json").read_text())
+    stages = summary["stages"]
     assert list(stages) == ["hull", "simplify", "atlas", "warp", "exposure", "texture", "check", "write"]
     assert all(s["seconds"] >= 0 and s["peak_mb"] > 0 for s in stages.values())
+    assert summary["peak_mb"] == round(max(s["peak_mb"] for s in stages.values()))
+    # the default streams the views, and holds these few stacks in memory
+    assert re.fullmatch(r"texture: 48 views × 0\.\d\d M texels in memory \([\d.]+ MiB\), within --memory 2\.0 GiB",
+                        stages["texture"]["split"])
 
 
 @pytest.fixture(scope="module")
@@ -55,6 +66,17 @@ def test_the_defaults_work_on_sixteen_views(sixteen_views, tmp_path, run_bad):
     assert (np.abs(luma).reshape(len(luma), -1).max(axis=1) > 0).all()  # every image carries a direction
     line = run_bad(["capture", str(sixteen_views), "-o", str(tmp_path / "n.glb"), "--basis", "16,4,4", *SMALL])
     assert "--basis: basis: at most 15 basis images from 16 views" in line  # an explicit basis is taken as asked
+
+
+def test_a_memory_bound_too_small_for_one_view_is_refused_in_one_line(sixteen_views, tmp_path, run_bad):
+    out = tmp_path / "m.glb"
+    line = run_bad(["capture", str(sixteen_views), "-o", str(out), "--memory", "100K", *SMALL], out)
+    assert line.endswith("--memory: memory: 100.0 KiB cannot hold one view: warping a 120×90 photo needs at least "
+                         "506.2 KiB")  # refused before the hull
+    line = run_bad(["capture", str(sixteen_views), "-o", str(out), "--memory", "4M", *SMALL], out)
+    assert "--memory: memory: 4.0 MiB cannot hold the texture stages for one view" in line  # after the atlas
+    with pytest.raises(SystemExit):  # argparse's usage error
+        main(["capture", str(sixteen_views), "-o", str(out), "--memory", "lots"])
 
 
 def test_the_model_stands_up_in_gltf_viewers_and_still_matches_the_photos(capture_dir, model_file, tmp_path):
@@ -196,3 +218,24 @@ def test_a_view_that_sees_none_of_the_mesh(capture_dir, model_file, tmp_path, ru
 def test_eval_folds_is_checked(capture_dir, tmp_path, run_bad, options, expect):
     out = tmp_path / "eval"
     assert run_bad(["eval", "views", str(capture_dir), *options, "-o", str(out)], out).endswith(expect)
+
+
+def test_meso_writes_a_three_tier_model_that_reproduces_the_photos(capture_dir, tmp_path):
+    out = tmp_path / "meso.glb"
+    assert main(["capture", str(capture_dir), "-o", str(out), "--basis", "4,1,1", *SMALL, "--faces", "400",
+                 "--meso"]) == 0
+    stored = read_any_glb(out)
+    dmap, appearance = stored.model, stored.appearance
+    assert isinstance(dmap, DisplacementMap) and appearance is not None and appearance.parameter == "view"
+    assert dmap.scale > 0 and len(dmap.base.faces) <= 450
+    assert "bake" in json.loads(out.with_suffix(".json").read_text())["stages"]
+    scene = Scene((SceneObject.displaced(dmap, appearance=appearance),))
+    renderer = FrameRenderer("software-tetra")
+    capture = load_capture(capture_dir)
+    for i in (0, 17, 31):
+        photo = capture.image(i)
+        frame = renderer.render(scene, capture.cameras[i])
+        mask = photo[..., 3] >= 128
+        # measured: IoU 0.97–0.98 and 18.2–19.7 dB, as the 400-face model without it (19.1–19.4 dB)
+        assert mask_iou(np.isfinite(frame.depth), mask) > 0.95
+        assert psnr(linear_to_srgb8(frame.colour), photo[..., :3], mask) > 17

@@ -1,10 +1,17 @@
-"""The capture chain's defaults: a basis that fits the number of views."""
+"""The capture chain's defaults: a basis that fits the number of views; the meso tier from the photos' own
+surface."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
-from strata.model.capture_model import LARGEST_BASIS, basis_for
+from strata.core.profile import StageLog
+from strata.model import texture_warp
+from strata.model.capture_model import LARGEST_BASIS, CaptureConfig, basis_for, build_capture_model, capture_surfaces
+from strata.model.displacement_bake import displaced_surface, surface_distance
+from strata.synthetic.turntable import object_sdf as turntable_sdf
+from strata.synthetic.turntable import render_view, turntable_cameras
 
 
 @pytest.mark.parametrize("views", range(1, 41))
@@ -23,3 +30,36 @@ def test_the_default_sizes_are_fixed_points():
     for basis in ((4, 1, 1), (8, 2, 2), (16, 4, 4)):
         assert basis_for(basis[0] + 1, basis) == basis
         assert basis_for(100, basis) == basis
+
+
+@pytest.fixture(scope="module")
+def turntable():
+    cameras = turntable_cameras(24, (120, 90))
+    images = [render_view(c) for c in cameras]
+    return cameras, images, [im[..., 3] >= 128 for im in images]
+
+
+def test_the_meso_tier_puts_the_full_surface_back_on_a_coarse_base(turntable):
+    cameras, images, masks = turntable
+    config = CaptureConfig(resolution=96, faces=300, texture=128, memory=None, meso=True)
+    result = build_capture_model(lambda i: images[i][..., :3], masks, cameras, config)
+    dmap = result.displacement
+    assert "bake" in result.log.stages and dmap.hit_fraction > 0.95
+    # one atlas: the dynamic texture is over the displacement's base, texel for texel
+    assert np.array_equal(result.model.mesh.faces, dmap.base.faces) and dmap.size == result.atlas.size
+    assert np.allclose(result.model.mesh.uvs, dmap.base.uvs)
+    # the displaced surface lies on the full-resolution hull it was baked from, which the 300-face base cuts
+    # across; and so it comes closer to the true shape (the hull's own error, its wedges, is what remains)
+    _, full = capture_surfaces(cameras, masks, config, StageLog())
+    base_points = texture_warp.surface_map(dmap.base, dmap.size).points
+    displaced = displaced_surface(dmap).points
+    base_off, displaced_off = surface_distance(base_points, full), surface_distance(displaced, full)
+    assert np.median(displaced_off) < 0.2 * np.median(base_off) and displaced_off.mean() < 0.3 * base_off.mean()
+    assert np.median(np.abs(turntable_sdf(displaced))) < 0.85 * np.median(np.abs(turntable_sdf(base_points)))
+
+
+def test_without_meso_there_is_no_displacement(turntable):
+    cameras, images, masks = turntable
+    config = CaptureConfig(resolution=64, faces=300, texture=64, memory=None)
+    result = build_capture_model(lambda i: images[i][..., :3], masks, cameras, config)
+    assert result.displacement is None and "bake" not in result.log.stages

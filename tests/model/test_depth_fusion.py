@@ -44,7 +44,8 @@ def dented():
 def test_fusion_carves_the_bowl_the_hull_fills(dented):
     cameras, images, masks, hull = dented
     log = StageLog()
-    refined = refine_by_stereo(hull, lambda i: images[i][..., :3], masks, cameras, 8000, CONFIG, log)
+    refined, full = refine_by_stereo(hull, lambda i: images[i][..., :3], masks, cameras, 8000, CONFIG, log)
+    assert len(full.faces) >= len(refined.faces)
     assert set(log.stages) == {"sweep", "fuse", "simplify"}
     assert len(refined.faces) <= 8000
     before, after = _samples(hull), _samples(refined)

@@ -14,12 +14,11 @@ from strata.core.colour import linear_to_srgb8
 from strata.core.errors import InputError
 from strata.eval.relight import psnr
 from strata.model.direction_lut import lookup
-from strata.model.displacement_bake import bake_displacement, surface_distance
+from strata.model.displacement_bake import bake_displacement, displaced_surface, surface_distance
 from strata.model.scan_model import (
     LitPhotos,
     ScanConfig,
     build_scan_model,
-    displaced_surface,
     fit_light_appearance,
     group_lights,
     light_frame,

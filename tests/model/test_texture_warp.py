@@ -80,3 +80,47 @@ def test_coverage_counts_the_photo_pixels_the_texels_cover(distance):
     # nearly uniform over a facing quad: the footprint takes cos θ of the ray for the foreshortening, which a
     # fronto-parallel plane does not have (0.94 at the corners here)
     np.testing.assert_allclose(views.coverage[seen], expected / 32 ** 2, rtol=0.08)
+
+
+def test_the_nearest_seen_texel_is_exact_near_the_seen_region_and_close_far_from_it(monkeypatch):
+    from scipy.spatial import cKDTree
+
+    from strata.model import texture_warp
+
+    rng = np.random.default_rng(0)
+    points = rng.normal(size=(40_000, 3))
+    points /= np.linalg.norm(points, axis=1, keepdims=True)  # a sphere, seen above z = −0.5: a large unseen cap
+    seen = points[:, 2] > -0.5
+
+    class Surface:
+        texel = np.arange(len(points))
+
+        def points_of(self, select):
+            return points[select]
+
+    spacing = np.sqrt(4 * np.pi / len(points))
+    exact = texture_warp.nearest_seen(seen, Surface(), len(points), spacing)  # 34k seen ≤ NEAREST_POINTS: exact
+    d_exact, _ = cKDTree(points[seen]).query(points[~seen])
+    assert np.allclose(np.linalg.norm(points[exact[~seen]] - points[~seen], axis=1), d_exact)
+    monkeypatch.setattr(texture_warp, "NEAREST_POINTS", 1000)
+    monkeypatch.setattr(texture_warp, "FAR_POINTS", 500)
+    near = texture_warp.nearest_seen(seen, Surface(), len(points), spacing)
+    d = np.linalg.norm(points[near[~seen]] - points[~seen], axis=1)
+    step = -(-int(seen.sum()) // 500)
+    radius = 2 * np.sqrt(step) * spacing
+    within = d_exact < radius
+    assert within.any() and (~within).any()
+    assert np.allclose(d[within], d_exact[within])  # exact within r of the seen region
+    assert (d[~within] <= d_exact[~within] + radius).all()  # beyond it, a subsample point at most ~r farther
+    assert (near[seen] == -1).all() and seen[near[~seen]].all()
+
+
+def test_a_view_warped_in_chunks_from_the_compact_map_is_the_view_warped_whole(setup):
+    from strata.model.texture_warp import texel_faces, warp_view
+
+    mesh, _, cameras, photos, masks = setup
+    whole = warp_view(photos[0], masks[0], cameras[0], mesh, surface_map(mesh, SIZE), 10.0)
+    compact = texel_faces(mesh, SIZE)
+    for got, want in zip(warp_view(photos[0], masks[0], cameras[0], mesh, compact, 10.0, chunk=37), whole,
+                         strict=True):
+        np.testing.assert_array_equal(got, want)  # each texel on its own: no chunk changes a bit
