@@ -40,6 +40,7 @@ MAX_TEXTURE_VALUES = 2**29  # planes × texels over all channels (2 GiB of float
 MAX_FACTOR = 2**16
 MAX_LUT_RESOLUTION = 2**15
 RGBA = 6
+SRGB_ROWS = 256
 
 
 # ------------------------------------------------------------------------------------------------ writing
@@ -51,13 +52,13 @@ def packed_images(b: GlbBuilder, planes: Sequence[np.ndarray]) -> tuple[list[int
     the codes are those of all at once): a 4096² basis's float temporaries would be gigabytes."""
     images, scales, biases = [], [], []
     for start in range(0, len(planes), 4):
-        q = quantize_basis(np.stack([np.asarray(p, np.float32) for p in planes[start:start + 4]]))
-        group = (q.data.astype(np.int16) + 128).astype(np.uint8)
-        rgba = np.full((*group.shape[1:], 4), 128, dtype=np.uint8)
-        rgba[..., : len(group)] = np.moveaxis(group, 0, -1)
+        rgba = np.full((*np.shape(planes[start]), 4), 128, dtype=np.uint8)
+        for j, plane in enumerate(planes[start:start + 4]):
+            q = quantize_basis(np.asarray(plane, np.float32)[None])
+            rgba[..., j] = (q.data[0].astype(np.int16) + 128).astype(np.uint8)
+            scales.append(q.scale)
+            biases.append(q.bias)
         images.append(b.image(rgba))
-        scales.append(q.scale)
-        biases.append(q.bias)
     return images, np.concatenate(scales), np.concatenate(biases)
 
 
@@ -66,7 +67,12 @@ def build_dynamic_texture(b: GlbBuilder, model: DynamicModel) -> tuple[int, dict
     the STRATA_dynamic_texture extension object."""
     tex = model.texture
     h, w = tex.size
-    base = b.image(linear_to_srgb8(tex.reconstruct([np.zeros(len(ch.basis)) for ch in tex.channels])))
+    mean = tex.reconstruct([np.zeros(len(ch.basis)) for ch in tex.channels])
+    base = np.empty(mean.shape, np.uint8)
+    for r in range(0, h, SRGB_ROWS):  # in bands: the float64 encoding of a 4096² texture at once is 1.5 GB
+        base[r:r + SRGB_ROWS] = linear_to_srgb8(mean[r:r + SRGB_ROWS])
+    del mean
+    base = b.image(base)
     channels = []
     for name, ch in zip(CHANNELS, tex.channels, strict=True):
         planes = [ch.mean, *ch.basis]  # channel_planes' order, without stacking them
