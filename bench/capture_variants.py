@@ -5,8 +5,8 @@ Variants: the hull alone (``hull``), the hull carved by multi-view stereo (``mvs
 photos warped through it, DT and flat drawn by the CPU ray caster). For each variant and fold the model is built
 from the training views (the default basis for them) and every held-out view is scored as ``strata eval views``
 scores it: masked PSNR and SSIM of the 8-bit render; bytes are the texture's (VDTM: every view's), beside the
-displacement map's for the meso variants. With ``--picture`` the first fold's first two held-out views are drawn
-as photo | DT of each variant.
+displacement's raw image bytes for the meso variants. With ``--picture`` the first fold's first two held-out
+views are drawn as photo | DT of each variant.
 
     OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/capture_variants.py ../shared/data/middlebury_dinoSparseRing \\
         --threshold 0.19 --holdout 4 --faces 2000 --picture bench/out/dino_variants.png
@@ -49,7 +49,8 @@ def run_variant(capture, masks, held, config: CaptureConfig, keep: int):
     methods = methods_for(views, atlas.mesh, (basis_for(len(cams)),), displacement=dmap)
     scores, tiles = score_views(methods, [capture.cameras[i] for i in held], [capture.image(i) for i in held],
                                 [masks[i] for i in held], keep=keep)
-    meso_bytes = 0 if dmap is None else dmap.height.nbytes // 2 + dmap.normals.nbytes // 4  # 16-bit, 8-bit RGB
+    # as the file stores them before PNG compression: 16-bit heights and two 8-bit RGB normal maps (model, tangent)
+    meso_bytes = 0 if dmap is None else dmap.height.size * (2 + 3 + 3)
     return scores, tiles, meso_bytes, log
 
 
