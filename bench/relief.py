@@ -2,8 +2,9 @@
 
 For each data set the lights are split into training and held-out ones; from the training photos
 :func:`strata.model.relief.build_relief` makes the three-tier model (robust photometric-stereo normals, their
-height as the displacement over the image plane's quad, the relightable texture of the photos resampled
-through it) and :func:`strata.model.relightable.fit_relightable_report` the DT-only model on the flat quad
+height as the projective displacement over the image plane, the relightable texture of the photos over it,
+re-fitted to the ``software-tetra`` caster's look-ups at the capture's view) and
+:func:`strata.model.relightable.fit_relightable_report` the DT-only model on the flat quad
 (what ``strata relight build`` writes), both with the automatic basis (≤ 9 B/px). Each held-out light is then
 rendered from the capture's own camera — the three-tier model by the CPU tetrahedral caster
 (``software-tetra``), the DT-only one by ``software`` — and scored against its photo (masked PSNR, sRGB 8-bit).
@@ -11,7 +12,10 @@ The target: three-tier ≥ DT-only − 0.3 dB.
 
 Sets: the UW buddha and gray (``--uw``: 12 lights, every 3rd held out, inside the object mask), SynthRTI
 Object1 materials (``--synthrti``, ``--materials``: fit on ``Dome``'s 49 lights, score ``Test``'s 20, the whole
-image). ``--pictures DIR`` also writes the buddha relit at three held-out lights from its camera and seen from a
+image). Each row also gives bytes per photo pixel: the appearance's planes (``B/px``, the same fit for both)
+and each .glb as written (``3-file``: with the displacement's 16-bit height, normal map and base mesh;
+``DT-file``).
+``--pictures DIR`` also writes the buddha relit at three held-out lights from its camera and seen from a
 grazing view (three-tier | DT-only).
 """
 
@@ -19,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import tempfile
 from dataclasses import replace
 from pathlib import Path
 
@@ -33,9 +38,11 @@ from strata.core.camera import look_at
 from strata.core.colour import linear_to_srgb8, srgb_to_linear
 from strata.core.images import write_png
 from strata.eval.relight import psnr, to_surface_frame
+from strata.exchange.model_file import write_displaced_glb, write_model_glb
 from strata.model.image_plane import image_plane, legacy_image_plane
 from strata.model.relief import build_relief
 from strata.model.relightable import fit_relightable_report
+from strata.render.displacement_raycast import SoftwareTetra
 from strata.render.frame_renderer import FrameRenderer
 from strata.render.preview import contact_sheet
 from strata.render.scene import DirectionalLight, Scene, SceneObject
@@ -46,10 +53,19 @@ DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 def models(photos: np.ndarray, lights: np.ndarray, plane, mask):
     """(three-tier scene object, DT-only scene object) fitted to sRGB ``photos`` under surface-frame lights."""
     linear = np.stack([srgb_to_linear(p / 255.0) for p in photos]).astype(np.float32)
-    relief = build_relief(linear, lights, plane, mask)
-    flat = fit_relightable_report(linear, lights, basis="auto")[0].stored()
-    flat = SceneObject.dynamic(replace(flat, mesh=plane.quad()), plane.transform)
-    return SceneObject.displaced(relief.displacement, plane.transform, appearance=relief.appearance), flat, relief
+    relief = build_relief(linear, lights, plane, mask, caster=SoftwareTetra())
+    flat = fit_relightable_report(linear, lights, basis="auto")[0]
+    flat = SceneObject.dynamic(replace(flat.stored(), mesh=plane.quad()), plane.transform)
+    three = SceneObject.displaced(relief.displacement, plane.transform, appearance=relief.appearance)
+    return three, flat, relief
+
+
+def file_bytes(three: SceneObject, flat: SceneObject, plane) -> tuple[int, int]:
+    """The sizes of the three-tier and the DT-only .glb as written."""
+    with tempfile.TemporaryDirectory() as tmp:
+        a = write_displaced_glb(Path(tmp) / "three.glb", three.displacement, three.model, plane=plane)
+        b = write_model_glb(Path(tmp) / "flat.glb", flat.model, plane=plane)
+        return a.stat().st_size, b.stat().st_size
 
 
 def render(obj: SceneObject, technique: str, light_surface: np.ndarray, plane, camera) -> np.ndarray:
@@ -66,8 +82,10 @@ def score(name: str, photos, lights, train, test, plane, mask) -> tuple[float, f
     three, flat, relief = models(photos[train], lights[train], plane, mask)
     a = [psnr(render(three, "software-tetra", lights[j], plane, plane.camera), photos[j], mask) for j in test]
     b = [psnr(render(flat, "software", lights[j], plane, plane.camera), photos[j], mask) for j in test]
+    pixels = photos.shape[1] * photos.shape[2]
+    sizes = np.array(file_bytes(three, flat, plane)) / pixels
     print(f"{name:28s} {len(train):3d} {len(test):3d} {np.mean(a):10.2f} {np.mean(b):9.2f} "
-          f"{np.mean(a) - np.mean(b):+7.2f}"
+          f"{np.mean(a) - np.mean(b):+7.2f} {relief.report.bytes_per_pixel:6.2f} {sizes[0]:6.2f} {sizes[1]:6.2f}"
           f"   height {relief.height_texels[relief.normals.valid].min():.1f} … "
           f"{relief.height_texels[relief.normals.valid].max():.1f} texels", flush=True)
     return float(np.mean(a)), float(np.mean(b)), three, flat, relief
@@ -80,7 +98,8 @@ def main() -> int:
     parser.add_argument("--materials", default="1,2,3,4,5,6,7,8")
     parser.add_argument("--pictures", type=Path, default=None, metavar="DIR")
     args = parser.parse_args()
-    print(f"{'set':28s} {'fit':>3s} {'out':>3s} {'three-tier':>10s} {'DT only':>9s} {'diff':>7s}   (held-out PSNR dB)")
+    print(f"{'set':28s} {'fit':>3s} {'out':>3s} {'three-tier':>10s} {'DT only':>9s} {'diff':>7s} {'B/px':>6s} "
+          f"{'3-file':>6s} {'DT-file':>6s}   (held-out PSNR dB; appearance B/px; .glb bytes / pixel)")
     for obj in ("buddha", "gray"):
         if not (args.uw / obj).is_dir():
             continue

@@ -2,7 +2,7 @@
 
 One model, made in the run: the light stage's relief (:mod:`strata.synthetic.light_stage`, ``--size``) fitted
 as a relightable dynamic texture (``--basis``, from 48 lights) over its quad, and its true height field as the
-displacement (:func:`strata.model.relief.relief_displacement`). Three ways to draw it, timed through
+displacement (:func:`strata.model.relief.height_field_displacement`). Three ways to draw it, timed through
 :class:`strata.render.frame_renderer.FrameRenderer` (what ``strata render`` and ``strata view`` use, frame read
 back included) at ``--frame`` pixels, from the front and from a grazing view:
 
@@ -26,7 +26,7 @@ import numpy as np
 
 from strata.core.camera import Camera, intrinsics, look_at
 from strata.model.dynamic_texture import DynamicTextureConfig
-from strata.model.relief import relief_displacement
+from strata.model.relief import height_field_displacement
 from strata.model.relightable import fit_relightable
 from strata.render.frame_renderer import FrameRenderer
 from strata.render.scene import DirectionalLight, Scene, SceneObject
@@ -61,7 +61,7 @@ def main() -> int:
     basis = tuple(int(v) for v in args.basis.split(","))
     model = fit_relightable(images, train, DynamicTextureConfig(basis=basis)).stored()
     height = relief_height(c1 - c0, r1 - r0)
-    dmap = relief_displacement(model.mesh, args.relief * height / max(float(np.abs(height).max()), 1e-12))
+    dmap = height_field_displacement(model.mesh, args.relief * height / max(float(np.abs(height).max()), 1e-12))
     K = intrinsics(1.2 * fw, fw, fh)
     views = {"front": look_at(np.array([0.0, 0.0, 1.3]), np.zeros(3), np.array([0.0, 1.0, 0.0]), K, fw, fh),
              "grazing": look_at(np.array([0.0, -1.1, 0.35]), np.zeros(3), np.array([0.0, 0.0, 1.0]), K, fw, fh)}

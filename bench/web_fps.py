@@ -36,7 +36,7 @@ from strata.exchange.model_file import write_displaced_glb, write_model_glb
 from strata.exchange.scene_file import load_scene
 from strata.model.dynamic_texture import DynamicTextureConfig
 from strata.model.image_plane import image_plane
-from strata.model.relief import relief_displacement
+from strata.model.relief import height_field_displacement
 from strata.model.relightable import fit_relightable
 from strata.render.scene import framing_camera
 from strata.synthetic.glossy import GlossyModel
@@ -58,7 +58,7 @@ def build_models(folder: Path, size: tuple[int, int]) -> dict[str, Path]:
     placed = replace(model, mesh=plane.quad())
     models["relightable"] = write_model_glb(folder / "relight.glb", placed, None, plane)
     height = relief_height(rw, rh)
-    dmap = relief_displacement(model.mesh, 0.05 * height / max(float(np.abs(height).max()), 1e-12))
+    dmap = height_field_displacement(model.mesh, 0.05 * height / max(float(np.abs(height).max()), 1e-12))
     models["displaced"] = write_displaced_glb(folder / "displaced.glb", dmap)
     models["three-tier"] = write_displaced_glb(folder / "three.glb", dmap, model)
     return models

@@ -3,8 +3,10 @@
 CAPTURE is a lit capture as ``strata relight build`` takes it (native with ``lights.json``, UW photometric
 stereo, an RTI folder with its ``.lp``; ``--lights`` or ``--sphere`` as there). Photometric stereo gives the
 surface's normals (``--normals``: the robust L1 fit by default, or ``l2``, ``trimmed``, ``cauchy``, ``tukey``),
-integrated to a height (``--integration``), which becomes the displacement over the image plane's quad; the
-photos, resampled through that relief, become its relightable dynamic texture. One ``.glb`` holds all three
+integrated to a height (``--integration``), which becomes the displacement over the image plane, each texel
+raised along the ray of its pixel (so the capture's camera sees the photos' pixels where they were); the photos
+become its relightable dynamic texture, re-fitted to the ``software-tetra`` caster's texture look-ups at the
+capture's view (:mod:`strata.model.relief`). One ``.glb`` holds all three
 tiers, placed in the capture's world with the capture's camera (``strata render MODEL --cameras
 CAPTURE/cameras.json`` draws it from there, with ``--technique tetra`` or ``software-tetra``).
 ``--normal-png FILE.png`` also writes the normals as a 16-bit PNG (RGB = (n + 1)/2 · 65535, surface frame: x
@@ -32,6 +34,7 @@ from strata.model.orientation import capture_orientation
 from strata.model.photometric_stereo import ROBUST_METHODS, write_normal_png
 from strata.model.relief import build_relief
 from strata.model.relightable import DEFAULT_BUDGET
+from strata.render.displacement_raycast import SoftwareTetra
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -83,7 +86,7 @@ def run_build(args: argparse.Namespace) -> int:
         raise InputError(capture.masks[0], "mask", "empty: no pixel of the object")
     linear = np.stack([srgb_to_linear(p / 255.0) for p in photos]).astype(np.float32)
     relief = build_relief(linear, to_surface_frame(lights), plane, mask, args.normals, args.integration,
-                          None if args.basis == "auto" else args.basis, args.budget)
+                          None if args.basis == "auto" else args.basis, args.budget, SoftwareTetra())
     write_displaced_glb(args.output, relief.displacement, relief.appearance,
                         capture_orientation([plane.camera], plane.translation), plane)
     if args.normal_png is not None:

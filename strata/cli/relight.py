@@ -223,7 +223,7 @@ def run_render(args: argparse.Namespace) -> int:
 
     renderer = FrameRenderer(args.technique, "object")
     try:
-        renderer.check(scene(jobs[0][0]))
+        renderer.check(scene(jobs[0][0]), args.model)
         with atomic_path(args.output) as tmp:
             if args.lights is not None:
                 tmp.mkdir()

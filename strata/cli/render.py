@@ -134,7 +134,7 @@ def run(args: argparse.Namespace) -> int:
     if cameras is None:
         cameras = [framing_camera(scene, *(args.size or (640, 480)))]
     try:
-        renderer.check(scene)
+        renderer.check(scene, args.model)
         with atomic_path(args.output) as tmp:
             tmp.mkdir()
             for camera in tqdm(cameras, desc=f"rendering ({args.technique})", unit="view", disable=None):

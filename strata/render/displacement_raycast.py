@@ -72,6 +72,7 @@ if TYPE_CHECKING:
 
 BAND_ROWS = 8  # image rows per band of the parallel loop
 EXACT_ITERATIONS = 48  # regula falsi steps of the exact mode's refinement
+TIE = 1e-12  # a missed tetrahedron is tried grown by this of Σ|λ_o| (about 10⁴ float64 roundings): no face is lost
 
 
 # -- shared pieces ------------------------------------------------------------------------------------------
@@ -163,6 +164,14 @@ def _tetra_kernel(band_start: np.ndarray, band_prisms: np.ndarray, boxes: np.nda
                         t_out = np.inf
                         lsum_o = 0.0
                         lsum_d = 0.0
+                        # and in the tetrahedron grown by TIE Σ|λ_o|: a ray lying in a face two tetrahedra share
+                        # is outside both by rounding, and is searched in the grown ones instead (nearer hit wins)
+                        grow = abs(1.0 - lam_o[f, k, 0] - lam_o[f, k, 1] - lam_o[f, k, 2])
+                        for j in range(3):
+                            grow += abs(lam_o[f, k, j])
+                        grow *= TIE
+                        g_in = near
+                        g_out = np.inf
                         for j in range(4):
                             if j < 3:
                                 a = lam_o[f, k, j]
@@ -174,10 +183,17 @@ def _tetra_kernel(band_start: np.ndarray, band_prisms: np.ndarray, boxes: np.nda
                                 b = -lsum_d
                             if b > 0.0:
                                 t_in = max(t_in, -a / b)
+                                g_in = max(g_in, -(a + grow) / b)
                             elif b < 0.0:
                                 t_out = min(t_out, -a / b)
-                            elif a < 0.0:
-                                t_out = -1.0
+                                g_out = min(g_out, -(a + grow) / b)
+                            else:
+                                if a < 0.0:
+                                    t_out = -1.0
+                                if a + grow < 0.0:
+                                    g_out = -1.0
+                        if not t_in < t_out:
+                            t_in, t_out = g_in, g_out
                         if not t_in < t_out or t_in >= depth[y, x]:
                             continue
                         stats[band, 1] += 1

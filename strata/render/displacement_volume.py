@@ -243,22 +243,34 @@ def shade(frame: DisplacedFrame, light: np.ndarray, albedo: float | np.ndarray =
     return colour.astype(np.float32)
 
 
+PLANAR_NORMALS = 1e-4  # largest |n̂_k − n̂| of a vertex normal off the mean one for a base the planar caster draws
+
+
 def rectangle_of(dmap: DisplacementMap) -> np.ndarray:
-    """The affine 4×4 (u, v, w) → model map of a base that is one rectangle (two triangles): w is along its unit
-    normal starting at −scale, so the planar algorithm's [0, 1] height times 2·scale spans the map's
-    [−s, s]; InputError otherwise."""
+    """The affine 4×4 (u, v, w) → model map of a base that is one rectangle (two triangles) displaced along one
+    normal: w is along its unit normal starting at −scale, so the planar algorithm's [0, 1] height times 2·scale
+    spans the map's [−s, s]; InputError otherwise (a projective relief of ``strata relief build``: a grid whose
+    normals converge on the capture's camera, or one cell of it)."""
     mesh = dmap.base
     if len(mesh.faces) != 2:
         raise InputError("--technique", "planar", f"needs a model whose base is one rectangle (2 triangles), "
-                         f"this one has {len(mesh.faces)}")
+                         f"this one has {len(mesh.faces)}; draw it with tetra or software-tetra")
     uv, p = mesh.uvs.astype(np.float64), mesh.positions.astype(np.float64)
     # the affine map through three corners, checked on the fourth
     a = np.column_stack([uv[:3], np.ones(3)])
     coeff = np.linalg.lstsq(a, p[:3], rcond=None)[0]  # rows: ∂/∂u, ∂/∂v, origin
     if np.abs(np.column_stack([uv, np.ones(len(uv))]) @ coeff - p).max() > 1e-5 * np.ptp(p, axis=0).max():
         raise InputError("--technique", "planar", "the base is not a flat parallelogram in its texture coordinates")
-    normal = mesh.normals.astype(np.float64).mean(axis=0)  # the side the displacement goes (not ∂u × ∂v: v runs
+    normals = mesh.normals.astype(np.float64)
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    normal = normals.mean(axis=0)  # the side the displacement goes (not ∂u × ∂v: v runs
     normal /= np.linalg.norm(normal)  # down the image, so that cross product may point the other way)
+    off = float(np.linalg.norm(normals - normal, axis=1).max())
+    if off > PLANAR_NORMALS:
+        angle = np.degrees(2 * np.arcsin(min(off / 2, 1.0)))
+        raise InputError("--technique", "planar", f"needs a base displaced along one normal, this one's vertex "
+                         f"normals turn up to {angle:.2g}° off their mean (a projective relief); draw it with tetra "
+                         "or software-tetra")
     m = np.eye(4)
     m[:3, 0], m[:3, 1], m[:3, 2] = coeff[0], coeff[1], normal  # w in model units: the caster scales h by 2s
     m[:3, 3] = coeff[2] - normal * dmap.scale

@@ -23,11 +23,13 @@ context (a window's, when one is given). ``raster`` draws displaced objects as t
 from __future__ import annotations
 
 from dataclasses import replace
+from pathlib import Path
 
 import moderngl
 import numpy as np
 
 from strata.core.camera import Camera
+from strata.core.errors import InputError
 from strata.render import software
 from strata.render.displacement_volume import DisplacedFrame, DisplacementCaster, HitAppearance, shade
 from strata.render.frame import Frame, nearest
@@ -57,8 +59,23 @@ class FrameRenderer:
 
     # -- public API -------------------------------------------------------------------------------
 
-    def check(self, scene: Scene) -> None:
-        """Raise :class:`InputError` (naming the GL feature) if this technique cannot draw ``scene``."""
+    def check(self, scene: Scene, source: object = "scene") -> None:
+        """Raise :class:`InputError` if this technique cannot draw ``scene`` (read from ``source``): naming the GL
+        feature, or the displaced object whose map the displacement caster refuses (its class's ``check_map``:
+        ``planar`` draws one rectangle displaced along one normal, not a relief of ``strata relief build``)."""
+        if self.displacement is not None:
+            check_map = getattr(getattr(self.displacement.implementation(), self.displacement.caster), "check_map",
+                                None)
+            for i, obj in enumerate(scene.objects):
+                if check_map is None or obj.displacement is None:
+                    continue
+                try:
+                    check_map(obj.displacement)
+                except InputError as exc:
+                    alone = len(scene.objects) == 1 and obj.name and obj.name == Path(str(source)).name
+                    where = "" if alone else f"objects[{i}]" + (f" ({obj.name})" if obj.name else "") + "."
+                    raise InputError(source, f"{where}base", f"--technique {self.displacement.name} {exc.message}"
+                                     ) from None
         surface = self._surface_scene(scene)
         if surface is not None and self.surface.gpu:
             self._surface_gpu().supports(surface, self._gpu_name(), self.granularity)

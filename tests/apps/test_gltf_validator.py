@@ -2,8 +2,10 @@
 node through web/validate.mjs) on each kind of model file the writers make: 0 errors and 0 warnings.
 
 Kinds: a view-dependent model with its capture's +Y-up rotation (``write_model_glb`` with an orientation), a
-relightable model standing on its image plane with the capture camera (``write_model_glb`` with a plane), and a
-displaced model without and with a dynamic texture (``write_displaced_glb``). Skips when node or the validator
+relightable model standing on its image plane with the capture camera (``write_model_glb`` with a plane), a
+displaced model without and with a dynamic texture (``write_displaced_glb``; the three tiers over the unit quad,
+a +z height field), and a relief as ``strata relief build`` writes it (projective, over a grid base whose normals
+converge on the capture's camera, on its image plane with the camera). Skips when node or the validator
 (``make web``) is missing.
 """
 
@@ -26,7 +28,7 @@ from strata.exchange.model_file import write_displaced_glb, write_model_glb
 from strata.model.dynamic_texture import DynamicTextureConfig
 from strata.model.image_plane import image_plane
 from strata.model.orientation import capture_orientation
-from strata.model.relief import relief_displacement
+from strata.model.relief import height_field_displacement, projective_displacement
 from strata.model.relightable import fit_relightable
 from strata.synthetic.turntable import turntable_cameras
 from tests.fixtures.displacement_maps import sphere_map
@@ -54,7 +56,8 @@ def files(tmp_path_factory):
     model = _relightable()
     plane = image_plane(CAPTURE)
     y, x = np.mgrid[0:24, 0:24] / 24
-    relief = relief_displacement(model.mesh, 0.08 * np.sin(9 * x) * np.cos(7 * y))
+    relief = height_field_displacement(model.mesh, 0.08 * np.sin(9 * x) * np.cos(7 * y))
+    built = projective_displacement(plane, 0.1 * plane.depth * (1 + np.sin(9 * x) * np.cos(7 * y)), cell=8)
     return {
         "view-dependent": write_model_glb(d / "view.glb", view_dependent_model(),
                                           capture_orientation(turntable_cameras(12), np.zeros(3))),
@@ -62,6 +65,8 @@ def files(tmp_path_factory):
                                        capture_orientation([CAPTURE], plane.translation), plane),
         "displaced": write_displaced_glb(d / "displaced.glb", sphere_map(1, 64)),
         "three-tier": write_displaced_glb(d / "three.glb", relief, model),
+        "relief": write_displaced_glb(d / "relief.glb", built, replace(model, mesh=built.base),
+                                      capture_orientation([CAPTURE], plane.translation), plane),
     }
 
 
@@ -73,7 +78,7 @@ def validate(paths: list[Path]) -> list[dict]:
     return [json.loads(line) for line in out.stdout.splitlines()]
 
 
-@pytest.mark.parametrize("kind", ["view-dependent", "relightable", "displaced", "three-tier"])
+@pytest.mark.parametrize("kind", ["view-dependent", "relightable", "displaced", "three-tier", "relief"])
 def test_the_validator_finds_no_errors_or_warnings(files, kind):
     (report,) = validate([files[kind]])
     serious = [m for m in report["messages"] if m["severity"] <= 1]

@@ -21,6 +21,7 @@ import time
 import urllib.parse
 import urllib.request
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -38,7 +39,7 @@ from strata.eval.relight import psnr
 from strata.exchange.model_file import write_displaced_glb
 from strata.model.image_plane import image_plane
 from strata.model.orientation import capture_orientation
-from strata.model.relief import relief_displacement
+from strata.model.relief import height_field_displacement, projective_displacement
 from strata.render.gpu.context import UnsupportedTechnique, create_context
 from tests.fixtures.model_kinds import write_model_kinds
 
@@ -72,13 +73,22 @@ def models(tmp_path_factory):
     d = tmp_path_factory.mktemp("web")
     model, plane = write_model_kinds(d, CAPTURE)
     y, x = np.mgrid[0:32, 0:40] / 40
-    # reliefs as `strata relief build` writes them: the displaced quad on CAPTURE's image plane (a parallelogram:
-    # CAPTURE has skew), shaded (no texture) and three-tier; steep enough that the planar caster's 32 fixed samples
-    # and the tetrahedral caster's variable rate differ (26–29 dB between them at the grazing view)
-    steep = relief_displacement(plane.quad(), 0.25 * np.sin(30 * x) * np.cos(25 * y))
+    # reliefs placed as `strata relief build` places them (on CAPTURE's image plane, with its camera node) but
+    # displaced as a plain +z height field over the image's quad (a parallelogram: CAPTURE has skew), the one
+    # rectangle the planar caster draws; shaded (no texture) and three-tier; steep enough that the planar caster's
+    # 32 fixed samples and the tetrahedral caster's variable rate differ (26–29 dB between them at the grazing view)
+    steep = height_field_displacement(plane.quad(), 0.25 * np.sin(30 * x) * np.cos(25 * y))
     placement = capture_orientation([CAPTURE], plane.translation)
     write_displaced_glb(d / "relief.glb", steep, None, placement, plane)
     write_displaced_glb(d / "relief3.glb", steep, replace(model, mesh=plane.quad()), placement, plane)
+    # and a relief as `strata relief build` writes it: projective (each texel raised along its pixel's ray) over a
+    # grid base whose normals converge on CAPTURE's centre, three-tier, up to 0.2 of the camera's distance
+    built = projective_displacement(plane, 0.1 * plane.depth * (1 + np.sin(9 * x) * np.cos(7 * y)))
+    write_displaced_glb(d / "built.glb", built, replace(model, mesh=built.base), placement, plane)
+    # one cell of it (≤ 20 texels a side): two triangles, but not displaced along one normal
+    cell = projective_displacement(plane, np.full((12, 16), 0.05 * plane.depth, np.float32))
+    assert len(cell.base.faces) == 2
+    write_displaced_glb(d / "cell.glb", cell, None, placement, plane)
     return d
 
 
@@ -215,6 +225,18 @@ def test_a_relief_with_technique_planar_matches_the_planar_caster(models, browse
     assert psnr(tetra, planar, np.ones(planar.shape[:2], bool)) < MIN_PSNR  # measured: 26.1 and 29.0 dB
 
 
+@needs_browser
+def test_a_relief_as_strata_relief_build_writes_it_matches_the_tetrahedral_software_caster(models, browser):
+    """The projective relief (its grid base's normals converging on the capture's camera) through CAPTURE, where
+    each texel is seen at its own pixel, and at a grazing angle."""
+    light = CAPTURE.R.T @ LIGHT_CAMERA
+    target = CAPTURE.centre + image_plane(CAPTURE).depth * CAPTURE.R[2]
+    grazing = look_at(target + 1.1 * CAPTURE.R[1] - 0.5 * CAPTURE.R[2] + 0.2 * CAPTURE.R[0], target, -CAPTURE.R[2],
+                      intrinsics(60, 64, 48), 64, 48, "grazing.png")
+    for value in _compare(models, browser, models / "built.glb", [CAPTURE, grazing], light, "software-tetra"):
+        assert value >= MIN_PSNR
+
+
 def _drag(browser: Chromium, points: list[tuple[float, float]], modifiers: int) -> None:
     """A left-button drag through ``points`` (CSS pixels), as a user's mouse makes it (DevTools Input domain)."""
     (x, y), rest = points[0], points[1:]
@@ -295,6 +317,13 @@ def test_bad_page_parameters_set_an_error_title(models, browser):
     with Served(site) as base:
         title = browser.load(page_url(base, CAPTURE, technique="planar"), 64, 48)
         assert title.startswith("strata:error: technique=planar: needs a model whose base is one rectangle"), title
+    for name, expect in (("built.glb", "needs a model whose base is one rectangle"),  # a grid, as relief build's
+                         ("cell.glb", "needs a base displaced along one normal")):  # one cell of one
+        site = models / f"site-bad-planar-{Path(name).stem}"
+        assert main(["web", str(models / name), "-o", str(site)]) == 0
+        with Served(site) as base:
+            title = browser.load(page_url(base, CAPTURE, technique="planar"), 64, 48)
+            assert title.startswith(f"strata:error: technique=planar: {expect}"), title
 
 
 @needs_browser

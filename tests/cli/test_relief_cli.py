@@ -96,3 +96,31 @@ def test_relight_render_draws_a_relief_as_render_does_through_the_capture_camera
                  f"--light={light}", "--technique", "software-tetra", "-o", str(tmp_path / "frames")]) == 0
     a, b = read_image(tmp_path / "relit.png")[..., :3], read_image(tmp_path / "frames" / f"img{i:02d}.png")[..., :3]
     assert psnr(a, b, np.ones((SIZE, SIZE), bool)) >= 50
+
+
+def test_planar_refuses_a_relief_in_one_line_naming_the_model_and_its_base(built, tmp_path, capsys):
+    """What ``strata relief build`` writes is projective (a grid base, its normals converging on the capture's
+    camera): the single-rectangle ``planar`` caster cannot draw it, and says so before drawing anything."""
+    _, capture, model, _, _, _ = built
+    stored = read_any_glb(model)
+    assert len(stored.model.base.faces) > 2
+    out = tmp_path / "frames"
+    capsys.readouterr()
+    assert main(["render", str(model), "--cameras", str(capture / "cameras.json"), "--index", "0",
+                 "--technique", "planar", "-o", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(model) in err[0] and ": base: --technique planar" in err[0], err
+    assert "tetra or software-tetra" in err[0] and not out.exists()
+
+
+@pytest.mark.gpu
+def test_tetra_draws_the_relief_as_software_tetra_does(built, tmp_path):
+    _, capture, model, _, _, lights = built
+    light = ",".join(f"{v:.17g}" for v in lights[3])
+    frames = {}
+    for technique in ("tetra", "software-tetra"):
+        out = tmp_path / technique
+        assert main(["render", str(model), "--cameras", str(capture / "cameras.json"), "--index", "3",
+                     f"--light={light}", "--technique", technique, "-o", str(out)]) == 0
+        frames[technique] = read_image(out / "img03.png")[..., :3]
+    assert psnr(frames["tetra"], frames["software-tetra"], np.ones((SIZE, SIZE), bool)) >= 50

@@ -5,13 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import trimesh
-from fixtures.displacement_maps import PLANAR_SCALE, RADIUS, bumps, sphere_map
+from fixtures.displacement_maps import PLANAR_SCALE, RADIUS, bumps, sphere_map, walls_through_the_camera
 from scipy import ndimage
 
 from strata.core.camera import Camera, intrinsics, look_at
 from strata.core.rasterize import rasterize
 from strata.render.displacement_raycast import raycast_displaced, raycast_planar
-from strata.render.displacement_volume import RaycastOptions, prism_tetrahedra, shade
+from strata.render.displacement_volume import INTERACTIVE, RaycastOptions, prism_tetrahedra, shade
 from strata.render.sampling import sample_bilinear
 
 
@@ -253,3 +253,10 @@ def test_neighbouring_prisms_split_shared_quads_the_same_way():
             assert diagonal == {(a, 0), (b, 1)}  # … cut along L_a–U_b, a < b
             quads.setdefault((a, b), []).append(frozenset(tris))
     assert all(len(v) == 2 and v[0] == v[1] for v in quads.values())
+
+
+def test_a_ray_lying_in_a_face_two_tetrahedra_share_is_not_missed():
+    """Rounding put such a ray outside both tetrahedra (29 pixels missed here): a tetrahedron the ray misses is
+    tried again grown by 10⁻¹² of its barycentrics' scale, so the face belongs to both."""
+    dmap, camera = walls_through_the_camera()
+    assert raycast_displaced(dmap, camera, options=INTERACTIVE).mask.all()

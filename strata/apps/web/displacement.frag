@@ -12,6 +12,7 @@ uniform sampler2D tets;
 uniform float rate;
 uniform int min_samples;
 uniform int max_samples;
+const float TIE = 1e-5;  // as strata/render/gpu/displacement.frag
 
 flat in int v_tet;
 flat in int v_face;
@@ -35,12 +36,28 @@ void main() {
     b[3] = dot(m2.xyz, d);
     a[0] = 1.0 - a[1] - a[2] - a[3];
     b[0] = -b[1] - b[2] - b[3];
+    // and in the tetrahedron grown by TIE Σ|λ_o|, tried where the ray misses it (strata/render/gpu/displacement.frag):
+    // a ray lying in a face two tetrahedra share is outside both by rounding, not missed by both
+    float grow = TIE * (abs(a[0]) + abs(a[1]) + abs(a[2]) + abs(a[3]));
     float plane_in = -1e30;
     float t_out = 1e30;
+    float grown_in = -1e30;
+    float grown_out = 1e30;
     for (int k = 0; k < 4; k++) {
-        if (b[k] > 0.0) plane_in = max(plane_in, -a[k] / b[k]);
-        else if (b[k] < 0.0) t_out = min(t_out, -a[k] / b[k]);
-        else if (a[k] < 0.0) t_out = -1.0;
+        if (b[k] > 0.0) {
+            plane_in = max(plane_in, -a[k] / b[k]);
+            grown_in = max(grown_in, -(a[k] + grow) / b[k]);
+        } else if (b[k] < 0.0) {
+            t_out = min(t_out, -a[k] / b[k]);
+            grown_out = min(grown_out, -(a[k] + grow) / b[k]);
+        } else {
+            if (a[k] < 0.0) t_out = -1.0;
+            if (a[k] + grow < 0.0) grown_out = -1.0;
+        }
+    }
+    if (!(max(plane_in, near_t) < t_out)) {
+        plane_in = grown_in;
+        t_out = grown_out;
     }
     float t_in = max(plane_in, near_t);
     bool inside = plane_in <= near_t;

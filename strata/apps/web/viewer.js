@@ -253,6 +253,7 @@ function tetrahedra(prim, faceRange, scale) {
 }
 
 const PLANAR_SAMPLES = 32;  // strata/render/displacement_volume.py INTERACTIVE.samples, what `planar` casts with
+const PLANAR_NORMALS = 1e-4;  // displacement_volume.py's PLANAR_NORMALS: a vertex normal's largest |n̂_k − n̂|
 // the 12 triangles of the box [0, 1]² × [−1, 1] (w scaled by s later) and each face's outward normal
 const BOX_FACES = [0, 1, 2].flatMap((axis) => [-1, 1].map((side) => {
   const [a, b] = [0, 1, 2].filter((c) => c !== axis);
@@ -268,10 +269,10 @@ const BOX_FACES = [0, 1, 2].flatMap((axis) => [-1, 1].map((side) => {
   return { triangles: [quad[0], quad[1], quad[2], quad[0], quad[2], quad[3]], outward };
 }));
 
-// The affine (u, v, w) → model map of a base that is one rectangle, as strata/render/displacement_volume.py's
-// rectangle_of: u, v along its texture coordinates (the plane through three corners, checked on all), w
-// along the mean vertex normal (the side the displacement goes; ∂u × ∂v may point the other way since v runs
-// down the image). Here w starts at the base (rectangle_of starts it at −s): the box is [0, 1]² × [−s, s] and the
+// The affine (u, v, w) → model map of a base that is one rectangle displaced along one normal, as
+// strata/render/displacement_volume.py's rectangle_of: u, v along its texture coordinates (the plane through three
+// corners, checked on all), w along the mean vertex normal (the side the displacement goes; ∂u × ∂v may point the
+// other way since v runs down the image; every vertex normal must be it). Here w starts at the base (rectangle_of starts it at −s): the box is [0, 1]² × [−s, s] and the
 // surface is w = d, the same geometry. Row-major 4×4, or a message saying why the base is not one.
 function rectangle(prim) {
   const faces = prim.index.length / 3;
@@ -300,6 +301,15 @@ function rectangle(prim) {
     return { error: "the base is not a flat parallelogram in its texture coordinates" };
   }
   const n = normalize(normal);
+  let off = 0;  // a projective relief (`strata relief build`): normals converging on the capture's camera
+  for (let v = 0; v < count; v++) {
+    const m = normalize([0, 1, 2].map((a) => prim.normal[3 * v + a]));
+    off = Math.max(off, Math.hypot(m[0] - n[0], m[1] - n[1], m[2] - n[2]));
+  }
+  if (off > PLANAR_NORMALS) {
+    const angle = (2 * Math.asin(Math.min(off / 2, 1)) * 180) / Math.PI;
+    return { error: `needs a base displaced along one normal, this one's vertex normals turn up to ${angle.toPrecision(2)}° off their mean (a projective relief); use technique=tetra` };
+  }
   return { matrix: [0, 1, 2].flatMap((r) => [coeff[0][r], coeff[1][r], n[r], coeff[2][r]]).concat([0, 0, 0, 1]) };
 }
 

@@ -18,6 +18,7 @@ uniform mat3 pixel_to_dir;
 uniform float near_t;
 uniform float depth_far;
 uniform float entry_tol;
+const float TIE = 1e-5;  // a missed tetrahedron's growth (main), relative to Σ|λ_o|
 uniform int samples;
 uniform int variable_rate;
 uniform float rate;
@@ -51,12 +52,29 @@ void main() {
         a[0] -= a[j + 1];
         b[0] -= b[j + 1];
     }
+    // and in the tetrahedron grown by TIE Σ|λ_o| (about 100 float32 roundings of its barycentrics; 1e-5 rad seen
+    // from the camera): a ray lying in a face two tetrahedra share is outside both by rounding, and is searched in
+    // the grown ones instead (a pixel cast twice keeps the nearer hit; the CPU reference has its own TIE)
+    float grow = TIE * (abs(a[0]) + abs(a[1]) + abs(a[2]) + abs(a[3]));
     float plane_in = -1e30;
     float t_out = 1e30;
+    float grown_in = -1e30;
+    float grown_out = 1e30;
     for (int k = 0; k < 4; k++) {
-        if (b[k] > 0.0) plane_in = max(plane_in, -a[k] / b[k]);
-        else if (b[k] < 0.0) t_out = min(t_out, -a[k] / b[k]);
-        else if (a[k] < 0.0) t_out = -1.0;
+        if (b[k] > 0.0) {
+            plane_in = max(plane_in, -a[k] / b[k]);
+            grown_in = max(grown_in, -(a[k] + grow) / b[k]);
+        } else if (b[k] < 0.0) {
+            t_out = min(t_out, -a[k] / b[k]);
+            grown_out = min(grown_out, -(a[k] + grow) / b[k]);
+        } else {
+            if (a[k] < 0.0) t_out = -1.0;
+            if (a[k] + grow < 0.0) grown_out = -1.0;
+        }
+    }
+    if (!(max(plane_in, near_t) < t_out)) {
+        plane_in = grown_in;
+        t_out = grown_out;
     }
     float t_in = max(plane_in, near_t);
     // each tetrahedron once per pixel: on its entry face, or on its exit face when the camera is inside

@@ -391,6 +391,11 @@ class Tetra(GpuDisplacement):
 class Planar(GpuDisplacement):
     """The ``planar`` technique: the §5.2.1 algorithm on a map whose base is one rectangle."""
 
+    @staticmethod
+    def check_map(dmap: DisplacementMap) -> None:
+        """:class:`InputError` unless the base is one rectangle displaced along one normal (``rectangle_of``)."""
+        rectangle_of(dmap)
+
     def cast(self, dmap: DisplacementMap, camera: Camera, appearance: HitAppearance | None = None) -> DisplacedFrame:
         rectangle, s = rectangle_of(dmap), max(dmap.scale, 1e-12)  # a flat map still draws its rectangle
         return self.render_planar((dmap.height + s) / (2 * s), 2 * s, rectangle, camera, INTERACTIVE.samples)

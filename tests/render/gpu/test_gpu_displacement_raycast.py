@@ -5,13 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import trimesh
-from fixtures.displacement_maps import PLANAR_SCALE, RADIUS, bumps, sphere_map
+from fixtures.displacement_maps import PLANAR_SCALE, RADIUS, bumps, sphere_map, walls_through_the_camera
 
 from strata.core.camera import intrinsics, look_at
 from strata.core.mesh import TriangleMesh
 from strata.model.displacement_bake import DisplacementMap, face_ranges
 from strata.render.displacement_raycast import raycast_displaced, raycast_planar
-from strata.render.displacement_volume import RaycastOptions
+from strata.render.displacement_volume import INTERACTIVE, RaycastOptions
 from strata.render.gpu.context import UnsupportedTechnique
 from strata.render.gpu.displacement_raycast import GpuDisplacement, one_ring
 
@@ -228,3 +228,16 @@ def test_silhouette_only_keeps_the_silhouette_and_bumps_the_interior(caster, sph
         caster.render(dmap, camera, options, transform=np.diag([2.0, 1.0, 1.0, 1.0]))
     with pytest.raises(ValueError, match="silhouette_threshold"):
         RaycastOptions(silhouette_threshold=1.5)
+
+
+def test_a_ray_lying_in_a_face_two_tetrahedra_share_is_not_missed(caster):
+    """As the CPU reference (its test's relief: 184 pixels missed before), and a grid seen from straight above a
+    grid line, the centre column's rays in the walls there (51 of the CPU's 1271 pixels missed before; 3 still
+    are, lone pixels off that column: float32 and the rasterizer, not a face the ray lies in)."""
+    dmap, camera = walls_through_the_camera()
+    assert caster.render(dmap, camera, INTERACTIVE).mask.all()
+    grid = _planar_map()
+    centre = _rect()[:3, :3] @ [0.5, 0.5, 0.0] + _rect()[:3, 3]
+    above = look_at(centre + np.array([0.0, 0.0, 3.0]), centre, _rect()[:3, 1], intrinsics(60.0, 65, 65), 65, 65)
+    cpu, gpu = raycast_displaced(grid, above, options=INTERACTIVE), caster.render(grid, above, INTERACTIVE)
+    assert cpu.mask.sum() > 1000 and not (gpu.mask & ~cpu.mask).any() and (cpu.mask & ~gpu.mask).sum() <= 5
