@@ -99,7 +99,7 @@ def synthetic(args) -> None:
 
 
 def mvs_config(args) -> MVSConfig:
-    return MVSConfig(SweepConfig(depth=args.depth, scale=args.scale))
+    return MVSConfig(SweepConfig(depth=args.depth, scale=args.scale, slanted=not args.fronto), rounds=args.rounds)
 
 
 def lego(path: Path, faces: int, mvs_on: MVSConfig) -> None:
@@ -137,6 +137,8 @@ def main() -> None:
     parser.add_argument("--depth", type=float, default=SweepConfig.depth,
                         help="sweep depth behind the hull, fraction of its box's diagonal")
     parser.add_argument("--scale", type=float, default=SweepConfig.scale, help="matching scale of the photos")
+    parser.add_argument("--rounds", type=int, default=MVSConfig.rounds, help="sweeps and carvings")
+    parser.add_argument("--fronto", action="store_true", help="fronto-parallel windows instead of slanted ones")
     parser.add_argument("--no-synthetic", action="store_true")
     parser.add_argument("--no-lego", action="store_true")
     args = parser.parse_args()

@@ -35,6 +35,7 @@ from strata.eval.silhouette import reprojection_iou
 from strata.exchange.model_file import write_displaced_glb, write_model_glb
 from strata.model.capture_model import LARGEST_BASIS, CaptureConfig, build_capture_model
 from strata.model.depth_fusion import MVSConfig
+from strata.model.plane_sweep import SweepConfig
 from strata.model.texture_memory import PHOTO_BYTES_PER_PIXEL
 
 
@@ -58,6 +59,12 @@ def add_capture_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--mvs", action="store_true",
                         help="carve the hull where multi-view stereo (plane sweep, ZNCC) sees empty space (off by "
                         "default)")
+    parser.add_argument("--mvs-rounds", type=int, default=MVSConfig.rounds, metavar="N",
+                        help=f"with --mvs: sweeps and carvings (default {MVSConfig.rounds}; each after the first "
+                             "searches from the carved surface and takes its occlusions from it)")
+    parser.add_argument("--mvs-windows", choices=("slanted", "fronto"), default="slanted",
+                        help="with --mvs: matching windows on the surface's tangent planes (default) or "
+                             "fronto-parallel")
     parser.add_argument("--meso", action="store_true",
                         help="three tiers: bake the full-resolution surface (the hull's, or the carved one with --mvs) "
                              "onto the --faces base as a displacement map, and warp the photos through it")
@@ -111,8 +118,14 @@ def config_of(args: argparse.Namespace, basis: tuple[int, int, int] | None = Non
         raise InputError("--faces" if args.faces < 4 else "--texture", "value", "need --faces ≥ 4, --texture ≥ 16")
     return CaptureConfig(resolution=args.resolution, faces=args.faces, texture=args.texture, basis=basis,
                          missing=args.missing, exposure=args.exposure,
-                         mvs=MVSConfig() if getattr(args, "mvs", False) else None,
+                         mvs=mvs_config(args) if getattr(args, "mvs", False) else None,
                          camera_space=getattr(args, "camera_space", False), meso=getattr(args, "meso", False))
+
+
+def mvs_config(args: argparse.Namespace) -> MVSConfig:
+    """The refinement the ``--mvs*`` options ask for (``strata batch`` passes none of the sub-options)."""
+    windows = getattr(args, "mvs_windows", "slanted")
+    return MVSConfig(SweepConfig(slanted=windows == "slanted"), rounds=getattr(args, "mvs_rounds", MVSConfig.rounds))
 
 
 # A view whose mask the model's silhouette matches worse than this is named (its mask or camera disagrees with

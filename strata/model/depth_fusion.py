@@ -24,6 +24,11 @@ surface voxels are splatted into every view (a disc of 0.75 voxel's projected si
 (one erosion in) they leave uncovered are *lost*; a carved voxel that falls on a lost pixel in at least
 ``restore`` views is put back. On lego this took the held-out silhouettes' coverage from 0.965 to 0.973.
 
+**Later rounds** (:class:`MVSConfig` ``rounds``): the carved surface is rasterized into every view, the sweep
+searches again from it with windows on its tangent planes, and a neighbour counts for a candidate only where the
+candidate is not behind the neighbour's carved surface by more than ``margin``; the new depths replace the old
+where they exist, and the hull is carved again.
+
 **Why carving, not TSDF fusion.** Carving only removes what at least two views see through, so where the
 photos have no texture, or disagree, the result is the hull, never worse than it and never outside it; a TSDF
 (a weighted mean of truncated signed distances) averages the bad depths in with the good and needs the hull as
@@ -57,10 +62,12 @@ from strata.core.errors import InputError
 from strata.core.memory import check_fits
 from strata.core.mesh import TriangleMesh
 from strata.core.profile import StageLog
-from strata.model.plane_sweep import DepthMap, SweepConfig, SweepInputs, prepare, sweep_depths
+from strata.core.rasterize import rasterize
+from strata.model.plane_sweep import DepthMap, SweepConfig, SweepInputs, prepare, stacked, sweep_depths
 from strata.model.simplify import decimate
 
 BYTES_PER_VOXEL = 6  # occupancy, its float32 blur and marching cubes' working copy
+MAX_ROUNDS = 8
 
 
 @dataclass(frozen=True)
@@ -100,10 +107,12 @@ class FusionConfig:
 
 @dataclass(frozen=True)
 class MVSConfig:
-    """The refinement's two stages: the sweep (:class:`~strata.model.plane_sweep.SweepConfig`) and the fusion."""
+    """The refinement's two stages: the sweep (:class:`~strata.model.plane_sweep.SweepConfig`) and the fusion,
+    repeated ``rounds`` times: each later sweep starts from the carved surface and takes its occlusions from it."""
 
     sweep: SweepConfig = field(default_factory=SweepConfig)
     fusion: FusionConfig = field(default_factory=FusionConfig)
+    rounds: int = 2
 
 
 @dataclass(frozen=True, eq=False)
@@ -277,15 +286,6 @@ def restored(solid: np.ndarray, hull: np.ndarray, lo: np.ndarray, h: float, came
     return out, len(back)
 
 
-def _stack(images: Sequence[np.ndarray], fill, dtype) -> tuple[np.ndarray, np.ndarray]:
-    hmax = max(im.shape[0] for im in images)
-    wmax = max(im.shape[1] for im in images)
-    out = np.full((len(images), hmax, wmax), fill, dtype=dtype)
-    for r, im in enumerate(images):
-        out[r, :im.shape[0], :im.shape[1]] = im
-    return out, np.array([[im.shape[1], im.shape[0]] for im in images], dtype=np.int64)
-
-
 def fuse(cameras: Sequence[Camera], masks: Sequence[np.ndarray], depths: Sequence[DepthMap], neighbours: np.ndarray,
          bounds: tuple[np.ndarray, np.ndarray], config: FusionConfig = FusionConfig()) -> Fusion:
     """The hull (of ``masks``) carved by the depth maps, as a closed full-resolution mesh (see the module)."""
@@ -307,8 +307,8 @@ def fuse(cameras: Sequence[Camera], masks: Sequence[np.ndarray], depths: Sequenc
                f"the fusion grid {shape[0]}×{shape[1]}×{shape[2]} voxels")
     kept = consistent_depths(depths, neighbours, config.agreement * unit, config.consistent)
     total = sum(int(d.valid.sum()) for d in depths)
-    mask_stack, mask_sizes = _stack([np.asarray(m, dtype=np.bool_) for m in masks], False, np.bool_)
-    depth_stack, depth_sizes = _stack([d.depth for d in kept], np.nan, np.float32)
+    mask_stack, mask_sizes = stacked([np.asarray(m, dtype=np.bool_) for m in masks], False, np.bool_)
+    depth_stack, depth_sizes = stacked([d.depth for d in kept], np.nan)
     occupancy = np.zeros(shape, dtype=np.bool_)
     carved = np.zeros(shape, dtype=np.bool_)
     _carve(lo, h, np.array(shape, dtype=np.int64), np.stack([c.P for c in cameras]), mask_stack, mask_sizes,
@@ -343,6 +343,8 @@ def refine_by_stereo(mesh: TriangleMesh, photos: Callable[[int], np.ndarray], ma
     surface at the grid's full resolution: depth maps by plane sweep (stage ``sweep``), fused into the hull's
     volume (``fuse``), decimated (``simplify``)."""
     log = log if log is not None else StageLog()
+    if not 1 <= config.rounds <= MAX_ROUNDS:
+        raise InputError("--mvs-rounds", "rounds", f"{config.rounds} is outside 1..{MAX_ROUNDS}")
     if len(cameras) != len(masks):
         raise InputError("capture", "masks", f"{len(masks)} masks for {len(cameras)} cameras")
     with log.stage("sweep") as entry:
@@ -353,15 +355,34 @@ def refine_by_stereo(mesh: TriangleMesh, photos: Callable[[int], np.ndarray], ma
         entry["coverage"] = round(sum(int(d.valid.sum()) for d in depths) / max(searched, 1), 4)
         entry["bytes"] = sum(g.nbytes + hd.nbytes + d.depth.nbytes for g, hd, d in
                              zip(inputs.grey, inputs.hull_depth, depths, strict=True))
-    neighbours = inputs.neighbours
-    del inputs
     with log.stage("fuse") as entry:
-        fused = fuse(cameras, masks, depths, neighbours, mesh.bounds(), config.fusion)
+        fused = fuse(cameras, masks, depths, inputs.neighbours, mesh.bounds(), config.fusion)
         entry["carved"] = round(fused.carved, 4)
         entry["kept"] = round(fused.kept, 4)
         entry["faces"] = len(fused.mesh.faces)
+    lo, hi = mesh.bounds()
+    behind = config.fusion.margin * float((hi - lo).max()) / (config.fusion.reference - 1)
+    for r in range(2, config.rounds + 1):
+        with log.stage(f"sweep {r}") as entry:
+            surface = [rasterize(fused.mesh.positions, fused.mesh.faces, cam).depth for cam in inputs.cameras]
+            again, _ = sweep_depths(cameras, photos, mesh, config.sweep,
+                                    None if progress is None else lambda r=r: progress(f"sweep {r}", 1, len(cameras)),
+                                    inputs, surface, behind)
+            depths = [merged(old, new) for old, new in zip(depths, again, strict=True)]
+            del surface, again
+        with log.stage(f"fuse {r}") as entry:
+            fused = fuse(cameras, masks, depths, inputs.neighbours, mesh.bounds(), config.fusion)
+            entry["carved"] = round(fused.carved, 4)
+            entry["faces"] = len(fused.mesh.faces)
+    del inputs
     with log.stage("simplify") as entry:
         vertices, tris = decimate(fused.mesh.positions, fused.mesh.faces, min(faces, len(fused.mesh.faces)))
         entry["faces"] = len(tris)
     return TriangleMesh(vertices, tris), fused.mesh
 
+
+def merged(earlier: DepthMap, later: DepthMap) -> DepthMap:
+    """``later``'s depths where it has one, ``earlier``'s elsewhere."""
+    take = later.valid
+    return DepthMap(later.camera, *(np.where(take, b, a) for a, b in ((earlier.depth, later.depth),
+                    (earlier.score, later.score), (earlier.uniqueness, later.uniqueness))))

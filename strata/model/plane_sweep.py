@@ -44,6 +44,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 from numba import njit, prange
+from scipy import ndimage
 
 from strata.core import fields
 from strata.core.camera import Camera
@@ -60,7 +61,8 @@ class SweepConfig:
     """Search depth behind the hull (fraction of the bounding-box diagonal), candidates per pixel, window side
     and stride (pixels at the matching scale), neighbour views, best-k aggregation, least angle between a
     reference and a neighbour (degrees), matching scale, least reference contrast (grey, 0..1), least score and
-    uniqueness for a depth to be kept."""
+    uniqueness for a depth to be kept; ``slanted``: windows on the plane of the surface the search starts from
+    (the hull, or a refined surface) instead of fronto-parallel."""
 
     depth: float = 0.25
     steps: int = 40
@@ -73,6 +75,7 @@ class SweepConfig:
     min_contrast: float = 0.02
     min_score: float = 0.5
     min_uniqueness: float = 0.05
+    slanted: bool = True
 
     def checked(self) -> SweepConfig:
         fields.number(self.depth, "--mvs", "sweep depth", positive=True)
@@ -131,6 +134,17 @@ def grey_of(photo: np.ndarray, width: int, height: int) -> np.ndarray:
     return np.ascontiguousarray(grey, dtype=np.float32)
 
 
+def stacked(images: Sequence[np.ndarray], fill: float | bool, dtype=np.float32) -> tuple[np.ndarray, np.ndarray]:
+    """Images of possibly different sizes as one (n, H_max, W_max) array padded with ``fill``, and each one's
+    (width, height)."""
+    hmax = max(im.shape[0] for im in images)
+    wmax = max(im.shape[1] for im in images)
+    out = np.full((len(images), hmax, wmax), fill, dtype=dtype)
+    for r, im in enumerate(images):
+        out[r, :im.shape[0], :im.shape[1]] = im
+    return out, np.array([[im.shape[1], im.shape[0]] for im in images], dtype=np.int64)
+
+
 def neighbour_views(cameras: Sequence[Camera], centre: np.ndarray, count: int, min_angle: float) -> np.ndarray:
     """Per view, the ``count`` views nearest in direction about ``centre`` (−1 padded), at least ``min_angle``
     degrees away."""
@@ -159,9 +173,12 @@ def bilinear_inside(image: np.ndarray, x: float, y: float) -> float:
 
 
 @njit(cache=True, parallel=True)
-def _sweep(pixels, ref, ref_depth, images, depths, A, b, delta, steps, radius, stride, best, min_contrast, tol,
-           out_depth, out_score, out_unique):
-    """Best depth, score and uniqueness of each reference pixel (u, v) in ``pixels``; NaN where none."""
+def _sweep(pixels, tilt, Kinv, ref, ref_depth, images, depths, seen, behind, A, b, delta, steps, radius, stride, best,
+           min_contrast, tol, out_depth, out_score, out_unique):
+    """Best depth, score and uniqueness of each reference pixel (u, v) in ``pixels``, searched from
+    ``ref_depth``; NaN where none. ``tilt``: each pixel's window plane normal (reference camera frame; (0, 0, 1)
+    is fronto-parallel), ``Kinv`` the reference's K⁻¹. ``depths``: the neighbours' hull depths (outside test),
+    ``seen``: the surface deciding occlusion, ``behind``: how far behind it a point still counts as seen."""
     n = pixels.shape[0]
     K = images.shape[0]
     side = 2 * radius + 1
@@ -195,6 +212,13 @@ def _sweep(pixels, ref, ref_depth, images, depths, A, b, delta, steps, radius, s
             a[t] /= norm
         z0 = ref_depth[v, u] - delta / (steps - 1)
         step = (delta + delta / (steps - 1)) / (steps - 1)
+        # The window's plane n·X = n·(z r_p): a window pixel p + (du, dv) has 1/z_q = (n·r_p + du n·c0 + dv n·c1)
+        # / (z n·r_p), c0, c1 the first columns of K⁻¹ (r_p = K⁻¹ p̃, so fronto-parallel gives 1/z_q = 1/z).
+        n_p = tilt[idx, 0] * (Kinv[0, 0] * u + Kinv[0, 1] * v + Kinv[0, 2]) + \
+            tilt[idx, 1] * (Kinv[1, 0] * u + Kinv[1, 1] * v + Kinv[1, 2]) + \
+            tilt[idx, 2] * (Kinv[2, 0] * u + Kinv[2, 1] * v + Kinv[2, 2])
+        n_u = (tilt[idx, 0] * Kinv[0, 0] + tilt[idx, 1] * Kinv[1, 0] + tilt[idx, 2] * Kinv[2, 0]) / n_p
+        n_v = (tilt[idx, 0] * Kinv[0, 1] + tilt[idx, 1] * Kinv[1, 1] + tilt[idx, 2] * Kinv[2, 1]) / n_p
         scores = np.full(steps, -np.inf)
         nccs = np.empty(K)
         for k in range(steps):
@@ -205,9 +229,12 @@ def _sweep(pixels, ref, ref_depth, images, depths, A, b, delta, steps, radius, s
             count = 0
             for jv in range(K):
                 Hj, Wj = images[jv].shape
-                cx = A[jv, 0, 0] * u + A[jv, 0, 1] * v + A[jv, 0, 2] + b[jv, 0] / z
-                cy = A[jv, 1, 0] * u + A[jv, 1, 1] * v + A[jv, 1, 2] + b[jv, 1] / z
-                cz = A[jv, 2, 0] * u + A[jv, 2, 1] * v + A[jv, 2, 2] + b[jv, 2] / z
+                ax = A[jv, 0, 0] * u + A[jv, 0, 1] * v + A[jv, 0, 2]
+                ay = A[jv, 1, 0] * u + A[jv, 1, 1] * v + A[jv, 1, 2]
+                az = A[jv, 2, 0] * u + A[jv, 2, 1] * v + A[jv, 2, 2]
+                cx = ax + b[jv, 0] / z
+                cy = ay + b[jv, 1] / z
+                cz = az + b[jv, 2] / z
                 if cz <= 0.0:
                     continue
                 x = cx / cz
@@ -226,9 +253,9 @@ def _sweep(pixels, ref, ref_depth, images, depths, A, b, delta, steps, radius, s
                 if dmin == np.inf or zj < dmin - tol:
                     outside = True  # off view j's silhouette, or in front of its hull: outside the hull
                     break
-                near = depths[jv, min(int(y + 0.5), Hj - 1), min(int(x + 0.5), Wj - 1)]
-                if zj > near + delta + tol:
-                    continue  # behind the hull by more than the search depth: occluded in j
+                near = seen[jv, min(int(y + 0.5), Hj - 1), min(int(x + 0.5), Wj - 1)]
+                if zj > near + behind + tol:
+                    continue  # behind the seen surface (the hull: by more than the search depth): occluded in j
                 # The window on the plane z, sampled in view j.
                 sb = 0.0
                 sbb = 0.0
@@ -238,9 +265,13 @@ def _sweep(pixels, ref, ref_depth, images, depths, A, b, delta, steps, radius, s
                     dv = (i - radius) * stride
                     for j in range(side):
                         du = (j - radius) * stride
-                        hx = cx + du * A[jv, 0, 0] + dv * A[jv, 0, 1]
-                        hy = cy + du * A[jv, 1, 0] + dv * A[jv, 1, 1]
-                        hz = cz + du * A[jv, 2, 0] + dv * A[jv, 2, 1]
+                        inv_zq = (1.0 + du * n_u + dv * n_v) / z
+                        if inv_zq <= 0.0:
+                            ok = False
+                            break
+                        hx = ax + du * A[jv, 0, 0] + dv * A[jv, 0, 1] + b[jv, 0] * inv_zq
+                        hy = ay + du * A[jv, 1, 0] + dv * A[jv, 1, 1] + b[jv, 1] * inv_zq
+                        hz = az + du * A[jv, 2, 0] + dv * A[jv, 2, 1] + b[jv, 2] * inv_zq
                         if hz <= 0.0:
                             ok = False
                             break
@@ -295,6 +326,42 @@ def _sweep(pixels, ref, ref_depth, images, depths, A, b, delta, steps, radius, s
         out_unique[idx] = scores[kb] - second
 
 
+def surface_normals(depth: np.ndarray, camera: Camera, max_tilt: float = 70.0, smooth: float = 1.0) -> np.ndarray:
+    """Unit normals (H, W, 3, camera frame) of the surface a depth map (+inf or NaN where none) sees: the cross
+    product of its back-projection's central differences, Gaussian-smoothed (``smooth`` pixels). Where a
+    neighbour has no depth or the depth jumps (an occluding edge), or the normal is tilted more than
+    ``max_tilt`` degrees from the viewing ray, the normal is fronto-parallel, (0, 0, 1)."""
+    H, W = depth.shape
+    valid = np.isfinite(depth)
+    z = np.where(valid, depth, 0.0).astype(np.float64)
+    v, u = np.mgrid[0:H, 0:W].astype(np.float64)
+    Kinv = np.linalg.inv(camera.K)
+    rays = np.stack([u, v, np.ones_like(u)], axis=-1) @ Kinv.T
+    X = rays * z[..., None]
+    if smooth > 0:
+        weight = ndimage.gaussian_filter(valid.astype(np.float64), smooth)
+        X = np.stack([ndimage.gaussian_filter(X[..., c], smooth) for c in range(3)], axis=-1) / \
+            np.maximum(weight, 1e-12)[..., None]
+    du = np.zeros_like(X)
+    dv = np.zeros_like(X)
+    du[:, 1:-1] = X[:, 2:] - X[:, :-2]
+    dv[1:-1] = X[2:] - X[:-2]
+    n = np.cross(du, dv)
+    length = np.linalg.norm(n, axis=-1)
+    n /= np.maximum(length, 1e-300)[..., None]
+    ray = rays / np.linalg.norm(rays, axis=-1, keepdims=True)
+    cos = np.abs(np.sum(n * ray, axis=-1))
+    inner = ndimage.binary_erosion(valid, iterations=2 + math.ceil(2 * smooth))
+    jump = np.zeros_like(valid)
+    jump[1:-1, 1:-1] = (np.abs(z[1:-1, 2:] - z[1:-1, :-2]) + np.abs(z[2:, 1:-1] - z[:-2, 1:-1])) > 0.05 * z[1:-1, 1:-1]
+    jump = ndimage.binary_dilation(jump, iterations=2)
+    good = inner & ~jump & (length > 0) & (cos >= math.cos(math.radians(max_tilt)))
+    out = np.zeros((H, W, 3))
+    out[..., 2] = 1.0
+    out[good] = n[good]
+    return out
+
+
 def _relative(ref: Camera, other: Camera) -> tuple[np.ndarray, np.ndarray]:
     """(A, b) with neighbour pixel h ∝ A p̃ + b / z for reference pixel p at reference depth z."""
     R = other.R @ ref.R.T
@@ -304,10 +371,16 @@ def _relative(ref: Camera, other: Camera) -> tuple[np.ndarray, np.ndarray]:
 
 def sweep_view(reference: int, neighbours: Sequence[int], cameras: Sequence[Camera], grey: Sequence[np.ndarray],
                hull_depth: Sequence[np.ndarray], delta: float, config: SweepConfig,
-               pixels: np.ndarray | None = None) -> DepthMap:
+               pixels: np.ndarray | None = None, surface: Sequence[np.ndarray] | None = None,
+               behind: float = 0.0) -> DepthMap:
     """The depth map of view ``reference`` against ``neighbours``, all at the matching scale already
     (``cameras`` scaled, ``grey`` images and ``hull_depth`` maps of that size; +inf off the hull). ``pixels``
-    (n, 2) (u, v): where to search (default: every pixel on the hull)."""
+    (n, 2) (u, v): where to search (default: every pixel on the hull, or on ``surface``).
+
+    ``surface``: depth maps of a refined surface inside the hull, one per view; the search then starts at the
+    reference's surface and a neighbour sees a candidate only if it lies at most ``behind`` (world units)
+    behind the neighbour's surface. Without it, the hull bounds both (a neighbour is occluded only beyond the
+    search depth behind its hull)."""
     ref = cameras[reference]
     H, W = ref.height, ref.width
     neighbours = [int(j) for j in neighbours if j >= 0]
@@ -316,31 +389,28 @@ def sweep_view(reference: int, neighbours: Sequence[int], cameras: Sequence[Came
     unique = np.full((H, W), np.nan, dtype=np.float32)
     if len(neighbours) < config.best:
         return DepthMap(ref, depth, score, unique)
+    start = hull_depth if surface is None else surface
     if pixels is None:
-        v, u = np.nonzero(np.isfinite(hull_depth[reference]))
+        v, u = np.nonzero(np.isfinite(start[reference]))
         pixels = np.stack([u, v], axis=1)
     pixels = np.ascontiguousarray(pixels, dtype=np.int64)
-    hmax = max(grey[j].shape[0] for j in neighbours)
-    wmax = max(grey[j].shape[1] for j in neighbours)
-    same = all(grey[j].shape == (hmax, wmax) for j in neighbours)
-    if same:
-        images = np.stack([grey[j] for j in neighbours])
-        depths = np.stack([hull_depth[j] for j in neighbours]).astype(np.float32)
-    else:  # pad to one size; padding is off every silhouette
-        images = np.zeros((len(neighbours), hmax, wmax), dtype=np.float32)
-        depths = np.full((len(neighbours), hmax, wmax), np.inf, dtype=np.float32)
-        for r, j in enumerate(neighbours):
-            images[r, :grey[j].shape[0], :grey[j].shape[1]] = grey[j]
-            depths[r, :grey[j].shape[0], :grey[j].shape[1]] = hull_depth[j]
+    images, _ = stacked([grey[j] for j in neighbours], 0.0)
+    depths, _ = stacked([hull_depth[j] for j in neighbours], np.inf)  # padding is off every silhouette
+    seen = depths if surface is None else stacked([surface[j] for j in neighbours], np.inf)[0]
     rel = [_relative(ref, cameras[j]) for j in neighbours]
     A = np.ascontiguousarray(np.stack([r[0] for r in rel]))
     b = np.ascontiguousarray(np.stack([r[1] for r in rel]))
     out = np.empty((3, len(pixels)))
     tol = 2.0 * delta / (config.steps - 1)
-    _sweep(pixels, np.ascontiguousarray(grey[reference], dtype=np.float32),
-           np.ascontiguousarray(hull_depth[reference], dtype=np.float32), images, depths, A, b, float(delta),
-           int(config.steps), config.window // 2, int(config.stride), int(config.best), float(config.min_contrast),
-           float(tol), out[0], out[1], out[2])
+    if config.slanted:
+        tilt = np.ascontiguousarray(surface_normals(start[reference], ref)[pixels[:, 1], pixels[:, 0]],
+                                    dtype=np.float64)
+    else:
+        tilt = np.tile(np.array([0.0, 0.0, 1.0]), (len(pixels), 1))
+    _sweep(pixels, tilt, np.linalg.inv(ref.K), np.ascontiguousarray(grey[reference], dtype=np.float32),
+           np.ascontiguousarray(start[reference], dtype=np.float32), images, depths, seen,
+           float(delta if surface is None else behind), A, b, float(delta), int(config.steps), config.window // 2,
+           int(config.stride), int(config.best), float(config.min_contrast), float(tol), out[0], out[1], out[2])
     score[pixels[:, 1], pixels[:, 0]] = out[1]
     unique[pixels[:, 1], pixels[:, 0]] = out[2]
     keep = np.isfinite(out[0]) & (out[1] >= config.min_score) & (out[2] >= config.min_uniqueness)
@@ -386,15 +456,17 @@ def prepare(cameras: Sequence[Camera], photos: Callable[[int], np.ndarray], hull
 
 def sweep_depths(cameras: Sequence[Camera], photos: Callable[[int], np.ndarray], hull: TriangleMesh,
                  config: SweepConfig = SweepConfig(), progress: Callable[[], object] | None = None,
-                 inputs: SweepInputs | None = None) -> tuple[list[DepthMap], SweepInputs]:
-    """A depth map per view (:func:`sweep_view` against its nearest views), and the inputs it was made from."""
+                 inputs: SweepInputs | None = None, surface: Sequence[np.ndarray] | None = None,
+                 behind: float = 0.0) -> tuple[list[DepthMap], SweepInputs]:
+    """A depth map per view (:func:`sweep_view` against its nearest views, from a refined ``surface``'s depth
+    maps if given), and the inputs it was made from."""
     if inputs is None:
         inputs = prepare(cameras, photos, hull, config)
     config = config.checked()
     maps = []
     for i in range(len(inputs.cameras)):
         maps.append(sweep_view(i, inputs.neighbours[i], inputs.cameras, inputs.grey, inputs.hull_depth,
-                               inputs.delta, config))
+                               inputs.delta, config, surface=surface, behind=behind))
         if progress is not None:
             progress()
     return maps, inputs

@@ -46,7 +46,7 @@ def test_fusion_carves_the_bowl_the_hull_fills(dented):
     log = StageLog()
     refined, full = refine_by_stereo(hull, lambda i: images[i][..., :3], masks, cameras, 8000, CONFIG, log)
     assert len(full.faces) >= len(refined.faces)
-    assert set(log.stages) == {"sweep", "fuse", "simplify"}
+    assert set(log.stages) == {"sweep", "fuse", "sweep 2", "fuse 2", "simplify"}  # two rounds by default
     assert len(refined.faces) <= 8000
     before, after = _samples(hull), _samples(refined)
     e_before, e_after = np.abs(dented_box_sdf(before)), np.abs(dented_box_sdf(after))
@@ -61,6 +61,30 @@ def test_fusion_carves_the_bowl_the_hull_fills(dented):
     for cam, mask in zip(cameras[::5], masks[::5], strict=True):
         covered = rasterize(refined.positions, refined.faces, cam).mask
         assert (covered & mask).sum() / mask.sum() > 0.95
+
+
+def test_a_second_round_from_the_carved_surface_follows_the_bowl_closer(dented):
+    # The first sweep's windows lie on the hull's tangent planes, flat over the bowl; the second round's on the
+    # carved surface's, with occlusions from it (measured: mean error in the bowl 0.0127 → 0.0035).
+    from dataclasses import replace
+
+    cameras, images, masks, hull = dented
+    errors = []
+    for rounds in (1, 2):
+        _, full = refine_by_stereo(hull, lambda i: images[i][..., :3], masks, cameras, 8000,
+                                   replace(CONFIG, rounds=rounds))
+        p = _samples(full)
+        errors.append(np.abs(dented_box_sdf(p))[_in_bowl(p)].mean())
+    print(f"mean error in the bowl: one round {errors[0]:.4f}, two {errors[1]:.4f}")
+    assert errors[1] < 0.5 * errors[0]
+
+
+def test_rounds_are_checked(dented):
+    from dataclasses import replace
+
+    cameras, images, masks, hull = dented
+    with pytest.raises(InputError, match="rounds"):
+        refine_by_stereo(hull, lambda i: images[i][..., :3], masks, cameras, 1000, replace(CONFIG, rounds=0))
 
 
 def test_without_depths_the_hull_stays(dented):
@@ -114,6 +138,9 @@ def test_the_cli_switch_turns_the_stage_on_and_it_is_off_by_default():
     add_capture_options(parser)
     assert config_of(parser.parse_args([])).mvs is None
     assert config_of(parser.parse_args(["--mvs"])).mvs == MVSConfig()
+    assert MVSConfig().rounds == 2 and MVSConfig().sweep.slanted
+    assert config_of(parser.parse_args(["--mvs", "--mvs-rounds", "1", "--mvs-windows", "fronto"])).mvs == \
+        MVSConfig(SweepConfig(slanted=False), rounds=1)
     assert CaptureConfig().mvs is None
 
 
@@ -144,3 +171,4 @@ def test_a_finer_grid_keeps_the_tolerances_in_length_not_in_voxels(dented):
           f"{tightened:.4f}")
     assert fine < 1.2 * coarse  # measured 0.0221 against 0.0224
     assert tightened > 1.2 * fine  # measured 0.0362
+

@@ -1,5 +1,6 @@
 """Plane sweep inside the hull: depth maps of a textured sphere seen through a too-large hull land on the sphere;
-a textureless one gets no depths; bad settings are refused."""
+windows tilted to a surface's normals match better than fronto-parallel ones; a later round searches from a
+refined surface; a textureless one gets no depths; bad settings are refused."""
 
 from __future__ import annotations
 
@@ -8,7 +9,8 @@ import pytest
 
 from strata.core.errors import InputError
 from strata.core.mesh import TriangleMesh, uv_sphere
-from strata.model.plane_sweep import SweepConfig, neighbour_views, prepare, scaled_camera, sweep_depths
+from strata.core.rasterize import rasterize
+from strata.model.plane_sweep import SweepConfig, neighbour_views, prepare, scaled_camera, surface_normals, sweep_depths
 from strata.synthetic.textured_object import ring_cameras, sdf_mesh, textured_views
 
 RADIUS = 0.6
@@ -47,6 +49,43 @@ def test_sweep_recovers_the_sphere_behind_a_larger_hull(sphere_views):
     assert np.mean(covered) > 0.35
     assert np.median(error) < 0.5 * pixel  # the hull is 0.1 ≈ 4 pixels off
     assert np.mean(error < 2 * pixel) > 0.85  # the rest, mostly at grazing limbs, is for fusion to vote out
+
+
+def test_surface_normals_of_a_sphere_depth_map(sphere_views):
+    cameras, _ = sphere_views
+    cam = cameras[0]
+    sphere = uv_sphere(RADIUS, 48, 96)
+    depth = rasterize(sphere.positions, sphere.faces, cam).depth
+    n = surface_normals(depth, cam)
+    v, u = np.nonzero(np.isfinite(depth))
+    X = (np.stack([u, v, np.ones_like(u)], 1) @ np.linalg.inv(cam.K).T) * depth[v, u, None]
+    truth = (X - cam.R @ np.zeros(3) - cam.t)  # camera-frame point minus the camera-frame centre (world origin)
+    truth /= np.linalg.norm(truth, axis=1, keepdims=True)
+    tilted = n[v, u, 2] < 0.999999  # fronto-parallel where the normal is unreliable (edges) or too grazing
+    cos = np.abs(np.sum(n[v, u][tilted] * truth[tilted], axis=1))
+    assert tilted.mean() > 0.6
+    assert np.degrees(np.arccos(np.clip(np.median(cos), -1, 1))) < 2.0
+
+
+def test_slanted_windows_on_the_surface_match_better_than_fronto_parallel(sphere_views):
+    # A later round searches from a refined surface (here a sphere 0.01 outside the true one) with windows on its
+    # tangent planes: fronto-parallel 9 × 9 windows are sheared in the neighbours and score lower at the true
+    # depth.
+    cameras, images = sphere_views
+    hull = uv_sphere(0.7, 24, 48)
+    sphere = uv_sphere(RADIUS + 0.01, 48, 96)
+    base = SweepConfig(depth=0.05, steps=24, window=9, neighbours=2, scale=1.0, min_score=0.0, min_uniqueness=0.0)
+    inputs = prepare(cameras, lambda i: images[i][..., :3], hull, base)
+    surface = [rasterize(sphere.positions, sphere.faces, c).depth for c in inputs.cameras]
+    result = {}
+    for slanted in (False, True):
+        config = SweepConfig(**{**base.__dict__, "slanted": slanted})
+        maps, _ = sweep_depths(cameras, None, hull, config, None, inputs, surface, 0.05)
+        error = np.concatenate([np.abs(_sphere_sdf(_world_points(m))) for m in maps])
+        score = np.concatenate([m.score[m.valid] for m in maps])
+        result[slanted] = (np.median(error), np.median(score))
+    assert result[True][1] > result[False][1] + 0.05  # median ZNCC 0.39 → 0.51 when written
+    assert result[True][0] < 0.85 * result[False][0]  # median error 0.0088 → 0.0067
 
 
 def test_textureless_photos_give_no_depth(sphere_views):
