@@ -3,9 +3,12 @@
 For the demo object's hull (N=192) and, where ../shared/data is present, the dino (recipe masks) and lego
 (alpha) hulls at N=256 (``--hulls``: ``name:N[:views]``, e.g. ``lego:512:40``, the hull of ``strata hull
 --resolution 512`` on 40 evenly spaced views), each decimated to 2k, 10k and 50k faces (``--targets``) by every
-candidate that is installed: time, peak memory above the RSS before the call, faces reached, watertightness
-(trimesh), non-manifold edges (edges of more than two faces, our own check), and volume IoU against the full
-surface. The candidates besides ours are not Strata dependencies; install them to include them:
+candidate that is installed: wall and CPU time, peak memory above the RSS before the call, faces reached,
+watertightness (trimesh), non-manifold edges (edges of more than two faces, our own check), Euler
+characteristic, volume IoU against the full surface, and the mean and 99th-percentile distance from 3000 of
+the full surface's vertices to the result (exact closest points), in units of 10⁻⁴ of the box diagonal.
+Candidates: ours (``strata``), ours keeping the genus and every piece (``strata-genus``: no handle cuts, no
+speck removal), and the libraries, which are not Strata dependencies; install them to include them:
 fast-simplification (Fast-Quadric-Mesh-Simplification), pyfqmr (the same algorithm, another binding),
 meshoptimizer (the PyPI wrapper of zeux's simplifier, whose collapses keep vertices in place).
 """
@@ -16,6 +19,7 @@ import argparse
 import gc
 import importlib
 import tempfile
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -26,9 +30,10 @@ from workers import rss_mb
 from strata.capture.formats import load_capture
 from strata.capture.hull import HullConfig, visual_hull
 from strata.capture.segment import threshold_recipe
+from strata.core.mesh import TriangleMesh
 from strata.core.profile import StageLog
 from strata.eval.volume import volume_iou
-from strata.model.displacement_bake import nonmanifold_edges
+from strata.model.displacement_bake import nonmanifold_edges, surface_distance
 from strata.model.simplify import decimate
 from strata.synthetic.turntable import write_synthetic_capture
 
@@ -71,6 +76,7 @@ def _meshoptimizer(v: np.ndarray, f: np.ndarray, target: int) -> tuple[np.ndarra
 # name → (module it needs or None, decimate(vertices, faces, target faces) → (vertices, faces))
 CANDIDATES: dict[str, tuple[str | None, Callable[[np.ndarray, np.ndarray, int], tuple[np.ndarray, np.ndarray]]]] = {
     "strata": (None, decimate),
+    "strata-genus": (None, lambda v, f, target: decimate(v, f, target, max_loop=0, speck=0)),
     "fast-simplification": ("fast_simplification", _fast_simplification),
     "pyfqmr": ("pyfqmr", _pyfqmr),
     "meshoptimizer": ("meshoptimizer", _meshoptimizer),
@@ -102,19 +108,32 @@ def measure(method: Callable, v: np.ndarray, f: np.ndarray, target: int, full) -
     gc.collect()
     before = rss_mb()
     log = StageLog()  # resets the kernel's high-water mark first (ru_maxrss is never reset), then reads it
+    cpu = time.process_time()
     with log.stage("decimate"):
         v2, f2 = method(v, f, target)
+    cpu = time.process_time() - cpu
     seconds, peak = log.stages["decimate"]["seconds"], log.stages["decimate"]["peak_mb"] - before
     mesh = trimesh.Trimesh(v2, f2, process=False)
-    return {"seconds": seconds, "peak_mb": peak, "faces": len(f2), "watertight": bool(mesh.is_watertight),
-            "nonmanifold": nonmanifold_edges(np.asarray(f2)),
-            "iou": volume_iou(v2, f2, full.positions, full.faces)}
+    mean, p99 = distance_to(full.positions, v2, f2)
+    return {"seconds": seconds, "cpu_seconds": cpu, "peak_mb": peak, "faces": len(f2),
+            "watertight": bool(mesh.is_watertight), "nonmanifold": nonmanifold_edges(np.asarray(f2)),
+            "euler": int(mesh.euler_number), "iou": volume_iou(v2, f2, full.positions, full.faces),
+            "distance": mean, "distance_p99": p99}
+
+
+def distance_to(points: np.ndarray, v: np.ndarray, f: np.ndarray, samples: int = 3000) -> tuple[float, float]:
+    """Mean and 99th percentile distance from ``samples`` of ``points`` to the mesh, per 10⁻⁴ box diagonal."""
+    chosen = points[np.random.default_rng(0).choice(len(points), min(samples, len(points)), replace=False)]
+    d = surface_distance(chosen, TriangleMesh(np.asarray(v), np.asarray(f)))
+    scale = 1e4 / np.linalg.norm(points.max(axis=0) - points.min(axis=0))
+    return float(d.mean() * scale), float(np.percentile(d, 99) * scale)
 
 
 def row(m: dict) -> str:
-    return (f"{m['seconds']:6.2f} s, {m['peak_mb']:6.0f} MB, {m['faces']:6d} faces, watertight "
-            f"{'yes' if m['watertight'] else 'no '}, non-manifold edges {m['nonmanifold']:4d}, volume IoU "
-            f"{m['iou']:.4f}")
+    return (f"{m['seconds']:6.2f} s (CPU {m['cpu_seconds']:6.2f} s), {m['peak_mb']:6.0f} MB, {m['faces']:6d} faces, "
+            f"watertight {'yes' if m['watertight'] else 'no '}, non-manifold edges {m['nonmanifold']:4d}, χ "
+            f"{m['euler']:6d}, volume IoU {m['iou']:.4f}, distance mean {m['distance']:5.2f} p99 "
+            f"{m['distance_p99']:6.1f}")
 
 
 def main() -> None:

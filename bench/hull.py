@@ -30,6 +30,13 @@ peak memory, which for voxel carving is set by N alone (the occupancy and its pa
 of such a run are those of the K2-view hull. When a lower resolution is also run, the same extrapolation is
 checked there against a real K-view run and its error printed.
 
+With ``--faces F`` each worker also decimates the hull to F faces as ``strata hull --faces F`` does, inside
+the timed and memory-measured region: MI makes its surface in slabs, each decimated as it is made
+(:func:`strata.cli.hull.slab_reducer`, inside ``surface s``), then the joined slabs are decimated to F
+(``decim s``); voxel decimates its whole surface (``decim s``). Total and peak then cover hull and
+decimation, as the whole command would (without its imports and mask decoding). The decimation of a voxel
+run on K2 views decimates the K2-view hull.
+
 Outputs: a table per N, the ratios voxel/MI for time and memory, the target line, ``bench/out/hull.png``
 (time and memory vs N) and, with ``--json``, every number.
 """
@@ -80,7 +87,16 @@ def _run_worker(spec: dict[str, Any]) -> dict[str, Any]:
     tolerance = spec["line_tolerance"]
 
     warm_config = HullConfig(resolution=WARM_N, method=spec["method"], bbox=bbox, line_tolerance=tolerance)
-    visual_hull(cameras[:WARM_VIEWS], carve_masks[:WARM_VIEWS], warm_config)
+    reduce = None
+    if spec.get("faces"):
+        from strata.cli.hull import slab_reducer
+        from strata.model.simplify import decimate
+
+        reduce = slab_reducer(spec["faces"]) if spec["method"] == "mi" else None
+        warm = visual_hull(cameras[:WARM_VIEWS], carve_masks[:WARM_VIEWS], warm_config, reduce=slab_reducer(20))
+        decimate(warm.mesh.positions, warm.mesh.faces, 20)  # compile or load the decimation too
+    else:
+        visual_hull(cameras[:WARM_VIEWS], carve_masks[:WARM_VIEWS], warm_config)
 
     config = HullConfig(resolution=spec["n"], method=spec["method"], bbox=bbox, line_tolerance=tolerance)
     ticks: list[float] = []
@@ -94,19 +110,26 @@ def _run_worker(spec: dict[str, Any]) -> dict[str, Any]:
     reset = reset_peak_rss()
     rss_before = rss_mb()
     peak_before = peak_rss_mb()
-    t0 = time.perf_counter()
-    result = visual_hull(cameras, carve_masks, config, progress=progress)
+    t0, cpu0 = time.perf_counter(), time.process_time()
+    result = visual_hull(cameras, carve_masks, config, progress=progress, reduce=reduce)
+    seconds = dict(result.seconds)
+    faces = len(result.mesh.faces)
+    if spec.get("faces"):
+        t1 = time.perf_counter()
+        faces = len(decimate(result.mesh.positions, result.mesh.faces, spec["faces"])[1])
+        seconds["decimate"] = time.perf_counter() - t1
     wall = time.perf_counter() - t0
+    cpu = time.process_time() - cpu0
     peak_after = peak_rss_mb()
     gaps = np.diff(ticks)
     return {
         "method": spec["method"], "n": spec["n"], "views": len(views), "carve_views": len(carve_views),
-        "seconds": dict(result.seconds), "wall_s": wall,
+        "seconds": seconds, "wall_s": wall, "cpu_s": cpu, "full_faces": len(result.mesh.faces),
         "view_seconds": [float(g) for g in gaps],
         "rss_before_mb": rss_before, "peak_before_mb": peak_before, "peak_rss_mb": peak_after,
         "carve_peak_delta_mb": (max(view_peaks) if view_peaks else peak_before) - rss_before,
         "peak_delta_mb": peak_after - rss_before, "peak_reset": reset,
-        "structure_mb": result.structure_mb, "faces": len(result.mesh.faces), "vertices": len(result.mesh.positions),
+        "structure_mb": result.structure_mb, "faces": faces, "vertices": len(result.mesh.positions),
         "interpolated_vertices": result.interpolated_vertices,
     }
 
@@ -121,8 +144,9 @@ def _extrapolate(run: dict[str, Any], views: int) -> dict[str, Any]:
     gaps = run["view_seconds"]
     per_view = sum(gaps) / len(gaps) if gaps else measured / run["carve_views"]
     carve = measured + (views - run["carve_views"]) * per_view
-    seconds = {"bbox": run["seconds"]["bbox"], "carve": carve, "surface": run["seconds"]["surface"]}
+    seconds = {**run["seconds"], "carve": carve}
     return {**run, "seconds": seconds, "wall_s": sum(seconds.values()), "extrapolated": True,
+            "cpu_s": run["cpu_s"] + carve - measured,  # the views not carved, at the measured views' pace
             "measured_carve_s": measured, "per_view_s": per_view, "views": views}
 
 
@@ -144,14 +168,15 @@ def _fmt_row(label: str, run: dict[str, Any]) -> str:
     star = "*" if run.get("extrapolated") else " "
     faces = f"{run['faces']:,}" + ("†" if run["carve_views"] != run["views"] else " ")
     carve_mb, peak_mb = max(0.0, run["carve_peak_delta_mb"]), max(0.0, run["peak_delta_mb"])
-    return (f"  {label:<6} {s['carve']:>9.2f}{star} {s['surface']:>9.2f} {run['wall_s']:>9.2f}{star} "
+    return (f"  {label:<6} {s['carve']:>9.2f}{star} {s['surface']:>9.2f} {s.get('decimate', 0.0):>9.2f} "
+            f"{run['wall_s']:>9.2f}{star} {run.get('cpu_s', 0.0):>9.2f} "
             f"{carve_mb:>9.1f} {peak_mb:>9.1f} {run['structure_mb']:>9.1f} {faces:>12}")
 
 
 def _print_table(n: int, runs: dict[str, dict[str, Any]]) -> dict[str, float] | None:
     print(f"\nN = {n}")
-    print(f"  {'method':<6} {'carve s':>10} {'surface s':>9} {'total s':>10} {'carve ΔMB':>9} "
-          f"{'peak ΔMB':>9} {'struct MB':>9} {'faces':>12}")
+    print(f"  {'method':<6} {'carve s':>10} {'surface s':>9} {'decim s':>9} {'total s':>10} {'CPU s':>9} "
+          f"{'carve ΔMB':>9} {'peak ΔMB':>9} {'struct MB':>9} {'faces':>12}")
     for method in ("mi", "voxel"):
         if method in runs:
             print(_fmt_row(method, runs[method]))
@@ -244,6 +269,8 @@ def main(argv: list[str] | None = None) -> None:
                    help="carve voxels at the top resolution on K2 of the views only and extrapolate the carve "
                         "time linearly to all views (default: all views, nothing extrapolated)")
     p.add_argument("--extra", type=_parse_ints, default=[], help="comma-separated N run for MI only (e.g. 1024)")
+    p.add_argument("--faces", type=int, default=None, metavar="F",
+                   help="also decimate each hull to F faces inside the measurement, as strata hull --faces does")
     p.add_argument("--line-tolerance", type=float, default=None,
                    help="MI line-cache tolerance in pixels (default: HullConfig's)")
     p.add_argument("--repeats", type=int, default=1, metavar="R",
@@ -292,7 +319,7 @@ def main(argv: list[str] | None = None) -> None:
 
     def spec(method: str, n: int, carve_views: list[int]) -> dict[str, Any]:
         return {"data": str(data), "method": method, "n": n, "views": views, "carve_views": carve_views,
-                "line_tolerance": args.line_tolerance}
+                "line_tolerance": args.line_tolerance, "faces": args.faces}
 
     jobs: list[tuple[str, int, list[int]]] = []
     for n in resolutions:

@@ -17,7 +17,7 @@ import numpy as np
 
 from strata.capture.bbox import check_bbox_seen, silhouette_bbox
 from strata.capture.marching_intersections import Grid, carve
-from strata.capture.mi_surface import extract_surface
+from strata.capture.mi_surface import SlabReducer, extract_surface
 from strata.capture.voxel_carving import carve_voxels, voxel_surface
 from strata.core import fields
 from strata.core.camera import Camera
@@ -42,7 +42,7 @@ class HullConfig:
 
 @dataclass
 class HullResult:
-    mesh: TriangleMesh  # the full-resolution closed surface, float64 positions (decimation is the model layer's job)
+    mesh: TriangleMesh  # the closed surface, float64 positions: full resolution, or MI's slabs reduced as made
     grid: Grid
     seconds: dict[str, float] = field(default_factory=dict)
     peak_rss_mb: float = 0.0
@@ -56,8 +56,14 @@ def _peak_rss_mb() -> float:
 
 
 def visual_hull(cameras: list[Camera], masks: list[np.ndarray], config: HullConfig | None = None,
-                progress: Callable[[], None] | None = None, source: str = "masks") -> HullResult:
-    """The visual hull of boolean silhouettes ``masks`` (one per camera) as a closed triangle mesh."""
+                progress: Callable[[], None] | None = None, source: str = "masks",
+                reduce: SlabReducer | None = None) -> HullResult:
+    """The visual hull of boolean silhouettes ``masks`` (one per camera) as a closed triangle mesh.
+
+    ``reduce`` (MI only; the voxel baseline ignores it): the surface is made in slabs, each reduced by it as
+    it is made (a decimation that keeps the slab's border, from the model layer), and joined, so the
+    full-resolution surface is never held whole (:func:`strata.capture.mi_surface.extract_surface`).
+    """
     config = config or HullConfig()
     if config.method not in METHODS:
         raise InputError("--method", "method", f"unknown {config.method!r}; choose one of {', '.join(METHODS)}")
@@ -93,7 +99,7 @@ def visual_hull(cameras: list[Camera], masks: list[np.ndarray], config: HullConf
         if hull.is_empty:
             raise InputError(source, "silhouettes", "the hull is empty: no point is inside every silhouette")
         t0 = time.perf_counter()
-        surface = extract_surface(hull)
+        surface = extract_surface(hull, reduce)
         vertices, faces, interpolated = surface.vertices, surface.faces, surface.interpolated_vertices
         del hull
     else:

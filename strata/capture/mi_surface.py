@@ -22,7 +22,9 @@ have) are removed.
 
 from __future__ import annotations
 
+import itertools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cache
 
@@ -547,8 +549,20 @@ class HullSurface:
     cavities_removed: int
 
 
-def extract_surface(hull: MIHull) -> HullSurface:
-    """Triangle mesh of the hull's boundary (see the module docstring)."""
+# A slab reducer: (vertices, faces, the slab's share of all faces) → (vertices, faces, per output vertex its
+# index in the slab's vertices, or −1 for a new one). It must keep the slab's border edges as they are.
+SlabReducer = Callable[[np.ndarray, np.ndarray, float], tuple[np.ndarray, np.ndarray, np.ndarray]]
+SLAB_FACES = 500_000  # triangles per slab when the surface is streamed
+
+
+def extract_surface(hull: MIHull, reduce: SlabReducer | None = None) -> HullSurface:
+    """Triangle mesh of the hull's boundary (see the module docstring).
+
+    With ``reduce`` the surface is made in slabs of about ``SLAB_FACES`` triangles (runs of cells in x
+    order), each handed to ``reduce`` (a decimation that keeps the slab's border) as soon as it is made, and
+    the reduced slabs are joined along their borders, whose vertices are the same stored crossings in both:
+    the full-resolution mesh is never held whole, and the result is the joined, reduced surface.
+    """
     grid = hull.grid
     n = grid.n
     lo, h = grid.lo.astype(np.float64), grid.spacing.astype(np.float64)
@@ -577,15 +591,55 @@ def extract_surface(hull: MIHull) -> HullSurface:
     del cand, configs
     if len(grown) > 1:
         cells, cell_configs = np.concatenate(grown), np.concatenate(grown_configs)
+        if reduce is not None:  # slabs are runs of cells in x order
+            by_id = np.argsort(cells, kind="stable")
+            cells, cell_configs = cells[by_id], cell_configs[by_id]
     del grown, grown_configs
-    first = np.concatenate([[0], np.cumsum(tri_counts[cell_configs])])
     bases = np.array([0, 2 * len(rays[1]), 2 * (len(rays[1]) + len(rays[3]))], dtype=np.int64)
-    keys = _emit(cells, cell_configs, tri_counts, tri_edges, EDGE_CORNERS, EDGE_AXIS, EDGE_ORIGIN, n, lo, h,
-                 first, *rays, bases)
-    del cells, cell_configs
-    faces, crossing_ids, midpoint_codes = _index_vertices(keys, 2 * (len(rays[1]) + len(rays[3]) + len(rays[5])))
-    vertices = np.empty((len(crossing_ids) + len(midpoint_codes), 3))
-    _crossing_positions(crossing_ids, n, lo, h, *rays, bases, vertices[: len(crossing_ids)])
-    _midpoints(midpoint_codes, n, lo, h, vertices[len(crossing_ids):])
+    n_crossings = 2 * (len(rays[1]) + len(rays[3]) + len(rays[5]))
+    first = np.concatenate([[0], np.cumsum(tri_counts[cell_configs])])
+
+    def emit(start: int, stop: int) -> np.ndarray:
+        return _emit(cells[start:stop], cell_configs[start:stop], tri_counts, tri_edges, EDGE_CORNERS, EDGE_AXIS,
+                     EDGE_ORIGIN, n, lo, h, first[start:stop + 1] - first[start], *rays, bases)
+
+    def place(keys: np.ndarray) -> np.ndarray:
+        """Positions of sorted vertex keys (edge midpoints, negative, first)."""
+        out = np.empty((len(keys), 3))
+        mids = int(np.searchsorted(keys, 0))
+        _midpoints(-1 - keys[:mids], n, lo, h, out[:mids])
+        _crossing_positions(keys[mids:], n, lo, h, *rays, bases, out[mids:])
+        return out
+
+    if reduce is None:
+        keys = emit(0, len(cells))
+        del cells, cell_configs
+        faces, crossing_ids, midpoint_codes = _index_vertices(keys, n_crossings)
+        vertices = np.empty((len(crossing_ids) + len(midpoint_codes), 3))
+        _crossing_positions(crossing_ids, n, lo, h, *rays, bases, vertices[: len(crossing_ids)])
+        _midpoints(midpoint_codes, n, lo, h, vertices[len(crossing_ids):])
+        interpolated = len(midpoint_codes)
+    else:
+        total = int(first[-1])
+        bounds = np.searchsorted(first, np.arange(0, total, SLAB_FACES), side="right") - 1
+        bounds = np.unique(np.concatenate([bounds, [len(cells)]]))
+        ids, positions, slab_faces, interpolated, fresh, offset = [], [], [], 0, n_crossings, 0
+        for start, stop in itertools.pairwise(bounds):
+            keys, local = np.unique(emit(start, stop), return_inverse=True)
+            interpolated += int(np.searchsorted(keys, 0))  # a border midpoint counts once per slab
+            v, f, origin = reduce(place(keys), local.reshape(-1, 3), (first[stop] - first[start]) / total)
+            key = keys[np.maximum(origin, 0)]
+            new = origin < 0
+            key[new] = fresh + np.arange(int(new.sum()))  # copies made by handle cuts: ids of their own
+            fresh += int(new.sum())
+            ids.append(key)
+            positions.append(v)
+            slab_faces.append(f + offset)
+            offset += len(key)
+        del cells, cell_configs
+        keys, joined = np.unique(np.concatenate(ids), return_inverse=True)
+        vertices = np.empty((len(keys), 3))
+        vertices[joined] = np.concatenate(positions)
+        faces = joined[np.concatenate(slab_faces)]
     vertices, faces, cavities = _drop_cavities(vertices, faces)
-    return HullSurface(vertices, faces, visited, len(midpoint_codes), cavities)
+    return HullSurface(vertices, faces, visited, interpolated, cavities)

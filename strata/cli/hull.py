@@ -2,7 +2,9 @@
 
 Silhouettes come from the capture's masks, the images' alpha channel, or ``--masks DIR`` (as written by
 ``strata segment``). The hull is computed by marching intersections (default) or dense voxel carving, then
-decimated to ``--faces`` by quadric edge collapse that keeps the mesh closed and manifold. Prints one
+decimated to ``--faces`` by quadric edge collapse that keeps the mesh closed and manifold. With
+``--faces`` the marching-intersections surface is made slab by slab, each slab decimated (its border kept)
+as soon as it is made, so the full-resolution mesh is never held whole. Prints one
 summary line: time, peak memory, faces, volume and whether the mesh is watertight.
 """
 
@@ -23,7 +25,11 @@ from strata.capture.hull import METHODS, HullConfig, visual_hull
 from strata.cli.outputs import FILE, Output, add_overwrite_option, capture_inputs, plan
 from strata.core.errors import InputError
 from strata.exchange.mesh_file import MESH_SUFFIXES, write_mesh
-from strata.model.simplify import decimate
+from strata.model.simplify import decimate, decimate_piece
+
+# With --faces, MI's slabs are decimated as they are made to this many times their share of the faces, and
+# the joined surface to --faces.
+SLAB_FACES_FACTOR = 16
 
 
 def parse_bbox(text: str) -> tuple[np.ndarray, np.ndarray]:
@@ -34,6 +40,11 @@ def parse_bbox(text: str) -> tuple[np.ndarray, np.ndarray]:
     if values.shape != (6,) or not np.all(np.isfinite(values)) or not np.all(values[3:] > values[:3]):
         raise InputError("--bbox", "bounding box", f"expected six finite numbers with x0<x1, y0<y1, z0<z1: {text!r}")
     return values[:3], values[3:]
+
+
+def slab_reducer(faces: int):
+    """Decimation of one slab of the surface to ``SLAB_FACES_FACTOR`` × its share of ``faces``."""
+    return lambda v, f, share: decimate_piece(v, f, max(4, round(SLAB_FACES_FACTOR * faces * share)))
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -72,9 +83,11 @@ def run(args: argparse.Namespace) -> int:
                         line_tolerance=args.line_tolerance)
     with tqdm(total=len(capture), desc=f"carving ({args.method}, N={args.resolution})", unit="view",
               leave=False, disable=None) as bar:
-        result = visual_hull(capture.cameras, masks, config, bar.update, source=capture.source)
+        result = visual_hull(capture.cameras, masks, config, bar.update, source=capture.source,
+                             reduce=None if args.faces is None else slab_reducer(args.faces))
     vertices, faces = result.mesh.positions, result.mesh.faces
-    full_faces = len(faces)
+    streamed = args.faces is not None and args.method == "mi"  # the slabs came decimated: say so
+    full_faces = f"{'slabs decimated to ' if streamed else ''}{len(faces)}"
     if args.faces is not None:
         vertices, faces = decimate(vertices, faces, args.faces)
     write_mesh(args.output, vertices, faces)

@@ -1,10 +1,12 @@
-"""The generated cube table and the extracted surface: closed, manifold, oriented outward, exact vertices."""
+"""The generated cube table and the extracted surface: closed, manifold, oriented outward, exact vertices; made
+in slabs, the same surface."""
 
 from __future__ import annotations
 
 import numpy as np
 import trimesh
 
+from strata.capture import mi_surface
 from strata.capture.marching_intersections import Grid, carve, initial_hull
 from strata.capture.mi_surface import EDGES, extract_surface, triangle_table
 
@@ -67,3 +69,30 @@ def test_sphere_hull_is_a_closed_genus_zero_surface_with_exact_vertices(sphere_v
     assert 4 / 3 * np.pi < mesh.volume < 1.05 * 4 / 3 * np.pi
     r = np.linalg.norm(surface.vertices, axis=1)
     assert r.min() > 0.99 and np.median(r) < 1.03
+
+
+def _faces_by_position(vertices: np.ndarray, faces: np.ndarray) -> set[tuple]:
+    """Each face as the rotation of its corner positions that starts at the smallest (orientation kept)."""
+    out = set()
+    for f in faces:
+        corners = [tuple(vertices[i]) for i in f]
+        k = corners.index(min(corners))
+        out.add(tuple(corners[k:] + corners[:k]))
+    return out
+
+
+def test_a_streamed_surface_joins_its_slabs_into_the_same_surface(sphere_views, monkeypatch):
+    cams, masks = sphere_views
+    hull = carve(Grid(np.full(3, -1.2), np.full(3, 1.2), 40), cams, masks, line_tolerance=0.0)
+    whole = extract_surface(hull)
+    monkeypatch.setattr(mi_surface, "SLAB_FACES", 1000)
+    slabs = []
+
+    def keep(vertices, faces, share):
+        slabs.append(share)
+        return vertices, faces, np.arange(len(vertices))
+
+    streamed = extract_surface(hull, keep)
+    assert len(slabs) > 5 and abs(sum(slabs) - 1) < 1e-9
+    assert len(streamed.vertices) == len(whole.vertices) and len(streamed.faces) == len(whole.faces)
+    assert _faces_by_position(streamed.vertices, streamed.faces) == _faces_by_position(whole.vertices, whole.faces)
