@@ -32,6 +32,7 @@ import numpy as np
 from numba import njit, prange
 
 from strata.capture.marching_intersections import MIHull
+from strata.core.components import vertex_roots
 
 # Corner c of a cube sits at offset (c & 1, c >> 1 & 1, c >> 2 & 1).
 CORNERS = np.array([[c & 1, (c >> 1) & 1, (c >> 2) & 1] for c in range(8)], dtype=np.int64)
@@ -494,23 +495,7 @@ def _drop_cavities(vertices, faces):
     carvings thinner than a cell (a tunnel seen at a grazing angle). Components are found by union-find
     over shared vertices; a component's volume is the sum of its faces' signed tetrahedra (origin, face).
     """
-    parent = np.arange(len(vertices))
-    for f in range(len(faces)):
-        for v in range(1, 3):
-            a, b = faces[f, 0], faces[f, v]
-            while parent[a] != a:
-                parent[a] = parent[parent[a]]
-                a = parent[a]
-            while parent[b] != b:
-                parent[b] = parent[parent[b]]
-                b = parent[b]
-            if a != b:
-                parent[b] = a
-    for v in range(len(vertices)):
-        root = v
-        while parent[root] != root:
-            root = parent[root]
-        parent[v] = root
+    parent = vertex_roots(faces, len(vertices))
     volume = np.zeros(len(vertices))
     for f in range(len(faces)):
         a, b, c = vertices[faces[f, 0]], vertices[faces[f, 1]], vertices[faces[f, 2]]

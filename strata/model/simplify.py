@@ -57,6 +57,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from strata.core.components import vertex_roots
+
 # A face may turn by at most this much (cosine) in one collapse.
 MIN_NORMAL_COSINE = 0.2
 # Each pass takes the cheapest edges up to this fraction of the collapses still needed (before widening).
@@ -171,25 +173,11 @@ def _all_costs(Q, V, F, cost):
 @njit(cache=True)
 def _pieces(V, F, nv):
     """Per face, its connected piece (a root vertex); per vertex root, the piece's box diagonal and area."""
-    parent = np.arange(nv)
-    for f in range(len(F)):
-        for j in (1, 2):
-            a, b = F[f, 0], F[f, j]
-            while parent[a] != a:
-                parent[a] = parent[parent[a]]
-                a = parent[a]
-            while parent[b] != b:
-                parent[b] = parent[parent[b]]
-                b = parent[b]
-            if a != b:
-                parent[max(a, b)] = min(a, b)
+    parent = vertex_roots(F, nv)
     lo = np.full((nv, 3), np.inf)
     hi = np.full((nv, 3), -np.inf)
     for v in range(nv):
-        r = v
-        while parent[r] != r:
-            r = parent[r]
-        parent[v] = r
+        r = parent[v]
         for c in range(3):
             lo[r, c] = min(lo[r, c], V[v, c])
             hi[r, c] = max(hi[r, c], V[v, c])
@@ -423,6 +411,20 @@ def _add_face(F, head, nxt, alive, f, a, b, c):
 
 
 @njit(cache=True)
+def _visit_face(F, f, seen, mark, queue, count):
+    """Queue face f's unseen vertices; the new count, or −1 when the queue is full."""
+    for j in range(3):
+        y = F[f, j]
+        if seen[y] != mark:
+            if count == len(queue):
+                return -1
+            seen[y] = mark
+            queue[count] = y
+            count += 1
+    return count
+
+
+@njit(cache=True)
 def _side_is_large(F, head, nxt, loop, fans, start, stop, seen, mark, queue):
     """Whether more than len(queue) vertices lie on the side of the loop that fans[start:stop] face: a cut
     that would split off a smaller piece (the cap around a low-valence vertex, a speck) is not made."""
@@ -430,27 +432,16 @@ def _side_is_large(F, head, nxt, loop, fans, start, stop, seen, mark, queue):
         seen[loop[i]] = mark
     count = 0
     for i in range(start, stop):
-        for j in range(3):
-            y = F[fans[i], j]
-            if seen[y] != mark:
-                if count == len(queue):
-                    return True
-                seen[y] = mark
-                queue[count] = y
-                count += 1
+        count = _visit_face(F, fans[i], seen, mark, queue, count)
+        if count < 0:
+            return True
     i = 0
     while i < count:
         node = head[queue[i]]
         while node >= 0:
-            f = node // 3
-            for j in range(3):
-                y = F[f, j]
-                if seen[y] != mark:
-                    if count == len(queue):
-                        return True
-                    seen[y] = mark
-                    queue[count] = y
-                    count += 1
+            count = _visit_face(F, node // 3, seen, mark, queue, count)
+            if count < 0:
+                return True
             node = nxt[node]
         i += 1
     return False
