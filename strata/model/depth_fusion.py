@@ -19,10 +19,14 @@ and the views that see a surface at it outvote a lone bad match. Views that saw 
 where the photos have no texture the hull stays. Of what is left, the largest connected part is kept and its
 interior cavities are filled (a carved bubble inside the object is no surface any view could see).
 
-**Silhouettes kept.** Carving may cut through a thin part (lego's rods) that a bad depth crossed. So the solid's
-surface voxels are splatted into every view (a disc of 0.75 voxel's projected size) and the silhouette pixels
-(one erosion in) they leave uncovered are *lost*; a carved voxel that falls on a lost pixel in at least
-``restore`` views is put back. On lego this took the held-out silhouettes' coverage from 0.965 to 0.973.
+**Silhouettes kept.** Carving may cut through a thin part (lego's rods) that a bad depth crossed. So the carved
+solid's own surface (blurred and meshed as below) is rasterized into every view, and the silhouette pixels it
+leaves uncovered are *lost*; a carved voxel whose centre falls on a lost pixel in at least ``restore`` views (3:
+one view's lost pixel would bring back every voxel along its ray, in front of the surface too) is put back, and
+this is repeated until none is (at most 4 passes). What is put back is kept even where it does not touch the
+rest (a rod's foot is hidden behind its base in every view, so only the rod above it comes back). On lego
+(80 views, one set of depth maps) DT scores 19.22 dB with the earlier rule (splatted surface voxels, one view
+enough), 18.70 with this one and one view, 19.54 with two and 19.68 with three (docs/architecture.md).
 
 **Later rounds** (:class:`MVSConfig` ``rounds``): the carved surface is rasterized into every view, the sweep
 searches again from it with windows on its tangent planes, and a neighbour counts for a candidate only where the
@@ -88,7 +92,7 @@ class FusionConfig:
     min_free: int = 2
     margin: float = 3.0
     smooth: float = 0.5
-    restore: int = 1
+    restore: int = 3
     reference: int = 256
 
     def checked(self) -> FusionConfig:
@@ -221,24 +225,6 @@ def _carve(lo, h, shape, mask_P, masks, mask_sizes, depth_P, depths, depth_sizes
 
 
 @njit(cache=True, parallel=True)
-def _splat(points, P, radius, covered):
-    """Mark the pixels within ``radius`` × (pixels per world unit at the point's depth) of each projected point."""
-    H, W = covered.shape
-    for n in prange(points.shape[0]):
-        x, y, z = points[n, 0], points[n, 1], points[n, 2]
-        hz = P[2, 0] * x + P[2, 1] * y + P[2, 2] * z + P[2, 3]
-        if hz <= 0.0:
-            continue
-        u = (P[0, 0] * x + P[0, 1] * y + P[0, 2] * z + P[0, 3]) / hz
-        v = (P[1, 0] * x + P[1, 1] * y + P[1, 2] * z + P[1, 3]) / hz
-        r = radius / hz
-        for pv in range(max(0, math.ceil(v - r)), min(H - 1, math.floor(v + r)) + 1):
-            for pu in range(max(0, math.ceil(u - r)), min(W - 1, math.floor(u + r)) + 1):
-                if (pu - u) ** 2 + (pv - v) ** 2 <= r * r:
-                    covered[pv, pu] = True
-
-
-@njit(cache=True, parallel=True)
 def _lost_counts(points, P, lost, sizes, counts):
     """Per point, the views in which it projects onto a lost pixel."""
     for n in prange(points.shape[0]):
@@ -264,26 +250,45 @@ def _cleaned(solid: np.ndarray) -> np.ndarray:
     return ndimage.binary_fill_holes(solid)
 
 
-def restored(solid: np.ndarray, hull: np.ndarray, lo: np.ndarray, h: float, cameras: Sequence[Camera],
-             masks: Sequence[np.ndarray], least: int) -> tuple[np.ndarray, int]:
+def surface_of(solid: np.ndarray, lo: np.ndarray, h: float, smooth: float) -> TriangleMesh:
+    """The closed surface of a voxel ``solid`` (voxel (i, j, k) centred at lo + (i, j, k) h): the occupancy
+    blurred by a Gaussian of σ = ``smooth`` voxels, meshed by marching cubes at ½ (padded, so it is closed)."""
+    volume = np.pad(solid, 1).astype(np.float32)
+    if smooth > 0:
+        volume = ndimage.gaussian_filter(volume, smooth)
+    verts, faces, _, _ = marching_cubes(volume, level=0.5, spacing=(h, h, h))
+    del volume
+    return TriangleMesh((verts + (lo - h)).astype(np.float64), faces[:, ::-1].astype(np.int64))
+
+
+def restored(solid: np.ndarray, hull: np.ndarray, lo: np.ndarray, h: float, smooth: float,
+             cameras: Sequence[Camera], masks: Sequence[np.ndarray], least: int, passes: int = 4
+             ) -> tuple[np.ndarray, int]:
     """``solid`` with the carved voxels of ``hull`` put back that fall, in at least ``least`` views, on a
-    silhouette pixel (one erosion in) that the solid's surface voxels, splatted at their size, do not cover;
-    and how many were put back."""
-    surface = solid & ~ndimage.binary_erosion(solid)
-    points = (np.argwhere(surface) * h + lo).astype(np.float64)
-    lost = np.zeros((len(cameras), max(c.height for c in cameras), max(c.width for c in cameras)), dtype=np.bool_)
-    for k, (cam, mask) in enumerate(zip(cameras, masks, strict=True)):
-        covered = np.zeros((cam.height, cam.width), dtype=np.bool_)
-        _splat(points, cam.P, 0.75 * h * cam.focal, covered)
-        lost[k, :cam.height, :cam.width] = ndimage.binary_erosion(mask) & ~covered
+    silhouette pixel that the solid's own surface (:func:`surface_of`, rasterized) does not cover; repeated
+    ``passes`` times (a voxel put back may still be blurred away); and how many were put back. What is put back
+    is kept even where it does not touch the rest: where a rod meets its base, the views see the base, so the
+    rod's foot is not on a lost pixel."""
     carved = np.argwhere(hull & ~solid)
-    counts = np.zeros(len(carved), dtype=np.int64)
-    _lost_counts((carved * h + lo).astype(np.float64), np.stack([c.P for c in cameras]), lost,
-                 np.array([[c.width, c.height] for c in cameras], dtype=np.int64), counts)
-    back = carved[counts >= least]
-    out = solid.copy()
-    out[back[:, 0], back[:, 1], back[:, 2]] = True
-    return out, len(back)
+    centres = (carved * h + lo).astype(np.float64)
+    P = np.stack([c.P for c in cameras])
+    sizes = np.array([[c.width, c.height] for c in cameras], dtype=np.int64)
+    out, total = solid, 0
+    for _ in range(passes):
+        mesh = surface_of(out, lo, h, smooth)
+        lost = np.zeros((len(cameras), sizes[:, 1].max(), sizes[:, 0].max()), dtype=np.bool_)
+        for k, (cam, mask) in enumerate(zip(cameras, masks, strict=True)):
+            lost[k, :cam.height, :cam.width] = mask & ~rasterize(mesh.positions, mesh.faces, cam).mask
+        counts = np.zeros(len(carved), dtype=np.int64)
+        _lost_counts(centres, P, lost, sizes, counts)
+        back = (counts >= least) & ~out[carved[:, 0], carved[:, 1], carved[:, 2]]
+        if not back.any():
+            break
+        out = out.copy()
+        out[carved[back, 0], carved[back, 1], carved[back, 2]] = True
+        out = ndimage.binary_fill_holes(out)  # not only the largest part: a rod may be put back apart from its base
+        total += int(back.sum())
+    return out, total
 
 
 def fuse(cameras: Sequence[Camera], masks: Sequence[np.ndarray], depths: Sequence[DepthMap], neighbours: np.ndarray,
@@ -320,18 +325,12 @@ def fuse(cameras: Sequence[Camera], masks: Sequence[np.ndarray], depths: Sequenc
         raise InputError("masks", "silhouettes", "the hull is empty at the fusion grid's resolution")
     solid = _cleaned(occupancy & ~carved)
     del carved
+    smooth = config.smooth * unit / h
     if config.restore > 0:
-        solid, _ = restored(solid, occupancy, lo, h, cameras, masks, config.restore)
-        solid = _cleaned(solid)
+        solid, _ = restored(solid, occupancy, lo, h, smooth, cameras, masks, config.restore)
     carved_fraction = 1.0 - float(solid.sum()) / hull_voxels
-    volume = np.pad(solid, 1).astype(np.float32)
+    mesh = surface_of(solid, lo, h, smooth)
     del solid
-    if config.smooth > 0:
-        volume = ndimage.gaussian_filter(volume, config.smooth * unit / h)
-    verts, faces, _, _ = marching_cubes(volume, level=0.5, spacing=(h, h, h))
-    del volume
-    verts = verts + (lo - h)
-    mesh = TriangleMesh(verts.astype(np.float64), faces[:, ::-1].astype(np.int64))
     return Fusion(mesh, lo, h, shape, carved_fraction, sum(int(d.valid.sum()) for d in kept) / max(total, 1))
 
 

@@ -172,3 +172,47 @@ def test_a_finer_grid_keeps_the_tolerances_in_length_not_in_voxels(dented):
     assert fine < 1.2 * coarse  # measured 0.0221 against 0.0224
     assert tightened > 1.2 * fine  # measured 0.0362
 
+
+
+def _box_and_rod_sdf(p: np.ndarray) -> np.ndarray:
+    box = np.max(np.abs(p - [0.0, 0.0, -0.2]) - [0.5, 0.5, 0.2], axis=1)
+    rod = np.maximum(np.hypot(p[:, 0] - 0.25, p[:, 1]) - 0.035, np.abs(p[:, 2] - 0.25) - 0.25)  # 0.07 thick
+    return np.minimum(box, rod)
+
+
+def test_a_thin_part_that_bad_depths_carve_is_put_back_where_the_silhouettes_show_it():
+    # Depth maps that are right on the box but see straight through the rod (a bad match on a thin part): the
+    # rod is carved unless the silhouette restore puts it back, as far as the uncarved hull on the same grid covers
+    # it (4 voxels across the rod). Its foot is hidden behind the box in every view, so what is put back does
+    # not touch the box: it must be kept all the same. Measured: 0.10 of the hull's coverage without the restore,
+    # 0.88 with it (three views must agree), 0.10 with the earlier splatted restore that kept the largest part.
+    from strata.core.rasterize import rasterize
+    from strata.model.plane_sweep import DepthMap, scaled_camera
+
+    truth = sdf_mesh(_box_and_rod_sdf, [-0.6, -0.6, -0.5], [0.6, 0.6, 0.6], 96)
+    cameras = ring_cameras(12, (192, 192), (35.0, 10.0))
+    masks = [rasterize(truth.positions, truth.faces, c).mask for c in cameras]
+    box = sdf_mesh(lambda p: np.max(np.abs(p - [0.0, 0.0, -0.2]) - [0.5, 0.5, 0.2], axis=1),
+                   [-0.6, -0.6, -0.5], [0.6, 0.6, 0.1], 64)
+    depths = []
+    for cam in cameras:
+        scaled = scaled_camera(cam, 0.5)[0]
+        seen = rasterize(truth.positions, truth.faces, scaled)
+        behind = rasterize(box.positions, box.faces, scaled).depth  # through the rod: the box or nothing
+        far = np.where(np.isfinite(behind), behind, seen.depth + 2.0)
+        depth = np.where(seen.mask, np.minimum(far, seen.depth + 2.0), np.nan).astype(np.float32)
+        depths.append(DepthMap(scaled, depth, depth, depth))
+    neighbours = np.full((len(cameras), 2), -1)
+    rod = [m & ~rasterize(box.positions, box.faces, c).mask for c, m in zip(cameras, masks, strict=True)]
+
+    def rod_coverage(restore: int, maps=depths) -> int:
+        fused = fuse(cameras, masks, maps, neighbours, truth.bounds(),
+                     FusionConfig(resolution=64, consistent=0, restore=restore))
+        drawn = [rasterize(fused.mesh.positions, fused.mesh.faces, c).mask for c in cameras]
+        return sum(int((d & r).sum()) for d, r in zip(drawn, rod, strict=True))
+
+    hull = rod_coverage(0, [DepthMap(d.camera, *(np.full_like(d.depth, np.nan),) * 3) for d in depths])
+    without, with_restore = rod_coverage(0) / hull, rod_coverage(FusionConfig.restore) / hull
+    print(f"rod silhouette covered, of the hull's: {without:.3f} without the restore, {with_restore:.3f} with it")
+    assert without < 0.5
+    assert with_restore > 0.8
