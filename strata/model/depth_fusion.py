@@ -263,17 +263,17 @@ def surface_of(solid: np.ndarray, lo: np.ndarray, h: float, smooth: float) -> Tr
 
 def restored(solid: np.ndarray, hull: np.ndarray, lo: np.ndarray, h: float, smooth: float,
              cameras: Sequence[Camera], masks: Sequence[np.ndarray], least: int, passes: int = 4
-             ) -> tuple[np.ndarray, int]:
+             ) -> tuple[np.ndarray, TriangleMesh]:
     """``solid`` with the carved voxels of ``hull`` put back that fall, in at least ``least`` views, on a
     silhouette pixel that the solid's own surface (:func:`surface_of`, rasterized) does not cover; repeated
-    ``passes`` times (a voxel put back may still be blurred away); and how many were put back. What is put back
-    is kept even where it does not touch the rest: where a rod meets its base, the views see the base, so the
-    rod's foot is not on a lost pixel."""
+    ``passes`` times (a voxel put back may still be blurred away); and the restored solid's surface. What is put
+    back is kept even where it does not touch the rest: where a rod meets its base, the views see the base, so
+    the rod's foot is not on a lost pixel."""
     carved = np.argwhere(hull & ~solid)
     centres = (carved * h + lo).astype(np.float64)
     P = np.stack([c.P for c in cameras])
     sizes = np.array([[c.width, c.height] for c in cameras], dtype=np.int64)
-    out, total = solid, 0
+    out = solid
     for _ in range(passes):
         mesh = surface_of(out, lo, h, smooth)
         lost = np.zeros((len(cameras), sizes[:, 1].max(), sizes[:, 0].max()), dtype=np.bool_)
@@ -283,12 +283,11 @@ def restored(solid: np.ndarray, hull: np.ndarray, lo: np.ndarray, h: float, smoo
         _lost_counts(centres, P, lost, sizes, counts)
         back = (counts >= least) & ~out[carved[:, 0], carved[:, 1], carved[:, 2]]
         if not back.any():
-            break
+            return out, mesh  # the surface of what is returned
         out = out.copy()
         out[carved[back, 0], carved[back, 1], carved[back, 2]] = True
         out = ndimage.binary_fill_holes(out)  # not only the largest part: a rod may be put back apart from its base
-        total += int(back.sum())
-    return out, total
+    return out, surface_of(out, lo, h, smooth)
 
 
 def fuse(cameras: Sequence[Camera], masks: Sequence[np.ndarray], depths: Sequence[DepthMap], neighbours: np.ndarray,
@@ -327,9 +326,10 @@ def fuse(cameras: Sequence[Camera], masks: Sequence[np.ndarray], depths: Sequenc
     del carved
     smooth = config.smooth * unit / h
     if config.restore > 0:
-        solid, _ = restored(solid, occupancy, lo, h, smooth, cameras, masks, config.restore)
+        solid, mesh = restored(solid, occupancy, lo, h, smooth, cameras, masks, config.restore)
+    else:
+        mesh = surface_of(solid, lo, h, smooth)
     carved_fraction = 1.0 - float(solid.sum()) / hull_voxels
-    mesh = surface_of(solid, lo, h, smooth)
     del solid
     return Fusion(mesh, lo, h, shape, carved_fraction, sum(int(d.valid.sum()) for d in kept) / max(total, 1))
 
