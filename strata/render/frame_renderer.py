@@ -64,8 +64,7 @@ class FrameRenderer:
         feature, or the displaced object whose map the displacement caster refuses (its class's ``check_map``:
         ``planar`` draws one rectangle displaced along one normal, not a relief of ``strata relief build``)."""
         if self.displacement is not None:
-            check_map = getattr(getattr(self.displacement.implementation(), self.displacement.caster), "check_map",
-                                None)
+            check_map = getattr(self.displacement.caster_class(), "check_map", None)
             for i, obj in enumerate(scene.objects):
                 if check_map is None or obj.displacement is None:
                     continue
@@ -156,7 +155,7 @@ class FrameRenderer:
     def _render_displaced(self, obj: SceneObject, scene: Scene, camera: Camera, normals: bool = False) -> Frame:
         if self._caster is None:
             entry = self.displacement
-            self._caster = getattr(entry.implementation(), entry.caster)(self._context() if entry.gpu else None)
+            self._caster = entry.caster_class()(self._context() if entry.gpu else None)
         model_camera, scale = obj.camera_in_model_frame(camera)
         appearance = None
         if obj.model is not None:

@@ -47,6 +47,10 @@ class Technique:
     def implementation(self) -> ModuleType:
         return importlib.import_module(self.module)
 
+    def caster_class(self) -> type:
+        """A displacement technique's ``caster`` class, from its module."""
+        return getattr(self.implementation(), self.caster)
+
 
 REGISTRY: dict[str, Technique] = {}
 
