@@ -11,6 +11,17 @@ reference camera. With x_r = z K_r⁻¹ p̃ and x_j = R_rel x_r + t_rel, the hom
 h_j ∝ A p̃ + b / z, A = K_j R_rel K_r⁻¹, b = K_j t_rel, and the point's depth in j is z_j = z (A p̃)_z + b_z: the
 plane-induced homography, one multiply-add per window sample.
 
+**Slanted window** (``slanted``, the default). The window lies instead on the plane through the candidate
+z r_p (r_p = K_r⁻¹ p̃) with the normal n of the surface the search starts from (:func:`surface_normals` of its
+depth map: the hull's, or a refined surface's in a later round). A window pixel q = p + (du, dv) then meets it at
+1/z_q = (1 + du n·c₀/n·r_p + dv n·c₁/n·r_p) / z (c₀, c₁ the first two columns of K_r⁻¹) and maps to
+h_j ∝ A q̃ + b / z_q: still one multiply-add more a sample; n = (0, 0, 1) gives the fronto-parallel window.
+
+**From a refined surface** (``surface`` of :func:`sweep_view`, a later round of
+:func:`strata.model.depth_fusion.refine_by_stereo`): the search starts at that surface's depth instead of the
+hull's, and a neighbour is left out for a candidate lying more than ``behind`` behind the neighbour's refined
+surface, in place of the hull's loose bound below.
+
 **Score.** Zero-mean normalized cross-correlation (ZNCC, in [−1, 1], blind to each view's gain and offset) of
 the reference window (grey: sRGB luma) against each of the K views nearest in direction (by the angle of their
 centres about the object's centre, at least ``min_angle`` apart, so that depth moves pixels); the K scores of a
