@@ -278,7 +278,11 @@ def segment(pixels: np.ndarray, model: BackgroundModel, config: SegmentConfig | 
     return clean_mask(model.distance(pixels) >= config.tau, config)
 
 
-def threshold_recipe(image: np.ndarray, threshold: float = 0.19, dilate: int = 10, erode: int = 7) -> np.ndarray:
+RECIPE_DILATE, RECIPE_ERODE = 10, 7  # the recipe's disk radii: its masks are 3 px wider than the object
+
+
+def threshold_recipe(image: np.ndarray, threshold: float = 0.19, dilate: int = RECIPE_DILATE,
+                     erode: int = RECIPE_ERODE) -> np.ndarray:
     """The Middlebury dino README recipe: grey value > ``threshold`` (0..1), dilate, then erode (disk radii, px).
 
     Grey is Matlab's ``rgb2gray`` weighting (0.2989 R + 0.5870 G + 0.1140 B) of the 8-bit code values, as the

@@ -24,7 +24,7 @@ from tqdm import tqdm
 
 from strata.capture.capture import Capture, with_mask_folder
 from strata.capture.formats import load_capture
-from strata.capture.segment import threshold_recipe
+from strata.capture.segment import RECIPE_DILATE, RECIPE_ERODE, threshold_recipe
 from strata.cli.outputs import FILE, Output, add_overwrite_option, capture_inputs, plan
 from strata.cli.relight import parse_basis
 from strata.core.errors import InputError
@@ -36,6 +36,7 @@ from strata.exchange.model_file import write_displaced_glb, write_model_glb
 from strata.model.capture_model import LARGEST_BASIS, CaptureConfig, build_capture_model
 from strata.model.depth_fusion import MVSConfig
 from strata.model.plane_sweep import SweepConfig
+from strata.model.silhouette_offset import MAX_OFFSET
 from strata.model.texture_memory import PHOTO_BYTES_PER_PIXEL
 
 
@@ -65,9 +66,26 @@ def add_capture_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--mvs-windows", choices=("slanted", "fronto"), default="slanted",
                         help="with --mvs: matching windows on the surface's tangent planes (default) or "
                              "fronto-parallel")
+    parser.add_argument("--offset", type=offset_value, default=None, metavar="auto|T",
+                        help="move the decimated surface T grid spacings along its normals to fit the silhouettes "
+                             f"(0..{MAX_OFFSET}; default auto: the T of least silhouette mismatch in the photos; "
+                             "0: off)")
     parser.add_argument("--meso", action="store_true",
                         help="three tiers: bake the full-resolution surface (the hull's, or the carved one with --mvs) "
                              "onto the --faces base as a displacement map, and warp the photos through it")
+
+
+def offset_value(text: str) -> float | None:
+    """``--offset``: None for auto, else grid spacings in 0..MAX_OFFSET."""
+    if text == "auto":
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not 0 <= value <= MAX_OFFSET:
+        raise argparse.ArgumentTypeError(f"expected auto or grid spacings in 0..{MAX_OFFSET}, got {text!r}")
+    return value
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -119,7 +137,9 @@ def config_of(args: argparse.Namespace, basis: tuple[int, int, int] | None = Non
     return CaptureConfig(resolution=args.resolution, faces=args.faces, texture=args.texture, basis=basis,
                          missing=args.missing, exposure=args.exposure,
                          mvs=mvs_config(args) if getattr(args, "mvs", False) else None,
-                         camera_space=getattr(args, "camera_space", False), meso=getattr(args, "meso", False))
+                         camera_space=getattr(args, "camera_space", False), meso=getattr(args, "meso", False),
+                         offset=getattr(args, "offset", None),
+                         mask_margin=RECIPE_DILATE - RECIPE_ERODE if args.threshold is not None else 0)
 
 
 def mvs_config(args: argparse.Namespace) -> MVSConfig:

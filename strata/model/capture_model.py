@@ -3,7 +3,8 @@ Fig. 6.4–6.7).
 
 Stages: visual hull by marching intersections (:mod:`strata.capture.hull`); decimation to about ``faces``
 triangles (:mod:`strata.model.simplify`); optionally (``mvs``) the hull carved by multi-view stereo
-(:mod:`strata.model.plane_sweep`, :mod:`strata.model.depth_fusion`) and decimated again; a texture atlas sized
+(:mod:`strata.model.plane_sweep`, :mod:`strata.model.depth_fusion`) and decimated again; the decimated surface
+offset along its normals to fit the silhouettes (:mod:`strata.model.silhouette_offset`); a texture atlas sized
 from the photos' footprint
 (:mod:`strata.model.atlas`); occlusion-aware warping of every photo into it
 (:mod:`strata.model.texture_warp`); equalized exposure and white balance (:mod:`strata.model.exposure`); the
@@ -36,6 +37,7 @@ from strata.model.dynamic_texture import DynamicTextureConfig
 from strata.model.exposure import Exposure, corrected, estimate_exposure
 from strata.model.orientation import Orientation, capture_orientation, welded_vertex_normals
 from strata.model.photo_consistency import RefineConfig, refine_by_photo_consistency
+from strata.model.silhouette_offset import offset_to_silhouettes
 from strata.model.simplify import decimate
 from strata.model.texture_memory import texture_plan
 from strata.model.texture_warp import WarpConfig, texels_per_unit_of, warp_views
@@ -64,7 +66,10 @@ class CaptureConfig:
     photos' pixels rather than the texels (thesis §7.1.3); ``meso``: bake the full-resolution surface onto the
     decimated base as a displacement map and warp the photos through it (thesis §6.2's three tiers);
     ``memory``: the bytes the texture stages may hold, the views streamed through scratch files
-    (:mod:`strata.model.view_store`; None: every view in memory, which the result then keeps for baselines)."""
+    (:mod:`strata.model.view_store`; None: every view in memory, which the result then keeps for baselines);
+    ``offset``: grid spacings the decimated surface is moved along its normals to fit the silhouettes
+    (:mod:`strata.model.silhouette_offset`; None: chosen by them, 0: not moved), ``mask_margin`` the pixels by
+    which the masks are known to be wider than the object (they are eroded by it for that choice)."""
 
     resolution: int = 256
     faces: int = 20000
@@ -78,6 +83,8 @@ class CaptureConfig:
     camera_space: bool = False
     memory: float | None = None
     meso: bool = False
+    offset: float | None = None
+    mask_margin: int = 0
 
 
 @dataclass(frozen=True, eq=False)
@@ -95,8 +102,9 @@ def capture_surfaces(cameras: Sequence[Camera], masks: Sequence[np.ndarray], con
                      progress: Callable[[str, int, int], object] | None = None, source: str = "capture",
                      photos: Callable[[int], np.ndarray] | None = None) -> tuple[TriangleMesh, TriangleMesh]:
     """Hull and decimate: the macro-scale mesh of the silhouettes; with ``config.mvs``, carved where the sRGB
-    ``photos(i)`` show empty space inside it (stages ``sweep``, ``fuse``, ``simplify``). Returns the decimated
-    mesh and the full-resolution surface it was decimated from (the meso tier's source)."""
+    ``photos(i)`` show empty space inside it (stages ``sweep``, ``fuse``, ``simplify``); then offset to fit the
+    silhouettes (stage ``offset``). Returns the decimated mesh and the full-resolution surface it was decimated
+    from (the meso tier's source)."""
     if config.mvs is not None and photos is None:
         raise InputError(source, "photos", "multi-view stereo (mvs) needs the photos")
     with log.stage("hull") as entry:
@@ -111,7 +119,14 @@ def capture_surfaces(cameras: Sequence[Camera], masks: Sequence[np.ndarray], con
         hull_log = StageLog()
         mesh, full = refine_by_stereo(mesh, photos, masks, cameras, config.faces, config.mvs, hull_log, progress)
         log.stages.update({("mvs " + k if k == "simplify" else k): e for k, e in hull_log.stages.items()})
-    return mesh.validated(source), full
+    with log.stage("offset") as entry:
+        lo, hi = full.bounds()
+        grid = config.resolution if config.mvs is None else config.mvs.fusion.resolution
+        fit = offset_to_silhouettes(mesh, cameras, masks, float((hi - lo).max()) / (grid - 1), config.offset,
+                                    config.mask_margin)
+        entry["offset"] = fit.offset
+        entry["mismatch"] = [round(fit.before, 4), round(fit.after, 4)]
+    return fit.mesh.validated(source), full
 
 
 def capture_mesh(cameras: Sequence[Camera], masks: Sequence[np.ndarray], config: CaptureConfig, log: StageLog,

@@ -44,9 +44,11 @@ def test_capture_writes_a_view_dependent_model_and_its_stage_table(model_file):
     assert 1000 < len(model.mesh.faces) <= 1550 and max(model.texture.size) <= 128  # the decimator stops near F
     summary = json.loads(model_file.with_suffix(".json").read_text())
     stages = summary["stages"]
-    assert list(stages) == ["hull", "simplify", "atlas", "warp", "exposure", "texture", "check", "write"]
+    assert list(stages) == ["hull", "simplify", "offset", "atlas", "warp", "exposure", "texture", "check", "write"]
     assert all(s["seconds"] >= 0 and s["peak_mb"] > 0 for s in stages.values())
     assert summary["peak_mb"] == round(max(s["peak_mb"] for s in stages.values()))
+    before, after = stages["offset"]["mismatch"]  # the silhouette offset never fits them worse
+    assert 0 <= stages["offset"]["offset"] <= 1 and after <= before
     # the default streams the views, and holds these few stacks in memory
     assert re.fullmatch(r"texture: 48 views × 0\.\d\d M texels in memory \([\d.]+ MiB\), within --memory 2\.0 GiB",
                         stages["texture"]["split"])
@@ -66,6 +68,18 @@ def test_the_defaults_work_on_sixteen_views(sixteen_views, tmp_path, run_bad):
     assert (np.abs(luma).reshape(len(luma), -1).max(axis=1) > 0).all()  # every image carries a direction
     line = run_bad(["capture", str(sixteen_views), "-o", str(tmp_path / "n.glb"), "--basis", "16,4,4", *SMALL])
     assert "--basis: basis: at most 15 basis images from 16 views" in line  # an explicit basis is taken as asked
+
+
+def test_the_silhouette_offset_can_be_switched_off_or_set(sixteen_views, tmp_path, capsys):
+    out = tmp_path / "m.glb"
+    assert main(["capture", str(sixteen_views), "-o", str(out), "--offset", "0", *SMALL]) == 0
+    stages = json.loads(out.with_suffix(".json").read_text())["stages"]
+    assert stages["offset"]["offset"] == 0 and stages["offset"]["mismatch"][0] == stages["offset"]["mismatch"][1]
+    for bad in ("-1", "5", "nan", "some"):
+        with pytest.raises(SystemExit):  # argparse's usage error
+            main(["capture", str(sixteen_views), "-o", str(tmp_path / "n.glb"), "--offset", bad])
+        assert "--offset: expected auto or grid spacings in 0..4.0" in capsys.readouterr().err
+    assert not (tmp_path / "n.glb").exists()
 
 
 def test_a_memory_bound_too_small_for_one_view_is_refused_in_one_line(sixteen_views, tmp_path, run_bad):

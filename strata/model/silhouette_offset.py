@@ -1,0 +1,100 @@
+"""The decimated surface offset along its normals until its outline fits the silhouettes it was made from
+(the visual hull's silhouette consistency, thesis §3.2, kept through decimation and carving).
+
+A hull or a carved volume meshed on a grid and then decimated lies inside the silhouettes' edges: thin parts
+lose a fraction of a voxel to the iso-level and the blur before marching cubes, and a quadric collapse keeps
+each vertex near its planes' intersection, which on a convex edge lies inside the surface. Those pixels are
+drawn with the background's colour in every view, where a photo shows the object. The offset surface
+
+    x_v(δ) = x_v + δ n_v,   n_v the area-weighted normal at vertex v,
+
+is drawn from the training cameras for candidate offsets δ = t·h (h the grid's spacing, t in
+:data:`CANDIDATES`, then halfway steps around the best), and the δ that minimizes the summed symmetric
+difference of the silhouettes,
+
+    E(δ) = Σ_v |S_v(δ) ⊕ M_v|,   S_v(δ) the pixels whose centre the offset mesh covers in view v, M_v its mask,
+
+is kept: E trades pixels the mesh leaves undrawn inside the masks (δ too small) against pixels it spills
+outside them (δ too large), both measured on the photos the model is built from. δ = 0 is a candidate, so a
+surface that already fits stays as it is. At most :data:`VIEWS` views, spread over the capture, are drawn for
+each candidate. Masks known to be wider than the object by ``margin`` pixels (a recipe that dilates more than
+it erodes, as the Middlebury dino's does to stay conservative) are eroded by that much first, so the surface
+fits the object's outline rather than the margin.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+from strata.core.camera import Camera
+from strata.core.errors import InputError
+from strata.core.mesh import TriangleMesh
+from strata.core.rasterize import rasterize
+
+CANDIDATES = (0.0, 0.25, 0.5, 0.75, 1.0)  # in grid spacings; refined by ±⅛ around the best
+VIEWS = 24
+MAX_OFFSET = 4.0  # grid spacings a given offset may ask for
+
+
+@dataclass(frozen=True, eq=False)
+class SilhouetteOffset:
+    """The offset mesh, its offset in grid spacings, and the silhouettes' symmetric difference before and
+    after as fractions of the masks' pixels."""
+
+    mesh: TriangleMesh
+    offset: float
+    before: float
+    after: float
+
+
+def symmetric_difference(mesh: TriangleMesh, cameras: Sequence[Camera], masks: Sequence[np.ndarray]) -> int:
+    """Σ_v |S_v ⊕ M_v|: pixels where the mesh's rasterized silhouette and the mask disagree, over the views."""
+    return sum(int(np.count_nonzero(rasterize(mesh.positions, mesh.faces, c).mask != m))
+               for c, m in zip(cameras, masks, strict=True))
+
+
+def offset_to_silhouettes(mesh: TriangleMesh, cameras: Sequence[Camera], masks: Sequence[np.ndarray],
+                          spacing: float, offset: float | None = None, margin: int = 0) -> SilhouetteOffset:
+    """``mesh`` moved ``offset`` grid spacings along its vertex normals; ``offset`` None chooses it by the
+    silhouettes, eroded by ``margin`` pixels (see the module)."""
+    if len(cameras) != len(masks):
+        raise InputError("capture", "masks", f"{len(masks)} masks for {len(cameras)} cameras")
+    if not np.isfinite(spacing) or spacing <= 0:
+        raise InputError("capture", "grid spacing", f"expected a positive length, got {spacing}")
+    pick = np.unique(np.linspace(0, len(cameras) - 1, min(VIEWS, len(cameras))).round().astype(np.int64))
+    cams = [cameras[i] for i in pick]
+    if margin < 0:
+        raise InputError("capture", "mask margin", f"expected pixels ≥ 0, got {margin}")
+    disk = np.hypot(*np.mgrid[-margin:margin + 1, -margin:margin + 1]) <= margin
+    ms = [np.asarray(masks[i], dtype=bool) for i in pick]
+    if margin:
+        ms = [ndimage.binary_erosion(m, disk) for m in ms]
+    normals = mesh.vertex_normals().astype(np.float64)
+    base = mesh.positions.astype(np.float64)
+
+    def moved(t: float) -> TriangleMesh:
+        return TriangleMesh((base + t * spacing * normals).astype(mesh.positions.dtype), mesh.faces, mesh.uvs,
+                            mesh.normals)
+
+    total = max(sum(int(m.sum()) for m in ms), 1)
+    errors: dict[float, int] = {}
+
+    def error(t: float) -> int:
+        if t not in errors:
+            errors[t] = symmetric_difference(moved(t), cams, ms)
+        return errors[t]
+
+    if offset is None:
+        best = min(CANDIDATES, key=error)
+        step = (CANDIDATES[1] - CANDIDATES[0]) / 2
+        best = min((t for t in (best - step, best, best + step) if t >= 0), key=error)
+    else:
+        best = float(offset)
+        if not 0 <= best <= MAX_OFFSET:
+            raise InputError("--offset", "offset", f"expected grid spacings in 0..{MAX_OFFSET}, got {offset}")
+    before, after = error(0.0), error(best)
+    return SilhouetteOffset(moved(best) if best else mesh, best, before / total, after / total)
