@@ -115,13 +115,13 @@ def capture_surfaces(cameras: Sequence[Camera], masks: Sequence[np.ndarray], con
         vertices, faces = decimate(hull.mesh.positions, hull.mesh.faces, min(config.faces, len(hull.mesh.faces)))
         entry["faces"] = len(faces)
     mesh, full = TriangleMesh(vertices, faces), hull.mesh
+    lo, hi = mesh.bounds()  # the fusion lays its grid over this box; the hull's rays spanned about the same
+    grid = config.resolution if config.mvs is None else config.mvs.fusion.resolution
     if config.mvs is not None:
         hull_log = StageLog()
         mesh, full = refine_by_stereo(mesh, photos, masks, cameras, config.faces, config.mvs, hull_log, progress)
         log.stages.update({("mvs " + k if k == "simplify" else k): e for k, e in hull_log.stages.items()})
     with log.stage("offset") as entry:
-        lo, hi = full.bounds()
-        grid = config.resolution if config.mvs is None else config.mvs.fusion.resolution
         fit = offset_to_silhouettes(mesh, cameras, masks, float((hi - lo).max()) / (grid - 1), config.offset,
                                     config.mask_margin)
         entry["offset"] = fit.offset

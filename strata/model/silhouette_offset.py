@@ -6,11 +6,16 @@ lose a fraction of a voxel to the iso-level and the blur before marching cubes, 
 each vertex near its planes' intersection, which on a convex edge lies inside the surface. Those pixels are
 drawn with the background's colour in every view, where a photo shows the object. The offset surface
 
-    x_v(δ) = x_v + δ n_v,   n_v the area-weighted normal at vertex v,
+    x_v(δ) = x_v + δ w_v n_v,   n_v the area-weighted normal at vertex v,
 
-is drawn from the training cameras for candidate offsets δ = t·h (h the grid's spacing, t in
-:data:`CANDIDATES`, then halfway steps around the best), and the δ that minimizes the summed symmetric
-difference of the silhouettes,
+moves only what some view's outline passes through: w_v = 1 where vertex v projects within
+:data:`OUTLINE_BAND` pixels of the edge of the mesh's drawn silhouette in some view with its normal grazing
+(|n_v·r̂| < :data:`OUTLINE_COS`, r̂ toward the camera), else 0, then averaged once with its one-ring so the offset
+fades out over an edge. A concavity no silhouette shows (a bowl in a box's top) and faces no outline crosses
+stay where the carving or the hull put them; moving every vertex (``outline=False``) doubled the bowl's error
+on ``bench/mvs.py``'s dented box. The surface is drawn from the training cameras for candidate offsets
+δ = t·h (h the grid's spacing, t in :data:`CANDIDATES`, then halfway steps around the best), and the δ that
+minimizes the summed symmetric difference of the silhouettes,
 
     E(δ) = Σ_v |S_v(δ) ⊕ M_v|,   S_v(δ) the pixels whose centre the offset mesh covers in view v, M_v its mask,
 
@@ -38,6 +43,7 @@ from strata.core.rasterize import rasterize
 CANDIDATES = (0.0, 0.25, 0.5, 0.75, 1.0)  # in grid spacings; refined by ±⅛ around the best
 VIEWS = 24
 MAX_OFFSET = 4.0  # grid spacings a given offset may ask for
+OUTLINE_BAND, OUTLINE_COS = 2, 0.35  # pixels from a drawn silhouette's edge; |cos| of a grazing normal
 
 
 @dataclass(frozen=True, eq=False)
@@ -57,8 +63,38 @@ def symmetric_difference(mesh: TriangleMesh, cameras: Sequence[Camera], masks: S
                for c, m in zip(cameras, masks, strict=True))
 
 
+def outline_weights(mesh: TriangleMesh, cameras: Sequence[Camera], band: int = OUTLINE_BAND,
+                    grazing: float = OUTLINE_COS) -> np.ndarray:
+    """Per vertex, 1 where it lies on the outline of the mesh's drawn silhouette in some view (projected within
+    ``band`` pixels of its edge, its normal within acos(``grazing``) of perpendicular to the view ray), else 0;
+    then averaged once with its neighbours' so that the offset fades out over one ring of edges."""
+    p = mesh.positions.astype(np.float64)
+    normals = mesh.vertex_normals().astype(np.float64)
+    on = np.zeros(len(p), dtype=bool)
+    for camera in cameras:
+        drawn = rasterize(p, mesh.faces, camera).mask
+        edge = drawn & ~ndimage.binary_erosion(drawn)
+        near = ndimage.binary_dilation(edge, iterations=band)
+        pixels, z = camera.project(p)
+        u, v = np.rint(pixels[:, 0]), np.rint(pixels[:, 1])
+        inside = (z > 0) & (u >= 0) & (v >= 0) & (u < camera.width) & (v < camera.height)
+        ray = camera.centre - p
+        cos = np.abs(np.einsum("ij,ij->i", normals, ray)) / np.linalg.norm(ray, axis=1)
+        hit = inside & (cos < grazing)
+        hit[hit] = near[v[hit].astype(np.int64), u[hit].astype(np.int64)]
+        on |= hit
+    w = on.astype(np.float64)
+    f = mesh.faces
+    total, count = np.zeros(len(p)), np.zeros(len(p))
+    for a, b in ((0, 1), (1, 2), (2, 0)):  # on a closed, consistently wound mesh each neighbour follows once
+        np.add.at(total, f[:, a], w[f[:, b]])
+        np.add.at(count, f[:, a], 1.0)
+    return 0.5 * w + 0.5 * total / np.maximum(count, 1.0)
+
+
 def offset_to_silhouettes(mesh: TriangleMesh, cameras: Sequence[Camera], masks: Sequence[np.ndarray],
-                          spacing: float, offset: float | None = None, margin: int = 0) -> SilhouetteOffset:
+                          spacing: float, offset: float | None = None, margin: int = 0,
+                          outline: bool = True) -> SilhouetteOffset:
     """``mesh`` moved ``offset`` grid spacings along its vertex normals; ``offset`` None chooses it by the
     silhouettes, eroded by ``margin`` pixels (see the module)."""
     if len(cameras) != len(masks):
@@ -74,6 +110,8 @@ def offset_to_silhouettes(mesh: TriangleMesh, cameras: Sequence[Camera], masks: 
     if margin:
         ms = [ndimage.binary_erosion(m, disk) for m in ms]
     normals = mesh.vertex_normals().astype(np.float64)
+    if outline:
+        normals *= outline_weights(mesh, cams)[:, None]
     base = mesh.positions.astype(np.float64)
 
     def moved(t: float) -> TriangleMesh:

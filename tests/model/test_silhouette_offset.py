@@ -12,8 +12,9 @@ from strata.capture.hull import HullConfig, visual_hull
 from strata.core.errors import InputError
 from strata.core.mesh import TriangleMesh, uv_sphere
 from strata.core.rasterize import rasterize
-from strata.model.silhouette_offset import offset_to_silhouettes, symmetric_difference
+from strata.model.silhouette_offset import offset_to_silhouettes, outline_weights, symmetric_difference
 from strata.model.simplify import decimate
+from strata.synthetic.textured_object import dented_box_sdf, ring_cameras, sdf_mesh
 
 
 def test_a_shrunk_sphere_is_moved_back_onto_its_silhouettes(sphere_views):
@@ -24,15 +25,27 @@ def test_a_shrunk_sphere_is_moved_back_onto_its_silhouettes(sphere_views):
     fit = offset_to_silhouettes(shrunk, cams, masks, spacing=0.06)  # 0.03 is half a spacing: a candidate
     assert fit.offset == 0.5
     assert fit.after < 0.02 * fit.before
-    # area-weighted normals are radial but at the poles, whose triangles are degenerate (a zero normal: no move)
-    off_pole = np.abs(truth.positions[:, 2]) < 0.999
-    radius = np.linalg.norm(fit.mesh.positions[off_pole], axis=1)
-    assert np.abs(radius - 1.0).max() < 1e-3
+    # the vertices the views' outlines pass through come back onto the sphere
+    w = outline_weights(shrunk, cams)
+    radius = np.linalg.norm(fit.mesh.positions, axis=1)
+    assert (w == 1).mean() > 0.8 and np.abs(radius[w == 1] - 1.0).max() < 1e-3  # nearly all: a sphere is outline
     # masks drawn 3 px wider than the object, as a conservative recipe makes them: fitted with that margin
     disk = np.hypot(*np.mgrid[-3:4, -3:4]) <= 3
     wide = [ndimage.binary_dilation(m, disk) for m in masks]
     assert offset_to_silhouettes(shrunk, cams, wide, spacing=0.06, margin=3).offset == 0.5
     assert offset_to_silhouettes(shrunk, cams, wide, spacing=0.06).offset > 1.0  # without it, it fits the margin too
+
+
+def test_only_vertices_on_some_views_outline_are_moved():
+    box = sdf_mesh(dented_box_sdf, [-0.7, -0.7, -0.5], [0.7, 0.7, 0.5], 48)
+    cams = ring_cameras(24, (160, 160), (60.0, 30.0, -30.0))
+    w = outline_weights(box, cams)
+    p = box.positions
+    bowl = (np.hypot(p[:, 0], p[:, 1]) < 0.25) & (p[:, 2] < 0.29)  # the bowl no silhouette shows
+    rims = (np.abs(np.abs(p[:, 0]) - 0.5) < 0.02) & (np.abs(np.abs(p[:, 1]) - 0.5) < 0.02)  # the vertical edges
+    assert bowl.sum() > 20 and (w[bowl] == 0).all()
+    assert rims.sum() > 20 and (w[rims] == 1).all()
+    assert ((w >= 0) & (w <= 1)).all()
 
 
 def test_a_mesh_that_fits_stays_as_it_is(sphere_views):
@@ -46,7 +59,7 @@ def test_a_mesh_that_fits_stays_as_it_is(sphere_views):
 def test_a_given_offset_is_applied_and_checked(sphere_views):
     cams, masks = sphere_views
     mesh = uv_sphere(1.0, 16, 32)
-    moved = offset_to_silhouettes(mesh, cams, masks, spacing=0.1, offset=1.0).mesh
+    moved = offset_to_silhouettes(mesh, cams, masks, spacing=0.1, offset=1.0, outline=False).mesh
     assert np.abs(np.median(np.linalg.norm(moved.positions, axis=1)) - 1.1) < 1e-3
     with pytest.raises(InputError, match="--offset"):
         offset_to_silhouettes(mesh, cams, masks, spacing=0.1, offset=-1.0)
