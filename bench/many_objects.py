@@ -22,6 +22,7 @@ import numpy as np
 
 from strata.core.camera import Camera, intrinsics, look_at
 from strata.core.mesh import uv_sphere
+from strata.render.frame_renderer import VIEWER_DETAIL
 from strata.render.gpu import GpuRenderer
 from strata.render.scene import DirectionalLight, Scene, SceneObject
 from strata.synthetic.glossy import random_dynamic_model
@@ -60,13 +61,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--basis", default="16,4,4")
     parser.add_argument("--sphere", default="16x32", help="the mesh: rings×segments of the UV sphere")
     parser.add_argument("--no-instancing", action="store_true", help="one draw call per object (a uniform loop)")
+    parser.add_argument("--detail", type=float, default=VIEWER_DETAIL,
+                        help="level-of-detail tolerance in pixels (0: always the full mesh)")
     args = parser.parse_args(argv)
     w, h = (int(v) for v in args.frame.lower().split("x"))
     rings, segments = (int(v) for v in args.sphere.lower().split("x"))
     model = replace(random_dynamic_model(tuple(int(v) for v in args.basis.split(","))),
                     mesh=uv_sphere(1.0, rings, segments))
     camera = look_at([0.0, -0.5, 12.0], [0, 0, 0], [0, 1, 0], intrinsics(0.9 * h, w, h), w, h)
-    gpu = GpuRenderer(instancing=not args.no_instancing)
+    gpu = GpuRenderer(instancing=not args.no_instancing, detail=args.detail or None)
     one = grid_scene(model, 1, 2.4, 0.0)
     spacing = 0.9 * 12.0 * min(w, h) / (0.9 * h) / np.ceil(np.sqrt(args.count))  # the grid fills the view
     many = grid_scene(model, args.count, 2.4 / np.sqrt(args.count), spacing)

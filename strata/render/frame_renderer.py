@@ -40,6 +40,9 @@ from strata.render.techniques import technique
 ALBEDO, AMBIENT = 0.8, 0.15
 
 
+VIEWER_DETAIL = 1.0  # pixels: the level-of-detail tolerance of interactive views (strata view, bench)
+
+
 class FrameRenderer:
     """Renders frames of scenes with one technique; reuse it across frames (GPU resources stay cached).
 
@@ -47,8 +50,11 @@ class FrameRenderer:
     techniques run on machines without OpenGL.
     """
 
-    def __init__(self, name: str, granularity: Granularity = "pixel", ctx: moderngl.Context | None = None) -> None:
+    def __init__(self, name: str, granularity: Granularity = "pixel", ctx: moderngl.Context | None = None,
+                 detail: float | None = None) -> None:
+        """``detail``: the GPU surface renderer's level-of-detail tolerance in pixels (None: full meshes)."""
         chosen = technique(name)
+        self.detail = detail
         self.technique, self.granularity = name, granularity
         self.surface = chosen if chosen.kind == "surface" else technique(chosen.partner)
         self.displacement = None if name == "raster" else (
@@ -133,7 +139,7 @@ class FrameRenderer:
         if self._gpu is None:
             from strata.render.gpu.renderer import GpuRenderer
 
-            self._gpu = GpuRenderer(self._context())
+            self._gpu = GpuRenderer(self._context(), detail=self.detail)
         return self._gpu
 
     def _surface_scene(self, scene: Scene) -> Scene | None:

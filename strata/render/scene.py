@@ -131,14 +131,12 @@ class Scene:
         """The scene, or :class:`InputError` naming the first object or light that is unusable."""
         if not self.objects:
             raise InputError(source, "objects", "the scene has no objects")
+        rigid = similarities([obj.transform for obj in self.objects])
         for i, obj in enumerate(self.objects):
             where = f"objects[{i}]" + (f" ({obj.name})" if obj.name else "")
-            m = np.asarray(obj.transform, dtype=np.float64)
-            if m.shape != (4, 4) or not np.isfinite(m).all():
+            if rigid[i] is None:
                 raise InputError(source, f"{where}.transform", "expected a finite 4×4 matrix")
-            a = m[:3, :3]
-            s = np.cbrt(np.linalg.det(a))
-            if not s > 0 or np.abs(a.T @ a / s**2 - np.eye(3)).max() > 1e-4 or np.abs(m[3] - [0, 0, 0, 1]).max() > 0:
+            if not rigid[i]:
                 raise InputError(source, f"{where}.transform", "must be a rotation, a uniform positive scale and a "
                                  "translation")
             if obj.model is not None and obj.displacement is not None and (
@@ -159,8 +157,45 @@ class Scene:
         return self
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        points = np.concatenate([obj.world_positions() for obj in self.objects])
-        return points.min(axis=0), points.max(axis=0)
+        """The world box of every object's vertices (the objects sharing a mesh transformed together)."""
+        groups: dict[int, tuple[TriangleMesh, list[np.ndarray]]] = {}
+        for obj in self.objects:
+            groups.setdefault(id(obj.mesh), (obj.mesh, []))[1].append(obj.transform)
+        lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+        for mesh, transforms in groups.values():
+            m = np.asarray(transforms, np.float64)
+            world = mesh.positions.astype(np.float64) @ np.transpose(m[:, :3, :3], (0, 2, 1)) + m[:, None, :3, 3]
+            lo, hi = np.minimum(lo, world.min(axis=(0, 1))), np.maximum(hi, world.max(axis=(0, 1)))
+        return lo, hi
+
+
+def _matrix(value: object) -> np.ndarray:
+    try:
+        return np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        return np.empty(0)
+
+
+def similarities(transforms: list) -> list[bool | None]:
+    """Per transform: None unless a finite 4×4 matrix, else whether it is a similarity (module docstring:
+    rotation, uniform positive scale, translation), checked for all at once."""
+    arrays = [_matrix(t) for t in transforms]
+    square = [a.shape == (4, 4) for a in arrays]
+    out: list[bool | None] = [None] * len(arrays)
+    if not any(square):
+        return out
+    m = np.stack([a for a, ok in zip(arrays, square, strict=True) if ok])
+    finite = np.isfinite(m).all(axis=(1, 2))
+    m = np.where(finite[:, None, None], m, np.eye(4))
+    a = m[:, :3, :3]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        s = np.cbrt(np.linalg.det(a))
+        gram = np.einsum("kji,kjl->kil", a, a) / (s**2)[:, None, None]
+        rigid = (s > 0) & (np.abs(gram - np.eye(3)).max(axis=(1, 2)) <= 1e-4) & \
+            (np.abs(m[:, 3] - [0, 0, 0, 1]).max(axis=1) == 0)
+    for i, j in enumerate(np.flatnonzero(square)):
+        out[j] = bool(rigid[i]) if finite[i] else None
+    return out
 
 
 def single_model_scene(model: DynamicModel, light: np.ndarray | None = None) -> Scene:

@@ -3,16 +3,22 @@ match 100 separately drawn objects (one draw call and uniform set each), and sha
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from fixtures.gpu_scenes import agreement, view_dependent_model
 from scipy.spatial.transform import Rotation
 
 from strata.core.camera import intrinsics, look_at
+from strata.core.colour import linear_to_srgb8
+from strata.core.errors import InputError
 from strata.core.mesh import uv_sphere
+from strata.eval.relight import psnr
 from strata.model.dynamic_model import DynamicModel
 from strata.render import software
 from strata.render.gpu import GpuRenderer
+from strata.render.gpu.base import View
 from strata.render.gpu.renderer import instance_groups
 from strata.render.scene import DirectionalLight, Material, Scene, SceneObject
 
@@ -75,9 +81,41 @@ def test_one_model_is_uploaded_once_for_all_its_instances(models):
     try:
         gpu.render(crowd(models[0], 1), CAMERA, "single", "pixel")
         one = gpu.cache.created
-        gpu.render(crowd(models[0], 100), CAMERA, "single", "pixel")  # + its instance buffer and vertex array
-        assert gpu.cache.created - one == 2
+        # + its instance buffer and vertex array, and the deferred resolve's (empty) vertex array
+        gpu.render(crowd(models[0], 100), CAMERA, "single", "pixel")
+        assert gpu.cache.created - one == 3
         gpu.render(crowd(models[0], 100), CAMERA, "single", "pixel")  # new objects, the same model: nothing new
-        assert gpu.cache.created - one == 2
+        assert gpu.cache.created - one == 3
     finally:
         gpu.release()
+
+
+def test_small_objects_draw_a_coarser_level_that_looks_the_same(models):
+    """With a tolerance of a pixel, instances a few pixels across are drawn with a coarser level of their mesh
+    (fewer triangles), and the frame keeps the full mesh's look: the silhouettes and colours move by less than
+    that pixel."""
+    model = replace(models[0], mesh=uv_sphere(0.8, 32, 64))  # the same lat-long atlas, finer than the fixture's
+    scene = crowd(model, 100)
+    full, coarse = GpuRenderer(), GpuRenderer(detail=1.0)
+    try:
+        view = View(scene, CAMERA, np.eye(4))
+        groups = instance_groups(scene)
+        split = coarse._by_level(view, groups[0])
+        drawn = sum(len(members) * len((m if m is not None else model.mesh).faces) for m, members in split)
+        assert drawn <= 0.5 * len(groups[0]) * len(model.mesh.faces)  # at most half the triangles
+        a = coarse.render(scene, CAMERA, "single", "pixel")
+        b = full.render(scene, CAMERA, "single", "pixel")
+        match = agreement(a, b)
+        both = a.mask & b.mask
+        inside = psnr(linear_to_srgb8(a.colour), linear_to_srgb8(b.colour), both)
+        print(f"LOD against the full mesh: {match}, {inside:.1f} dB where both drew")
+        assert match.mask_agreement >= 0.99 and match.psnr >= 28.0 and inside >= 35.0, (match, inside)
+        assert GpuRenderer(detail=1e-9)._by_level(view, groups[0])[0][0] is None  # a tolerance nothing meets
+    finally:
+        full.release()
+        coarse.release()
+
+
+def test_a_tolerance_that_is_not_a_positive_number_is_refused():
+    with pytest.raises(InputError, match="detail"):
+        GpuRenderer(detail=-1.0)

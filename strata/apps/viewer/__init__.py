@@ -17,7 +17,7 @@ import numpy as np
 
 from strata.apps.window import gl_window, run_frames, save_screenshot
 from strata.core.camera import Camera, intrinsics, look_at
-from strata.render.frame_renderer import FrameRenderer
+from strata.render.frame_renderer import VIEWER_DETAIL, FrameRenderer
 from strata.render.scene import GRANULARITIES, DirectionalLight, Granularity, Scene
 from strata.render.techniques import REGISTRY
 
@@ -147,7 +147,7 @@ def run_viewer(scene: Scene, size: tuple[int, int] = (960, 720), technique: str 
             granularity = state.effective_granularity()
             key = (state.technique, granularity)
             if key not in renderers:
-                renderers[key] = FrameRenderer(state.technique, granularity, ctx)
+                renderers[key] = FrameRenderer(state.technique, granularity, ctx, detail=VIEWER_DETAIL)
             renderers[key].draw(state.lit_scene(), state.orbit.camera(width, height), ctx.screen)
 
         run_frames(glfw, window, ctx, draw, lambda fps: f"strata view — {state.technique}, "

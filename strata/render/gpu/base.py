@@ -203,7 +203,8 @@ class GpuBase:
 @dataclass(eq=False)
 class _Target:
     """Offscreen attachments of one size: colour RGBA32F, camera z R32F, a depth buffer; ``full`` writes
-    all, ``colour_only`` only the colour (the additive passes must not add to z)."""
+    all, ``colour_only`` only the colour (the additive passes must not add to z). Deferred shading's surface
+    record (RGBA32F) is written with z and depth by ``geometry`` and cleared through ``surface_only``."""
 
     colour: moderngl.Texture
     z: moderngl.Texture
@@ -211,9 +212,13 @@ class _Target:
     full: moderngl.Framebuffer
     colour_only: moderngl.Framebuffer
     z_only: moderngl.Framebuffer
+    surface: moderngl.Texture
+    geometry: moderngl.Framebuffer
+    surface_only: moderngl.Framebuffer
 
     def release(self) -> None:
-        for obj in (self.full, self.colour_only, self.z_only, self.colour, self.z, self.depth):
+        for obj in (self.full, self.colour_only, self.z_only, self.geometry, self.surface_only, self.colour, self.z,
+                    self.surface, self.depth):
             obj.release()
 
 
@@ -237,11 +242,13 @@ class SurfacePasses(GpuBase):
         size = (width, height)
         colour = self.ctx.texture(size, 4, dtype="f4")
         z = self.ctx.texture(size, 1, dtype="f4")
-        for tex in (colour, z):
+        surface = self.ctx.texture(size, 4, dtype="f4")
+        for tex in (colour, z, surface):
             tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
         depth = self.ctx.depth_renderbuffer(size)
         self.target = _Target(colour, z, depth, self.ctx.framebuffer([colour, z], depth),
-                              self.ctx.framebuffer([colour], depth), self.ctx.framebuffer([z]))
+                              self.ctx.framebuffer([colour], depth), self.ctx.framebuffer([z]), surface,
+                              self.ctx.framebuffer([surface, z], depth), self.ctx.framebuffer([surface]))
         # Bind the new target before deleting the old: moderngl re-binds the last used framebuffer after
         # creating one, and re-binding a deleted one is GL_INVALID_OPERATION.
         self.target.full.use()

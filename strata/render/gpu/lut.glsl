@@ -31,11 +31,18 @@ vec2 encode(vec3 d) {
 #endif
 }
 
-void lut_lookup(vec3 d, out vec4 c[NV]) {
+// Where the table is sampled for direction d: the map's t in [0, 1]², shifted into the padded upload on a sphere.
+vec2 lut_coordinate(vec3 d) {
     vec2 t = (encode(d) + 1.0) * 0.5;
 #if SPHERE
     // The table is padded by one texel across the fold: texel i of the map is texel i + 1 of the upload.
     t = (t * lut_res + 1.0) / (lut_res + 2.0);
 #endif
+    return t;
+}
+
+void lut_at(vec2 t, out vec4 c[NV]) {
     for (int i = 0; i < NV; i++) c[i] = textureLod(lut, vec3(t, float(i)), 0.0);
 }
+
+void lut_lookup(vec3 d, out vec4 c[NV]) { lut_at(lut_coordinate(d), c); }

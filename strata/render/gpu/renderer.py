@@ -20,6 +20,8 @@ import numpy as np
 
 from strata.core.camera import Camera
 from strata.core.errors import InputError
+from strata.core.mesh import TriangleMesh
+from strata.model.detail_levels import detail_levels
 from strata.render.frame import Frame
 from strata.render.gpu import material
 from strata.render.gpu.base import SurfacePasses, View, clip_matrix, depth_range
@@ -37,12 +39,20 @@ class GpuRenderer(SurfacePasses):
     its multi-pass path); by default it uses all GL_MAX_TEXTURE_IMAGE_UNITS. With ``instancing`` (the default)
     a technique that can (``single``) draws the objects sharing one model in one instanced call
     (:func:`instance_groups`); without it, each object is its own draw call with its own uniforms.
+
+    ``detail`` (pixels; None: off) lets that technique draw each dynamic-textured object with the coarsest of
+    its mesh's levels of detail (:mod:`strata.model.detail_levels`, made once per mesh) whose error, projected
+    at the object's nearest depth, is at most that many pixels; interactive viewers use
+    :data:`strata.render.frame_renderer.VIEWER_DETAIL`, renders that are compared with the CPU reference the full mesh.
     """
 
     def __init__(self, ctx: moderngl.Context | None = None, *, max_texture_units: int | None = None,
-                 instancing: bool = True):
+                 instancing: bool = True, detail: float | None = None):
         super().__init__(ctx, max_texture_units=max_texture_units)
+        if detail is not None and not detail > 0:
+            raise InputError("renderer", "detail", f"expected a positive number of pixels or None, got {detail!r}")
         self.instancing = instancing
+        self.detail = detail
         self._encode_vao: moderngl.VertexArray | None = None
 
     def supports(self, scene: Scene, name: str, granularity: Granularity) -> None:
@@ -57,11 +67,14 @@ class GpuRenderer(SurfacePasses):
             raise InputError(name, "granularity", f"the {name} technique does granularity "
                              f"{' or '.join(entry.granularities)}, not {granularity!r}")
         module = entry.implementation()
+        models = {}
         for obj in scene.objects:
             if obj.model is None:
                 material.check(self.limits, obj, scene)
             else:
-                module.check(self.limits, obj.model, granularity)
+                models[id(obj.model)] = obj.model
+        for model in models.values():  # once per model, however many objects show it
+            module.check(self.limits, model, granularity)
 
     def render(self, scene: Scene, camera: Camera, name: str, granularity: Granularity = "object") -> Frame:
         """The scene as ``camera`` sees it: linear RGB colour (background where empty) and camera z (+∞ empty)."""
@@ -116,14 +129,40 @@ class GpuRenderer(SurfacePasses):
             if obj.model is None:
                 material.draw(self, view, obj)
         module = technique(name).implementation()
+        levels = self.detail is not None and hasattr(module, "draw_instances")  # the single technique's
         instanced = self.instancing and hasattr(module, "draw_instances")
         for group in instance_groups(scene) if instanced else ([o] for o in scene.objects if o.model is not None):
-            if len(group) > 1:
-                module.draw_instances(self, view, group, granularity)
-            else:
-                module.draw(self, view, group[0], granularity)
+            for mesh, members in self._by_level(view, group) if levels else [(None, group)]:
+                extra = {} if mesh is None else {"mesh": mesh}
+                if len(members) > 1:
+                    module.draw_instances(self, view, members, granularity, **extra)
+                else:
+                    module.draw(self, view, members[0], granularity, **extra)
         self.ctx.disable(moderngl.BLEND)
         return target
+
+    def _by_level(self, view: View, group: list[SceneObject]) -> list[tuple[TriangleMesh | None, list[SceneObject]]]:
+        """``group`` (objects of one model) split by the level of detail each is drawn with (class docstring):
+        the nearest point of an object's bounding sphere is at camera depth z = z_centre − s·radius, and level ℓ
+        is off by f·s·ε_ℓ / z pixels (f the larger focal length); an object across the camera's plane gets the
+        full mesh."""
+        mesh = group[0].model.mesh
+        if group[0].displacement is not None:  # a three-tier object: its mesh is the displacement's base
+            return [(None, group)]
+        levels = self.cache.get(mesh, "detail levels", lambda: detail_levels(mesh))
+        lo, hi = (b.astype(np.float64) for b in mesh.bounds())
+        m = np.asarray([obj.transform for obj in group], np.float64)
+        s = np.cbrt(np.linalg.det(m[:, :3, :3]))
+        centre = m[:, :3, :3] @ ((lo + hi) / 2) + m[:, :3, 3]
+        camera = view.camera
+        z = centre @ camera.R[2] + camera.t[2] - s * np.linalg.norm(hi - lo) / 2
+        focal = max(camera.K[0, 0], camera.K[1, 1])
+        errors = np.array([level.error for level in levels])
+        with np.errstate(divide="ignore"):
+            fits = (focal * s[:, None] * errors[None] <= self.detail * z[:, None]) & (z[:, None] > 0)
+        choice = np.where(fits.any(axis=1), len(levels) - 1 - np.argmax(fits[:, ::-1], axis=1), 0)
+        return [(None if i == 0 else levels[i].mesh, [group[j] for j in np.flatnonzero(choice == i)])
+                for i in np.unique(choice)]
 
 
 def instance_groups(scene: Scene) -> list[list[SceneObject]]:

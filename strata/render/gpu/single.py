@@ -23,18 +23,19 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from strata.core.mesh import TriangleMesh
 from strata.model.dynamic_model import DynamicModel
 from strata.render.gpu.base import (
-    INSTANCE_FLOATS,
     SurfacePasses,
     View,
     coefficient_layers,
     dynamic_texture_defines,
 )
 from strata.render.gpu.context import Limits, column_major, require, require_texture, set_uniforms
-from strata.render.scene import Granularity, SceneObject, object_direction
+from strata.render.scene import Granularity, SceneObject
 
-SAMPLERS = 4  # three plane arrays and the table
+SAMPLERS = 4  # three plane arrays and the table (the deferred resolve's surface record takes unit SAMPLERS)
+EMPTY_SURFACE = -1.0e30  # the surface record's u where no instance was drawn
 VERTEX_FIXED_COMPONENTS = 12  # v_uv, v_camz and v_model, each counted as a whole slot
 
 
@@ -52,7 +53,8 @@ def check(limits: Limits, model: DynamicModel, granularity: Granularity) -> None
         require_texture("single", limits, (model.lut.resolution + 2,) * 2, "the coefficient table")
         require("single", "GL_MAX_ARRAY_TEXTURE_LAYERS", coefficient_layers(model), limits.max_array_texture_layers,
                 "the coefficient table")
-    require("single", "GL_MAX_TEXTURE_IMAGE_UNITS", SAMPLERS, limits.max_texture_image_units, "one pass")
+    require("single", "GL_MAX_TEXTURE_IMAGE_UNITS", SAMPLERS + 1, limits.max_texture_image_units,
+            "one pass and the deferred resolve's surface record")
     if granularity == "vertex":
         require("single", "GL_MAX_VERTEX_TEXTURE_IMAGE_UNITS", 1, limits.max_vertex_texture_image_units,
                 "the table lookup in the vertex shader")
@@ -63,41 +65,97 @@ def check(limits: Limits, model: DynamicModel, granularity: Granularity) -> None
                 f"per-vertex interpolation of {sum(model.basis_counts)} coefficients")
 
 
-def _program(r: SurfacePasses, model: DynamicModel, granularity: Granularity, instanced: bool):
+def _program(r: SurfacePasses, model: DynamicModel, granularity: Granularity, instanced: bool,
+             geometry_pass: bool = False):
     defines = {"GRANULARITY": ("object", "vertex", "pixel").index(granularity), **dynamic_texture_defines(model)}
     if instanced:
         defines["INSTANCED"] = 1
+    if geometry_pass:
+        defines["GEOMETRY_PASS"] = 1
     prog = r.program("single.vert", "single.frag", defines)
-    r.dynamic_texture(model, prog)
+    if geometry_pass:  # it computes the table coordinate but samples nothing
+        set_uniforms(prog, lut_res=0 if model.lut is None else model.lut.resolution)
+    else:
+        r.dynamic_texture(model, prog)
     return prog
 
 
-def _directions(view: View, obj: SceneObject) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The object's model-frame camera centre, first light (0 without one) and object-granularity direction."""
+def instance_rows(view: View, objects: Sequence[SceneObject]) -> np.ndarray:
+    """Per object of one model, its ``INSTANCE_FLOATS`` float32 values (``transform.glsl``'s per-instance
+    attributes, or :func:`draw`'s uniforms): model → camera (column-major), then the model-frame camera centre,
+    first light (0 without one) and object-granularity direction (scene.py's ``to_model_point``,
+    ``to_model_direction`` and ``object_direction``, for all objects at once)."""
     scene, camera = view.scene, view.camera
-    light = obj.to_model_direction(scene.lights[0].direction) if scene.lights else np.zeros(3)
-    return obj.to_model_point(camera.centre), light, object_direction(obj, scene, camera)
+    m = np.asarray([obj.transform for obj in objects], np.float64)
+    s = np.cbrt(np.linalg.det(m[:, :3, :3]))
+    rotation = m[:, :3, :3] / s[:, None, None]
+    world_to_camera = np.eye(4)
+    world_to_camera[:3, :3], world_to_camera[:3, 3] = camera.R, camera.t
+    eye = np.einsum("kji,kj->ki", rotation, camera.centre - m[:, :3, 3]) / s[:, None]
+    light = np.zeros_like(eye)
+    if scene.lights:
+        light = np.einsum("kji,j->ki", rotation, np.asarray(scene.lights[0].direction, np.float64))
+        light /= np.linalg.norm(light, axis=1, keepdims=True)
+    if objects[0].model.parameter == "light":
+        direction = light
+    else:
+        lo, hi = objects[0].mesh.bounds()
+        direction = eye - (lo.astype(np.float64) + hi) / 2.0
+        direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+    model_view = np.transpose(world_to_camera @ m, (0, 2, 1)).reshape(-1, 16)  # column-major
+    return np.concatenate([model_view, eye, light, direction], axis=1).astype(np.float32)
 
 
-def draw(r: SurfacePasses, view: View, obj: SceneObject, granularity: Granularity) -> None:
+def draw(r: SurfacePasses, view: View, obj: SceneObject, granularity: Granularity,
+         mesh: TriangleMesh | None = None) -> None:
+    """One object; ``mesh``: a level of detail of its model's mesh to draw instead (the same atlas)."""
     prog = _program(r, obj.model, granularity, False)
-    eye, light, direction = _directions(view, obj)
-    set_uniforms(prog, **view.object_uniforms(obj), object_dir=direction, eye_model=eye, light_model=light)
+    row = instance_rows(view, [obj])[0]
+    set_uniforms(prog, model_view=row[:16], proj=column_major(view.proj), eye_model=row[16:19],
+                 light_model=row[19:22], object_dir=row[22:])
     r.first_pass()
-    r.mesh_vao(prog, obj.mesh).render()
+    r.mesh_vao(prog, obj.mesh if mesh is None else mesh).render()
 
 
-def draw_instances(r: SurfacePasses, view: View, objects: Sequence[SceneObject], granularity: Granularity) -> None:
+def draw_instances(r: SurfacePasses, view: View, objects: Sequence[SceneObject], granularity: Granularity,
+                   mesh: TriangleMesh | None = None) -> None:
     """Objects sharing one model (the same DynamicModel, hence mesh) in one instanced draw call: the model's
     textures, table and vertex buffers are bound once; each instance's model → camera matrix and model-frame
     eye, light and object direction are one row of a per-instance attribute buffer (``transform.glsl``). The
-    shader computes what :func:`draw` computes per object, so the pixels are the same."""
+    shader computes what :func:`draw` computes per object, so the pixels are the same. ``mesh``: as
+    :func:`draw`'s.
+
+    At object and pixel granularity the shading is deferred: the instances' geometry pass writes each pixel's
+    texture and table coordinates (cheap), then one full-screen pass evaluates the dynamic texture once per pixel
+    the instances won. Drawn small, instances are mostly triangles of a pixel or two, and a rasterizer shades
+    such triangles in whole pixel blocks, so the forward pass's tens of texture reads per fragment would run for
+    several times the pixels shown (on llvmpipe, 4×4 blocks)."""
     model = objects[0].model
-    prog = _program(r, model, granularity, True)
-    rows = np.empty((len(objects), INSTANCE_FLOATS), np.float32)
-    for row, obj in zip(rows, objects, strict=True):
-        row[:16] = np.ravel(view.object_uniforms(obj)["model_view"])
-        row[16:] = np.concatenate(_directions(view, obj))
+    deferred = granularity != "vertex"
+    prog = _program(r, model, granularity, True, deferred)
     set_uniforms(prog, proj=column_major(view.proj))
     r.first_pass()
-    r.instanced_vao(prog, model.mesh, rows).render(instances=len(objects))
+    target = r.target
+    if deferred:
+        target.surface_only.clear(EMPTY_SURFACE, 0.0, 0.0, 0.0)
+        target.geometry.use()
+    r.instanced_vao(prog, model.mesh if mesh is None else mesh, instance_rows(view, objects)).render(
+        instances=len(objects))
+    if deferred:
+        _resolve(r, model)
+
+
+def _resolve(r: SurfacePasses, model: DynamicModel) -> None:
+    """Deferred shading's second pass (``single_resolve.frag``): colour only, where the geometry pass drew."""
+    prog = r.program("encode.vert", "single_resolve.frag",
+                     {"FAR": 1, "EMPTY": EMPTY_SURFACE / 2, **dynamic_texture_defines(model)})
+    r.dynamic_texture(model, prog)
+    r.target.surface.use(SAMPLERS)
+    set_uniforms(prog, surface=SAMPLERS)
+    colour = r.target.colour_only
+    colour.depth_mask = False
+    r.ctx.depth_func = ">"  # the far-plane triangle passes where anything was drawn, nowhere else
+    colour.use()
+    r.cache.get(prog, "vao", lambda: r.cache.vertex_array(prog, [])).render(vertices=3)
+    colour.depth_mask = True
+    r.ctx.depth_func = "<"
