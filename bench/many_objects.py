@@ -1,5 +1,6 @@
 """Benchmark: scenes of many dynamic-texture objects (thesis §6.1.2: 10 objects at 35 fps in 2005): 100 instances of
-one model against one object of the same total screen coverage, GPU ``single`` technique, pixel granularity.
+one model against one object of the same total screen coverage, and against one object of one instance's size,
+GPU ``single`` technique, pixel granularity, levels of detail at ``--detail`` pixels (the viewer's default).
 
     .venv/bin/python bench/many_objects.py [--frame 640x480 --seconds 2 --basis 16,4,4]
 
@@ -24,6 +25,7 @@ from strata.core.camera import Camera, intrinsics, look_at
 from strata.core.mesh import uv_sphere
 from strata.render.frame_renderer import VIEWER_DETAIL
 from strata.render.gpu import GpuRenderer
+from strata.render.gpu.base import View
 from strata.render.scene import DirectionalLight, Scene, SceneObject
 from strata.synthetic.glossy import random_dynamic_model
 
@@ -75,10 +77,12 @@ def main(argv: list[str] | None = None) -> int:
     many = grid_scene(model, args.count, 2.4 / np.sqrt(args.count), spacing)
     # equal summed coverage: rescale the instances by √(ratio) once (perspective makes it not exactly 1/√n)
     ratio = coverage(gpu, one, camera) / coverage(gpu, many, camera)
-    many = grid_scene(model, args.count, 2.4 / np.sqrt(args.count) * np.sqrt(ratio), spacing)
+    small = 2.4 / np.sqrt(args.count) * np.sqrt(ratio)
+    many = grid_scene(model, args.count, small, spacing)
     created = gpu.cache.created
     rows = []
-    for name, scene in (("1 object", one), (f"{args.count} instances", many)):
+    for name, scene in (("1 object", one), (f"{args.count} instances", many),
+                        ("1 small object", grid_scene(model, 1, small, 0.0))):
         rate = fps(gpu, scene, camera, args.seconds)
         rows.append((name, coverage(gpu, scene, camera), rate))
     print(f"{w}×{h}, single technique, pixel granularity, basis {args.basis}, sphere {rings}×{segments} "
@@ -87,8 +91,14 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{'scene':>14s} {'covered px':>11s} {'fps':>8s}")
     for name, px, rate in rows:
         print(f"{name:>14s} {px:>11d} {rate:8.1f}")
-    print(f"ratio fps({rows[1][0]}) / fps({rows[0][0]}): {rows[1][2] / rows[0][2]:.2f}; GL objects made by the "
-          f"{args.count}-instance frames: {gpu.cache.created - created}")
+    print(f"ratio fps({rows[1][0]}) / fps({rows[0][0]}): {rows[1][2] / rows[0][2]:.2f} (the same pixels in all); "
+          f"/ fps({rows[2][0]}): {rows[1][2] / rows[2][2]:.2f} (the same pixels per object); GL objects made by "
+          f"the {args.count}-instance frames: {gpu.cache.created - created}")
+    if gpu.detail is not None:
+        view = View(many, camera, np.eye(4))
+        used = [(len(model.mesh.faces if mesh is None else mesh.faces), len(members))
+                for mesh, members in gpu._by_level(view, list(many.objects))]
+        print(f"levels of detail at {gpu.detail} px: " + ", ".join(f"{n} instances of {f} triangles" for f, n in used))
     gpu.release()
     return 0
 
