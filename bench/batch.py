@@ -44,7 +44,7 @@ def main() -> None:
     parser.add_argument("--views", type=int, default=24)
     parser.add_argument("--size", type=int, default=96, help="image side in pixels")
     parser.add_argument("--workers", default="2", help="comma-separated worker counts")
-    parser.add_argument("--capture-options", default="--resolution 64 --faces 1000 --texture 128",
+    parser.add_argument("--capture-options", default="--resolution 64 --faces 1000 --texture 128 --no-mvs",
                         help="options every capture gets")
     parser.add_argument("--no-shell-loop", dest="shell_loop", action="store_false")
     args = parser.parse_args()

@@ -57,9 +57,9 @@ def add_capture_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--camera-space", action="store_true",
                         help="fit the dynamic texture to the photos' pixels (each texel weighted by the pixels it "
                              "covers) instead of the texels")
-    parser.add_argument("--mvs", action="store_true",
-                        help="carve the hull where multi-view stereo (plane sweep, ZNCC) sees empty space (off by "
-                        "default)")
+    parser.add_argument("--mvs", action=argparse.BooleanOptionalAction, default=True,
+                        help="carve the hull where multi-view stereo (plane sweep, ZNCC) sees empty space (default; "
+                        "--no-mvs: the visual hull alone)")
     parser.add_argument("--mvs-rounds", type=int, default=MVSConfig.rounds, metavar="N",
                         help=f"with --mvs: sweeps and carvings (default {MVSConfig.rounds}; each after the first "
                              "searches from the carved surface and takes its occlusions from it)")

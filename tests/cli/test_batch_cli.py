@@ -15,7 +15,7 @@ from strata.cli import main
 from strata.core.outputs import MARKER, read_marker
 from strata.synthetic.turntable import write_synthetic_capture
 
-SMALL = ["--resolution", "32", "--faces", "300", "--texture", "64"]
+SMALL = ["--resolution", "32", "--faces", "300", "--texture", "64", "--no-mvs"]  # the hull alone: fast
 
 
 @pytest.fixture(scope="module")

@@ -23,7 +23,10 @@ from strata.render.frame_renderer import FrameRenderer
 from strata.render.scene import Scene, SceneObject
 from strata.synthetic.turntable import write_synthetic_capture
 
-SMALL = ["--resolution", "64", "--faces", "1500", "--texture", "128"]
+SIZES = ["--resolution", "64", "--faces", "1500", "--texture", "128"]
+# The hull alone: these tests are about the capture system around it; the refinement (on by default) has its own
+# tests (tests/model/test_plane_sweep.py, test_depth_fusion.py) and the defaults test below runs it.
+SMALL = [*SIZES, "--no-mvs"]
 
 
 @pytest.fixture(scope="module")
@@ -61,7 +64,7 @@ def sixteen_views(tmp_path_factory):
 
 def test_the_defaults_work_on_sixteen_views(sixteen_views, tmp_path, run_bad):
     out = tmp_path / "m.glb"
-    assert main(["capture", str(sixteen_views), "-o", str(out), *SMALL]) == 0  # no --basis: it adapts
+    assert main(["capture", str(sixteen_views), "-o", str(out), *SIZES]) == 0  # no --basis: it adapts; --mvs on
     model = read_model_glb(out)
     assert model.basis_counts == (15, 4, 4)  # Y = views − 1, chroma ⌈Y/4⌉
     luma = model.texture.channels[0].basis
@@ -181,7 +184,7 @@ def test_held_out_views_dt_beats_flat_on_a_glossy_object(capture_dir, tmp_path):
     out = tmp_path / "eval"
     # 42 views build, 6 are held out; measured: DT 16/4/4 +0.95 dB over flat, VDTM +1.4 dB at 25× DT's bytes
     assert main(["eval", "views", str(capture_dir), "--holdout", "6", "--folds", "1", "--bases", "4,1,1:16,4,4",
-                 "-o", str(out), "--resolution", "96", "--faces", "3000", "--texture", "256"]) == 0
+                 "-o", str(out), "--resolution", "96", "--faces", "3000", "--texture", "256", "--no-mvs"]) == 0
     rows = {r["method"]: r for r in json.loads((out / "views_eval.json").read_text())}
     assert set(rows) == {"DT 4/1/1", "DT 16/4/4", "flat", "VDTM"} and rows["flat"]["views"] == 6
     assert rows["DT 16/4/4"]["psnr"] > rows["flat"]["psnr"] + 0.5
@@ -204,8 +207,7 @@ def test_masks_that_give_an_empty_hull(capture_dir, tmp_path, run_bad):
 
 def test_an_atlas_that_cannot_fit_the_texture(capture_dir, tmp_path, run_bad):
     out = tmp_path / "m.glb"
-    line = run_bad(["capture", str(capture_dir), "-o", str(out), "--resolution", "64", "--faces", "1500",
-                            "--texture", "16"], out)
+    line = run_bad(["capture", str(capture_dir), "-o", str(out), *SMALL, "--texture", "16"], out)
     assert line.startswith("strata capture: error: --texture: texture: the atlas") and "charts" in line
     assert "raise --texture or lower --faces" in line and "--resolution" not in line
 

@@ -129,19 +129,20 @@ def test_bad_inputs_are_refused(dented):
         fuse(cameras[:1], masks[:1], [None], np.zeros((1, 1), int), (np.ones(3), np.zeros(3)))
 
 
-def test_the_cli_switch_turns_the_stage_on_and_it_is_off_by_default():
+def test_the_cli_runs_the_stage_by_default_and_its_switch_turns_it_off():
     import argparse
 
     from strata.cli.capture import add_capture_options, config_of
 
     parser = argparse.ArgumentParser()
     add_capture_options(parser)
-    assert config_of(parser.parse_args([])).mvs is None
+    assert config_of(parser.parse_args([])).mvs == MVSConfig()
+    assert config_of(parser.parse_args(["--no-mvs"])).mvs is None
     assert config_of(parser.parse_args(["--mvs"])).mvs == MVSConfig()
     assert MVSConfig().rounds == 2 and MVSConfig().sweep.slanted
     assert config_of(parser.parse_args(["--mvs", "--mvs-rounds", "1", "--mvs-windows", "fronto"])).mvs == \
         MVSConfig(SweepConfig(slanted=False), rounds=1)
-    assert CaptureConfig().mvs is None
+    assert CaptureConfig().mvs is None  # the library's default stays the hull alone: callers choose
 
 
 def test_a_finer_grid_keeps_the_tolerances_in_length_not_in_voxels(dented):
