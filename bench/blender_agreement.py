@@ -30,6 +30,7 @@ from PIL import Image, ImageDraw
 
 from strata.eval.relight import psnr
 from strata.exchange.scene_file import load_scene
+from strata.render.preview import contact_sheet
 from strata.render.scene import framing_camera
 
 ENGINES = ("eevee", "cycles")
@@ -105,13 +106,13 @@ def main(argv: list[str] | None = None) -> int:
             rows.append((f"|{e} - software| x 10", [np.clip(10 * np.abs(ours[e][n].astype(int) - r), 0, 255)
                                                     .astype(np.uint8) for n, r in reference.items()]))
         w, h = size
-        sheet = Image.new("RGB", (w * len(reference), (h + 14) * len(rows)), (255, 255, 255))
+        gap = 4
+        sheet = Image.fromarray(contact_sheet([im for _, images in rows for im in images], len(reference), gap))
         draw = ImageDraw.Draw(sheet)
-        for r, (label, images) in enumerate(rows):
-            for c, (name, image) in enumerate(zip(reference, images, strict=True)):
-                sheet.paste(Image.fromarray(image), (c * w, r * (h + 14) + 14))
+        for r, (label, _) in enumerate(rows):  # each tile's label at its top left
+            for c, name in enumerate(reference):
                 text = f"{label} {scores[name][r - 1]:.1f} dB" if 1 <= r <= len(ENGINES) else label
-                draw.text((c * w + 2, r * (h + 14) + 1), text, fill=(0, 0, 0))
+                draw.text((gap + c * (w + gap) + 2, gap + r * (h + gap) + 2), text, fill=(255, 255, 0))
         args.picture.parent.mkdir(parents=True, exist_ok=True)
         sheet.save(args.picture)
         print(f"picture: {args.picture}")

@@ -97,7 +97,7 @@ def main(argv: list[str] | None = None) -> int:
     if gpu.detail is not None:
         view = View(many, camera, np.eye(4))
         used = [(len(model.mesh.faces if mesh is None else mesh.faces), len(members))
-                for mesh, members in gpu._by_level(view, list(many.objects))]
+                for mesh, members in gpu.by_level_of_detail(view, list(many.objects))]
         print(f"levels of detail at {gpu.detail} px: " + ", ".join(f"{n} instances of {f} triangles" for f, n in used))
     gpu.release()
     return 0

@@ -79,9 +79,10 @@ def detail_levels(mesh: TriangleMesh, step: int = STEP, min_faces: int = MIN_FAC
     return tuple(levels)
 
 
-def projected_error(error: float, focal: float, scale: float, depth: float) -> float:
+def projected_error(error: float | np.ndarray, focal: float, scale: float | np.ndarray,
+                    depth: float | np.ndarray) -> float | np.ndarray:
     """Pixels a level of ``error`` (model units) may be off by, drawn at scale ``scale`` and camera depth
-    ``depth`` > 0 with focal length ``focal`` (pixels)."""
+    ``depth`` > 0 with focal length ``focal`` (pixels); numbers or arrays that broadcast."""
     return focal * scale * error / depth
 
 

@@ -100,7 +100,7 @@ def test_small_objects_draw_a_coarser_level_that_looks_the_same(models):
     try:
         view = View(scene, CAMERA, np.eye(4))
         groups = instance_groups(scene)
-        split = coarse._by_level(view, groups[0])
+        split = coarse.by_level_of_detail(view, groups[0])
         drawn = sum(len(members) * len((m if m is not None else model.mesh).faces) for m, members in split)
         assert drawn <= 0.5 * len(groups[0]) * len(model.mesh.faces)  # at most half the triangles
         a = coarse.render(scene, CAMERA, "single", "pixel")
@@ -110,7 +110,8 @@ def test_small_objects_draw_a_coarser_level_that_looks_the_same(models):
         inside = psnr(linear_to_srgb8(a.colour), linear_to_srgb8(b.colour), both)
         print(f"LOD against the full mesh: {match}, {inside:.1f} dB where both drew")
         assert match.mask_agreement >= 0.99 and match.psnr >= 28.0 and inside >= 35.0, (match, inside)
-        assert GpuRenderer(detail=1e-9)._by_level(view, groups[0])[0][0] is None  # a tolerance nothing meets
+        coarse.detail = 1e-9  # a tolerance no coarser level meets
+        assert [mesh for mesh, _ in coarse.by_level_of_detail(view, groups[0])] == [None]
     finally:
         full.release()
         coarse.release()

@@ -21,7 +21,7 @@ import numpy as np
 from strata.core.camera import Camera
 from strata.core.errors import InputError
 from strata.core.mesh import TriangleMesh
-from strata.model.detail_levels import detail_levels
+from strata.model.detail_levels import detail_levels, projected_error
 from strata.render.frame import Frame
 from strata.render.gpu import material
 from strata.render.gpu.base import SurfacePasses, View, clip_matrix, depth_range
@@ -132,7 +132,7 @@ class GpuRenderer(SurfacePasses):
         levels = self.detail is not None and hasattr(module, "draw_instances")  # the single technique's
         instanced = self.instancing and hasattr(module, "draw_instances")
         for group in instance_groups(scene) if instanced else ([o] for o in scene.objects if o.model is not None):
-            for mesh, members in self._by_level(view, group) if levels else [(None, group)]:
+            for mesh, members in self.by_level_of_detail(view, group) if levels else [(None, group)]:
                 extra = {} if mesh is None else {"mesh": mesh}
                 if len(members) > 1:
                     module.draw_instances(self, view, members, granularity, **extra)
@@ -141,11 +141,12 @@ class GpuRenderer(SurfacePasses):
         self.ctx.disable(moderngl.BLEND)
         return target
 
-    def _by_level(self, view: View, group: list[SceneObject]) -> list[tuple[TriangleMesh | None, list[SceneObject]]]:
-        """``group`` (objects of one model) split by the level of detail each is drawn with (class docstring):
-        the nearest point of an object's bounding sphere is at camera depth z = z_centre − s·radius, and level ℓ
-        is off by f·s·ε_ℓ / z pixels (f the larger focal length); an object across the camera's plane gets the
-        full mesh."""
+    def by_level_of_detail(self, view: View, group: list[SceneObject]
+                           ) -> list[tuple[TriangleMesh | None, list[SceneObject]]]:
+        """``group`` (objects of one model) split by the level of detail each is drawn with (class docstring;
+        None: the full mesh). The nearest point of an object's bounding sphere is at camera depth
+        z = z_centre − s·radius, and level ℓ is off by f·s·ε_ℓ / z pixels (f the larger focal length); an object
+        across the camera's plane gets the full mesh."""
         mesh = group[0].model.mesh
         if group[0].displacement is not None:  # a three-tier object: its mesh is the displacement's base
             return [(None, group)]
@@ -158,8 +159,8 @@ class GpuRenderer(SurfacePasses):
         z = centre @ camera.R[2] + camera.t[2] - s * np.linalg.norm(hi - lo) / 2
         focal = max(camera.K[0, 0], camera.K[1, 1])
         errors = np.array([level.error for level in levels])
-        with np.errstate(divide="ignore"):
-            fits = (focal * s[:, None] * errors[None] <= self.detail * z[:, None]) & (z[:, None] > 0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            fits = (projected_error(errors[None], focal, s[:, None], z[:, None]) <= self.detail) & (z[:, None] > 0)
         choice = np.where(fits.any(axis=1), len(levels) - 1 - np.argmax(fits[:, ::-1], axis=1), 0)
         return [(None if i == 0 else levels[i].mesh, [group[j] for j in np.flatnonzero(choice == i)])
                 for i in np.unique(choice)]
