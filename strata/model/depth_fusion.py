@@ -84,9 +84,11 @@ class FusionConfig:
     Agreement, margin and blur are lengths in voxels of the grid, or of a ``reference``-voxel grid over the same
     box where the grid is finer: they describe the depth maps' noise, which does not shrink with the voxels.
     (Counted in the grid's own voxels, a 384 grid tightened them by 1.5 and lego's held-out DT fell from 19.0 to
-    15.8 dB.) A coarser grid keeps them in its own voxels, which its discretization needs."""
+    15.8 dB.) A coarser grid keeps them in its own voxels, which its discretization needs. The default grid is
+    384 (docs/architecture.md, "The fusion grid": lego +0.25 dB held out against 256, dino47 +0.11, the dino
+    ring −0.07, for 15 % more time)."""
 
-    resolution: int = 256
+    resolution: int = 384
     consistent: int = 2
     agreement: float = 2.0
     min_free: int = 2
