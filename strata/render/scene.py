@@ -157,16 +157,21 @@ class Scene:
         return self
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """The world box of every object's vertices (the objects sharing a mesh transformed together)."""
-        groups: dict[int, tuple[TriangleMesh, list[np.ndarray]]] = {}
-        for obj in self.objects:
-            groups.setdefault(id(obj.mesh), (obj.mesh, []))[1].append(obj.transform)
-        lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
-        for mesh, transforms in groups.values():
-            m = np.asarray(transforms, np.float64)
-            world = mesh.positions.astype(np.float64) @ np.transpose(m[:, :3, :3], (0, 2, 1)) + m[:, None, :3, 3]
-            lo, hi = np.minimum(lo, world.min(axis=(0, 1))), np.maximum(hi, world.max(axis=(0, 1)))
-        return lo, hi
+        points = np.concatenate([obj.world_positions() for obj in self.objects])
+        return points.min(axis=0), points.max(axis=0)
+
+
+def bounding_spheres(objects: tuple[SceneObject, ...] | list[SceneObject]) -> tuple[np.ndarray, np.ndarray]:
+    """World centres (k, 3) and radii (k,) of spheres around the objects' meshes: each mesh box's centre and half
+    diagonal, placed by the object's transform (each mesh's box found once, however many objects share it)."""
+    boxes: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+    for obj in objects:
+        if id(obj.mesh) not in boxes:
+            boxes[id(obj.mesh)] = obj.mesh.bounds()
+    lo, hi = (np.array([boxes[id(obj.mesh)][i] for obj in objects], np.float64) for i in (0, 1))
+    m = np.asarray([obj.transform for obj in objects], np.float64)
+    centre = np.einsum("kij,kj->ki", m[:, :3, :3], (lo + hi) / 2) + m[:, :3, 3]
+    return centre, np.cbrt(np.linalg.det(m[:, :3, :3])) * np.linalg.norm(hi - lo, axis=1) / 2
 
 
 def _matrix(value: object) -> np.ndarray:

@@ -42,7 +42,7 @@ from strata.render.gpu.context import (
     shader_source,
 )
 from strata.render.sampling import channel_uv_scale
-from strata.render.scene import Scene, SceneObject
+from strata.render.scene import Scene, SceneObject, bounding_spheres
 
 _ATTRIBUTES = (("in_position", "3f"), ("in_uv", "2f"), ("in_normal", "3f"))  # interleaved, float32
 # per instance (transform.glsl's INSTANCED): model → camera (column-major), then model-frame eye, light, direction
@@ -83,17 +83,10 @@ def clip_matrix(camera: Camera, near: float, far: float) -> np.ndarray:
 
 
 def depth_range(scene: Scene, camera: Camera) -> tuple[float, float]:
-    """(near, far) around the objects' bounding spheres (each mesh's box centre and half diagonal, placed by its
-    transform) in camera space, with a 5 % margin. Spheres rather than the vertices: a hundred objects cost
+    """(near, far) around the objects' bounding spheres (:func:`~strata.render.scene.bounding_spheres`) in camera
+    space, with a 5 % margin. Spheres rather than the vertices: a hundred objects cost
     one small matrix product, not a transform of every vertex each frame; the camera z is exact either way."""
-    boxes: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-    for obj in scene.objects:
-        if id(obj.mesh) not in boxes:  # once per mesh, however many objects share it
-            boxes[id(obj.mesh)] = obj.mesh.bounds()
-    lo, hi = (np.array([boxes[id(obj.mesh)][i] for obj in scene.objects], np.float64) for i in (0, 1))
-    m = np.asarray([obj.transform for obj in scene.objects], np.float64)
-    centre = np.einsum("kij,kj->ki", m[:, :3, :3], (lo + hi) / 2) + m[:, :3, 3]
-    radius = np.cbrt(np.linalg.det(m[:, :3, :3])) * np.linalg.norm(hi - lo, axis=1) / 2
+    centre, radius = bounding_spheres(scene.objects)
     z_centre = centre @ camera.R[2] + camera.t[2]
     z = np.concatenate([z_centre - radius, z_centre + radius])
     span = max(z.max() - z.min(), 1e-6)

@@ -26,7 +26,7 @@ from strata.render.frame import Frame
 from strata.render.gpu import material
 from strata.render.gpu.base import SurfacePasses, View, clip_matrix, depth_range
 from strata.render.gpu.context import set_uniforms
-from strata.render.scene import GRANULARITIES, Granularity, Scene, SceneObject
+from strata.render.scene import GRANULARITIES, Granularity, Scene, SceneObject, bounding_spheres
 from strata.render.techniques import names, technique
 
 TECHNIQUES: tuple[str, ...] = tuple(n for n in names("surface") if technique(n).gpu and n != "raster")
@@ -151,12 +151,10 @@ class GpuRenderer(SurfacePasses):
         if group[0].displacement is not None:  # a three-tier object: its mesh is the displacement's base
             return [(None, group)]
         levels = self.cache.get(mesh, "detail levels", lambda: detail_levels(mesh))
-        lo, hi = (b.astype(np.float64) for b in mesh.bounds())
-        m = np.asarray([obj.transform for obj in group], np.float64)
-        s = np.cbrt(np.linalg.det(m[:, :3, :3]))
-        centre = m[:, :3, :3] @ ((lo + hi) / 2) + m[:, :3, 3]
+        s = np.cbrt(np.linalg.det(np.asarray([obj.transform for obj in group], np.float64)[:, :3, :3]))
+        centre, radius = bounding_spheres(group)
         camera = view.camera
-        z = centre @ camera.R[2] + camera.t[2] - s * np.linalg.norm(hi - lo) / 2
+        z = centre @ camera.R[2] + camera.t[2] - radius
         focal = max(camera.K[0, 0], camera.K[1, 1])
         errors = np.array([level.error for level in levels])
         with np.errstate(divide="ignore", invalid="ignore"):
