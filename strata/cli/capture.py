@@ -50,6 +50,9 @@ def add_capture_options(parser: argparse.ArgumentParser) -> None:
                         help=f"triangles after simplification (default {CaptureConfig.faces})")
     parser.add_argument("--texture", type=int, default=CaptureConfig.texture, metavar="S",
                         help=f"largest texture side in texels (default {CaptureConfig.texture})")
+    parser.add_argument("--chroma-factor", type=int, choices=(1, 2), default=CaptureConfig.chroma_factor, metavar="F",
+                        help=f"the dynamic texture's U and V planes at 1/F of the luma's resolution (1 or 2; default "
+                             f"{CaptureConfig.chroma_factor})")
     parser.add_argument("--missing", choices=("mean", "em"), default="mean",
                         help="texels a view does not see: mean fill or EM (weighted) PCA")
     parser.add_argument("--no-exposure", dest="exposure", action="store_false",
@@ -97,7 +100,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     add_overwrite_option(parser)
     parser.add_argument("--basis", type=parse_basis, default=None, metavar="Y,U,V",
                         help=f"basis images per channel (default {','.join(map(str, LARGEST_BASIS))}, fewer with fewer "
-                             f"views: Y = min({LARGEST_BASIS[0]}, views − 1), U = V = ⌈Y/4⌉)")
+                             f"views: Y = min({LARGEST_BASIS[0]}, views − 1), U = V = min({LARGEST_BASIS[1]}, ⌈Y/2⌉))")
     parser.add_argument("--memory", type=memory_size, default=DEFAULT_MEMORY, metavar="SIZE",
                         help=f"memory the texture stages may hold (e.g. 1500M, 4G; default "
                              f"{size_text(DEFAULT_MEMORY)}): the views stream through scratch files in TMPDIR, the "
@@ -135,7 +138,7 @@ def config_of(args: argparse.Namespace, basis: tuple[int, int, int] | None = Non
     if args.faces < 4 or args.texture < 16:
         raise InputError("--faces" if args.faces < 4 else "--texture", "value", "need --faces ≥ 4, --texture ≥ 16")
     return CaptureConfig(resolution=args.resolution, faces=args.faces, texture=args.texture, basis=basis,
-                         missing=args.missing, exposure=args.exposure,
+                         missing=args.missing, exposure=args.exposure, chroma_factor=args.chroma_factor,
                          mvs=mvs_config(args) if getattr(args, "mvs", False) else None,
                          camera_space=getattr(args, "camera_space", False), meso=getattr(args, "meso", False),
                          offset=getattr(args, "offset", None),

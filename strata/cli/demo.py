@@ -169,7 +169,7 @@ def _capture_model(out: Path, capture, masks: list[np.ndarray], args: argparse.N
     """The capture system on 7 of every 8 views; the eighth are novel views to score DT, flat and VDTM on."""
     held = np.arange(0, len(capture), 8)
     train = np.setdiff1d(np.arange(len(capture)), held)
-    config = CaptureConfig(resolution=args.resolution, faces=args.faces, texture=512, basis=(16, 4, 4))
+    config = CaptureConfig(resolution=args.resolution, faces=args.faces, texture=512)
     with tqdm(total=2 * len(train), desc="capture system", unit="step", leave=False, disable=None) as bar:
         result = build_capture_model(lambda j: capture.image(int(train[j]))[..., :3], [masks[i] for i in train],
                                      [capture.cameras[i] for i in train], config, lambda stage, n, total: bar.update(n))

@@ -42,8 +42,18 @@ from strata.render.scene import GRANULARITIES
 PICTURES = 3
 
 
-def parse_bases(text: str) -> tuple[tuple[int, int, int], ...]:
-    return tuple(parse_basis(part) for part in text.split(":") if part)
+def parse_bases(text: str) -> tuple[tuple[int, ...], ...]:
+    """``Y,U,V[/F]:…``: basis sizes, each with its chroma factor F where given."""
+    sizes = []
+    for part in filter(None, text.split(":")):
+        counts, slash, factor = part.partition("/")
+        if slash and factor not in ("1", "2"):
+            raise argparse.ArgumentTypeError(f"expected a chroma factor of 1 or 2 after '/', got {part!r}")
+        basis = parse_basis(counts)
+        if basis == "auto":
+            raise argparse.ArgumentTypeError(f"expected three whole numbers Y,U,V, got {counts!r}")
+        sizes.append(basis + ((int(factor),) if slash else ()))
+    return tuple(sizes)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -59,8 +69,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     split.add_argument("--holdout", type=int, metavar="K", help="rotating folds of K held-out views")
     split.add_argument("--test", type=Path, metavar="TEST_CAMERAS.json", help="the held-out views (with MODEL)")
     views.add_argument("--folds", type=int, metavar="F", help="run only the first F folds")
-    views.add_argument("--bases", type=parse_bases, default=DEFAULT_BASES, metavar="Y,U,V:Y,U,V",
-                       help="dynamic-texture sizes (default 4,1,1:8,2,2:16,4,4)")
+    views.add_argument("--bases", type=parse_bases, default=DEFAULT_BASES, metavar="Y,U,V[/F]:…",
+                       help="dynamic-texture sizes, each with its chroma factor F (1 or 2; default --chroma-factor), "
+                            "e.g. 16,8,8:16,4,4/2 (default 4,2,2:8,4,4:16,8,8)")
     views.add_argument("--granularity", choices=GRANULARITIES, default="object",
                        help="where the dynamic texture takes its view direction (default object: as it was fitted, "
                             "one direction per photo)")
@@ -125,7 +136,7 @@ def run_views(args: argparse.Namespace) -> int:
         finally:
             bars.close()
         methods = methods_for(views, mesh, args.bases, args.missing, model, args.granularity, args.camera_space,
-                              displacement)
+                              displacement, args.chroma_factor)
         scores, tiles = score_views(methods, [capture.cameras[i] for i in held], [capture.image(i) for i in held],
                                     [masks[i] for i in held], keep=PICTURES if k == 0 else 0)
         merge(total, scores)

@@ -23,7 +23,7 @@ import numpy as np
 from strata.core.camera import Camera
 from strata.core.colour import linear_to_srgb8
 from strata.eval.relight import masked_ssim, psnr
-from strata.model.capture_model import basis_for
+from strata.model.capture_model import CHROMA_FACTOR, basis_for
 from strata.model.displacement_bake import DisplacementMap
 from strata.model.dynamic_model import DynamicModel
 from strata.model.dynamic_texture import DynamicTextureConfig
@@ -34,7 +34,9 @@ from strata.render.scene import Granularity, Scene, SceneObject
 from strata.render.software import render
 from strata.render.vdtm import render_vdtm, vdtm_nbytes
 
-DEFAULT_BASES: tuple[tuple[int, int, int], ...] = ((4, 1, 1), (8, 2, 2), (16, 4, 4))
+DEFAULT_BASES: tuple[tuple[int, int, int], ...] = ((4, 2, 2), (8, 4, 4), (16, 8, 8))
+# A size to score: basis images (Y, U, V), or (Y, U, V, F) with F the chroma planes' box factor.
+Size = tuple[int, ...]
 
 
 @dataclass(frozen=True, eq=False)
@@ -46,11 +48,13 @@ class Method:
     nbytes: int
 
 
-def methods_for(views: ViewTextures, mesh, bases: Sequence[tuple[int, int, int]] = DEFAULT_BASES,
+def methods_for(views: ViewTextures, mesh, bases: Sequence[Size] = DEFAULT_BASES,
                 missing: str = "mean", model: DynamicModel | None = None, granularity: Granularity = "object",
-                camera_space: bool = False, displacement: DisplacementMap | None = None) -> list[Method]:
+                camera_space: bool = False, displacement: DisplacementMap | None = None,
+                chroma_factor: int = CHROMA_FACTOR) -> list[Method]:
     """DT at each basis size (or the given ``model``), flat texture and VDTM, all on ``mesh`` (atlased); the DT
-    drawn at ``granularity``; with ``camera_space``, each size also fitted in camera space ("DT … camera"); with
+    drawn at ``granularity``; a size's chroma planes at its own factor F or ``chroma_factor`` (named "DT Y/U/V
+    chroma/F" where F is not 1); with ``camera_space``, each size also fitted in camera space ("DT … camera"); with
     ``displacement`` (over ``mesh``), DT and flat are drawn as three-tier models, looked up where each pixel's ray
     hits the displaced surface (the CPU ``software-tetra`` caster; VDTM stays on ``mesh``)."""
     caster = FrameRenderer("software-tetra") if displacement is not None else None
@@ -64,10 +68,14 @@ def methods_for(views: ViewTextures, mesh, bases: Sequence[tuple[int, int, int]]
 
     methods = []
     spaces = (False, True) if camera_space else (False,)
+    def fitted(size: Size, space: bool) -> tuple[str, DynamicModel]:
+        f = size[3] if len(size) > 3 else chroma_factor
+        config = DynamicTextureConfig(basis=size[:3], factor=(1, f, f), missing=missing)
+        suffix = ("" if f == 1 else f" chroma/{f}") + (" camera" if space else "")
+        return suffix, fit_view_dependent(views, mesh, config, camera_space=space).stored()
+
     models = [("", model)] if model is not None else [
-        (" camera" if space else "",
-         fit_view_dependent(views, mesh, DynamicTextureConfig(basis=b, missing=missing), camera_space=space).stored())
-        for b in fitting_bases(bases, len(views)) for space in spaces]
+        fitted(b, space) for b in fitting_bases(bases, len(views)) for space in spaces]
     for suffix, m in models:
         methods.append(Method("DT " + "/".join(map(str, m.basis_counts)) + suffix, dynamic(m), m.nbytes()))
     flat = flat_model(views, mesh).stored()
@@ -77,13 +85,14 @@ def methods_for(views: ViewTextures, mesh, bases: Sequence[tuple[int, int, int]]
     return methods
 
 
-def fitting_bases(bases: Sequence[tuple[int, int, int]], views: int) -> list[tuple[int, int, int]]:
+def fitting_bases(bases: Sequence[Size], views: int) -> list[Size]:
     """The sizes to fit from ``views`` training views: each of ``bases`` that fits, and one too large for
-    the views shrunk as ``strata capture`` shrinks its default (:func:`~strata.model.capture_model.basis_for`);
-    duplicates once."""
+    the views shrunk as ``strata capture`` shrinks its default (:func:`~strata.model.capture_model.basis_for`;
+    a chroma factor kept); duplicates once."""
     out = []
     for b in bases:
-        b = tuple(b) if max(b) < views else basis_for(views, tuple(b))
+        counts = tuple(b[:3])
+        b = tuple(b) if max(counts) < views else basis_for(views, counts) + tuple(b[3:])
         if b not in out:
             out.append(b)
     return out

@@ -45,16 +45,19 @@ from strata.model.view_dependent import fit_view_dependent
 from strata.model.view_store import ViewStore, store_views
 from strata.model.view_textures import ViewTextures
 
-# The basis of a capture with many views; fewer views get fewer (:func:`basis_for`).
-LARGEST_BASIS = (16, 4, 4)
+# The basis of a capture with many views; fewer views get fewer (:func:`basis_for`). Chroma at the luma's
+# resolution and half its count: on lego's held-out views 16/8/8 at full resolution scores 21.97 dB against
+# 21.47 for the thesis's 16/4/4 at half (docs/architecture.md, "Chroma at the luma's resolution").
+LARGEST_BASIS = (16, 8, 8)
+CHROMA_FACTOR = 1
 
 
 def basis_for(views: int, largest: tuple[int, int, int] = LARGEST_BASIS) -> tuple[int, int, int]:
     """The default basis for ``views`` photos: Y = min(16, views − 1) (m photos minus their mean span at most
-    m − 1 directions, so a larger basis only pads with empty images), U = V = min(4, ⌈Y/4⌉), the 4 : 1 luma to
-    chroma split of the default sizes 4/1/1, 8/2/2 and 16/4/4."""
+    m − 1 directions, so a larger basis only pads with empty images), U = V = min(8, ⌈Y/2⌉), the 2 : 1 luma to
+    chroma split of the sizes 4/2/2, 8/4/4 and 16/8/8."""
     y = max(0, min(largest[0], views - 1))
-    chroma = -(-y // 4)
+    chroma = -(-y // 2)
     return y, min(largest[1], chroma), min(largest[2], chroma)
 
 
@@ -69,7 +72,9 @@ class CaptureConfig:
     (:mod:`strata.model.view_store`; None: every view in memory, which the result then keeps for baselines);
     ``offset``: grid spacings the decimated surface is moved along its normals to fit the silhouettes
     (:mod:`strata.model.silhouette_offset`; None: chosen by them, 0: not moved), ``mask_margin`` the pixels by
-    which the masks are known to be wider than the object (they are eroded by it for that choice)."""
+    which the masks are known to be wider than the object (they are eroded by it for that choice);
+    ``chroma_factor`` the box factor of the dynamic texture's U and V planes (1: the luma's resolution, 2: half,
+    as relighting keeps them)."""
 
     resolution: int = 256
     faces: int = 20000
@@ -85,6 +90,7 @@ class CaptureConfig:
     meso: bool = False
     offset: float | None = None
     mask_margin: int = 0
+    chroma_factor: int = CHROMA_FACTOR
 
 
 @dataclass(frozen=True, eq=False)
@@ -150,9 +156,10 @@ def refine_mesh(mesh: TriangleMesh, photos: Callable[[int], np.ndarray], masks: 
 
 
 def fitting_of(config: CaptureConfig, views: int) -> DynamicTextureConfig:
-    """The dynamic texture's fit for ``views`` photos: the basis asked for or :func:`basis_for` them."""
+    """The dynamic texture's fit for ``views`` photos: the basis asked for or :func:`basis_for` them, chroma at
+    ``config.chroma_factor``."""
     return DynamicTextureConfig(basis=config.basis if config.basis is not None else basis_for(views),
-                                missing=config.missing)
+                                factor=(1, config.chroma_factor, config.chroma_factor), missing=config.missing)
 
 
 def texture_views(mesh: TriangleMesh, photos: Callable[[int], np.ndarray], masks: Sequence[np.ndarray],

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import re
 import struct
@@ -66,7 +67,8 @@ def test_the_defaults_work_on_sixteen_views(sixteen_views, tmp_path, run_bad):
     out = tmp_path / "m.glb"
     assert main(["capture", str(sixteen_views), "-o", str(out), *SIZES]) == 0  # no --basis: it adapts; --mvs on
     model = read_model_glb(out)
-    assert model.basis_counts == (15, 4, 4)  # Y = views − 1, chroma ⌈Y/4⌉
+    assert model.basis_counts == (15, 8, 8)  # Y = views − 1, chroma ⌈Y/2⌉
+    assert all(ch.factor == 1 for ch in model.texture.channels)  # chroma at the luma's resolution
     luma = model.texture.channels[0].basis
     assert (np.abs(luma).reshape(len(luma), -1).max(axis=1) > 0).all()  # every image carries a direction
     line = run_bad(["capture", str(sixteen_views), "-o", str(tmp_path / "n.glb"), "--basis", "16,4,4", *SMALL])
@@ -183,11 +185,15 @@ def test_every_capture_checks_its_silhouettes_and_names_the_views_that_disagree(
 def test_held_out_views_dt_beats_flat_on_a_glossy_object(capture_dir, tmp_path):
     out = tmp_path / "eval"
     # 42 views build, 6 are held out; measured: DT 16/4/4 +0.95 dB over flat, VDTM +1.4 dB at 25× DT's bytes
-    assert main(["eval", "views", str(capture_dir), "--holdout", "6", "--folds", "1", "--bases", "4,1,1:16,4,4",
-                 "-o", str(out), "--resolution", "96", "--faces", "3000", "--texture", "256", "--no-mvs"]) == 0
+    assert main(["eval", "views", str(capture_dir), "--holdout", "6", "--folds", "1", "--bases",
+                 "4,1,1:16,4,4:16,4,4/2", "-o", str(out), "--resolution", "96", "--faces", "3000", "--texture", "256",
+                 "--no-mvs"]) == 0
     rows = {r["method"]: r for r in json.loads((out / "views_eval.json").read_text())}
-    assert set(rows) == {"DT 4/1/1", "DT 16/4/4", "flat", "VDTM"} and rows["flat"]["views"] == 6
+    assert set(rows) == {"DT 4/1/1", "DT 16/4/4", "DT 16/4/4 chroma/2", "flat", "VDTM"} and rows["flat"]["views"] == 6
     assert rows["DT 16/4/4"]["psnr"] > rows["flat"]["psnr"] + 0.5
+    # chroma at half the resolution: a quarter of the U and V planes' bytes
+    full, half = rows["DT 16/4/4"]["bytes"], rows["DT 16/4/4 chroma/2"]["bytes"]
+    assert 0.5 * full < half < 0.8 * full
     assert rows["VDTM"]["psnr"] > rows["flat"]["psnr"] and rows["VDTM"]["bytes"] > 5 * rows["DT 16/4/4"]["bytes"]
     assert rows["flat"]["psnr"] > 20
     assert (out / "views_eval.png").is_file() and (out / "views_pictures.png").is_file()
@@ -255,3 +261,12 @@ def test_meso_writes_a_three_tier_model_that_reproduces_the_photos(capture_dir, 
         # measured: IoU 0.97–0.98 and 18.2–19.7 dB, as the 400-face model without it (19.1–19.4 dB)
         assert mask_iou(np.isfinite(frame.depth), mask) > 0.95
         assert psnr(linear_to_srgb8(frame.colour), photo[..., :3], mask) > 17
+
+
+def test_eval_sizes_take_a_chroma_factor():
+    from strata.cli.eval import parse_bases
+
+    assert parse_bases("16,8,8:16,4,4/2") == ((16, 8, 8), (16, 4, 4, 2))
+    for bad in ("16,4,4/3", "16,4/2", "auto", "16,4,4/"):
+        with pytest.raises(argparse.ArgumentTypeError):
+            parse_bases(bad)

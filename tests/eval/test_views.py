@@ -14,3 +14,11 @@ def test_every_size_fits_the_training_views_and_the_largest_is_the_capture_defau
     assert all(max(b) < views for b in sizes) and len(set(sizes)) == len(sizes)
     assert sizes[-1] == basis_for(views)  # what `strata capture` would build from these views
     assert [b for b in DEFAULT_BASES if max(b) < views] == [b for b in sizes if b in DEFAULT_BASES]
+
+
+@pytest.mark.parametrize("views", [5, 12, 40])
+def test_a_sizes_chroma_factor_is_kept_when_it_is_shrunk(views):
+    sizes = fitting_bases(((16, 4, 4, 2), (4, 2, 2, 1)), views)
+    assert sizes[0][3] == 2 and max(sizes[0][:3]) < views
+    assert sizes[0][:3] == ((16, 4, 4) if views > 16 else basis_for(views, (16, 4, 4)))
+    assert sizes[1] == (4, 2, 2, 1)
