@@ -33,7 +33,7 @@ from strata.core.outputs import atomic_path
 from strata.core.profile import StageLog
 from strata.eval.silhouette import reprojection_iou
 from strata.exchange.model_file import write_displaced_glb, write_model_glb
-from strata.model.capture_model import LARGEST_BASIS, CaptureConfig, build_capture_model
+from strata.model.capture_model import FULL_CHROMA_SIDE, LARGEST_BASIS, CaptureConfig, build_capture_model
 from strata.model.depth_fusion import MVSConfig
 from strata.model.plane_sweep import SweepConfig
 from strata.model.silhouette_offset import MAX_OFFSET
@@ -50,9 +50,9 @@ def add_capture_options(parser: argparse.ArgumentParser) -> None:
                         help=f"triangles after simplification (default {CaptureConfig.faces})")
     parser.add_argument("--texture", type=int, default=CaptureConfig.texture, metavar="S",
                         help=f"largest texture side in texels (default {CaptureConfig.texture})")
-    parser.add_argument("--chroma-factor", type=int, choices=(1, 2), default=CaptureConfig.chroma_factor, metavar="F",
-                        help=f"the dynamic texture's U and V planes at 1/F of the luma's resolution (1 or 2; default "
-                             f"{CaptureConfig.chroma_factor})")
+    parser.add_argument("--chroma-factor", type=int, choices=(1, 2), default=None, metavar="F",
+                        help=f"the dynamic texture's U and V planes at 1/F of the luma's resolution (1 or 2; default 1 "
+                             f"up to a {FULL_CHROMA_SIDE}² atlas, 2 beyond)")
     parser.add_argument("--missing", choices=("mean", "em"), default="mean",
                         help="texels a view does not see: mean fill or EM (weighted) PCA")
     parser.add_argument("--no-exposure", dest="exposure", action="store_false",

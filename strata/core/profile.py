@@ -3,15 +3,42 @@
 Peak memory is the process's resident-set high-water mark. Before each stage it is reset through
 ``/proc/self/clear_refs`` where the kernel allows, so each stage reports its own peak; elsewhere the peak
 since the process started (``ru_maxrss``) is reported, an upper bound.
+
+Before that, what earlier stages freed is handed back to the kernel (glibc's ``malloc_trim``, where the C
+library has it). glibc keeps freed memory in its arenas, one per thread that allocated (numba's threads each
+get one), so without this a stage would carry what the ones before it no longer use: after `strata capture`'s
+multi-view stereo the process stayed about 290 MB larger on the dino ring (589 MB, 300 MB trimmed).
 """
 
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import ctypes.util
+import functools
 import resource
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
+
+
+@functools.cache
+def _libc_trim():
+    name = ctypes.util.find_library("c")
+    try:
+        return None if name is None else ctypes.CDLL(name).malloc_trim
+    except (OSError, AttributeError):  # no C library by that name, or one without malloc_trim (not glibc)
+        return None
+
+
+def release_freed_memory() -> bool:
+    """Hand memory the process has freed back to the kernel (glibc ``malloc_trim(0)``); False where not
+    available."""
+    trim = _libc_trim()
+    if trim is None:
+        return False
+    trim(0)
+    return True
 
 
 def reset_peak_rss() -> bool:
@@ -43,6 +70,7 @@ class StageLog:
 
     @contextlib.contextmanager
     def stage(self, name: str) -> Iterator[dict[str, float]]:
+        release_freed_memory()
         reset_peak_rss()
         start = time.perf_counter()
         entry: dict[str, float] = {}

@@ -23,7 +23,7 @@ import numpy as np
 from strata.core.camera import Camera
 from strata.core.colour import linear_to_srgb8
 from strata.eval.relight import masked_ssim, psnr
-from strata.model.capture_model import CHROMA_FACTOR, basis_for
+from strata.model.capture_model import basis_for, chroma_factor_for
 from strata.model.displacement_bake import DisplacementMap
 from strata.model.dynamic_model import DynamicModel
 from strata.model.dynamic_texture import DynamicTextureConfig
@@ -51,12 +51,13 @@ class Method:
 def methods_for(views: ViewTextures, mesh, bases: Sequence[Size] = DEFAULT_BASES,
                 missing: str = "mean", model: DynamicModel | None = None, granularity: Granularity = "object",
                 camera_space: bool = False, displacement: DisplacementMap | None = None,
-                chroma_factor: int = CHROMA_FACTOR) -> list[Method]:
+                chroma_factor: int | None = None) -> list[Method]:
     """DT at each basis size (or the given ``model``), flat texture and VDTM, all on ``mesh`` (atlased); the DT
-    drawn at ``granularity``; a size's chroma planes at its own factor F or ``chroma_factor`` (named "DT Y/U/V
-    chroma/F" where F is not 1); with ``camera_space``, each size also fitted in camera space ("DT … camera"); with
-    ``displacement`` (over ``mesh``), DT and flat are drawn as three-tier models, looked up where each pixel's ray
-    hits the displaced surface (the CPU ``software-tetra`` caster; VDTM stays on ``mesh``)."""
+    drawn at ``granularity``; a size's chroma planes at its own factor F, else ``chroma_factor`` or as
+    ``strata capture`` chooses for the atlas (named "DT Y/U/V chroma/F" where F is not 1); with
+    ``camera_space``, each size also fitted in camera space ("DT … camera"); with ``displacement`` (over
+    ``mesh``), DT and flat are drawn as three-tier models, looked up where each pixel's ray hits the displaced
+    surface (the CPU ``software-tetra`` caster; VDTM stays on ``mesh``)."""
     caster = FrameRenderer("software-tetra") if displacement is not None else None
 
     def dynamic(m: DynamicModel) -> Callable[[Camera], np.ndarray]:
@@ -69,7 +70,7 @@ def methods_for(views: ViewTextures, mesh, bases: Sequence[Size] = DEFAULT_BASES
     methods = []
     spaces = (False, True) if camera_space else (False,)
     def fitted(size: Size, space: bool) -> tuple[str, DynamicModel]:
-        f = size[3] if len(size) > 3 else chroma_factor
+        f = size[3] if len(size) > 3 else chroma_factor_for(chroma_factor, views.size)
         config = DynamicTextureConfig(basis=size[:3], factor=(1, f, f), missing=missing)
         suffix = ("" if f == 1 else f" chroma/{f}") + (" camera" if space else "")
         return suffix, fit_view_dependent(views, mesh, config, camera_space=space).stored()

@@ -49,7 +49,17 @@ from strata.model.view_textures import ViewTextures
 # resolution and half its count: on lego's held-out views 16/8/8 at full resolution scores 21.97 dB against
 # 21.47 for the thesis's 16/4/4 at half (docs/architecture.md, "Chroma at the luma's resolution").
 LARGEST_BASIS = (16, 8, 8)
-CHROMA_FACTOR = 1
+# Chroma at the luma's resolution up to atlases this wide; beyond, at half (4:2:0, as images and video keep it):
+# a 4096² atlas's 16/8/8 at full resolution would hold 2.1 GB of float32 basis planes.
+FULL_CHROMA_SIDE = 2048
+
+
+def chroma_factor_for(requested: int | None, size: tuple[int, int]) -> int:
+    """The U and V planes' box factor for an H×W atlas: ``requested``, or by default 1 up to
+    :data:`FULL_CHROMA_SIDE` texels a side and 2 beyond."""
+    if requested is not None:
+        return requested
+    return 1 if max(size) <= FULL_CHROMA_SIDE else 2
 
 
 def basis_for(views: int, largest: tuple[int, int, int] = LARGEST_BASIS) -> tuple[int, int, int]:
@@ -74,7 +84,7 @@ class CaptureConfig:
     (:mod:`strata.model.silhouette_offset`; None: chosen by them, 0: not moved), ``mask_margin`` the pixels by
     which the masks are known to be wider than the object (they are eroded by it for that choice);
     ``chroma_factor`` the box factor of the dynamic texture's U and V planes (1: the luma's resolution, 2: half,
-    as relighting keeps them)."""
+    as relighting keeps them; None: by the atlas's size, :func:`chroma_factor_for`)."""
 
     resolution: int = 256
     faces: int = 20000
@@ -90,7 +100,7 @@ class CaptureConfig:
     meso: bool = False
     offset: float | None = None
     mask_margin: int = 0
-    chroma_factor: int = CHROMA_FACTOR
+    chroma_factor: int | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -155,11 +165,12 @@ def refine_mesh(mesh: TriangleMesh, photos: Callable[[int], np.ndarray], masks: 
     return refined.mesh
 
 
-def fitting_of(config: CaptureConfig, views: int) -> DynamicTextureConfig:
-    """The dynamic texture's fit for ``views`` photos: the basis asked for or :func:`basis_for` them, chroma at
-    ``config.chroma_factor``."""
+def fitting_of(config: CaptureConfig, views: int, size: tuple[int, int]) -> DynamicTextureConfig:
+    """The dynamic texture's fit for ``views`` photos into an H×W atlas: the basis asked for or :func:`basis_for`
+    them, chroma at :func:`chroma_factor_for` the atlas."""
+    f = chroma_factor_for(config.chroma_factor, size)
     return DynamicTextureConfig(basis=config.basis if config.basis is not None else basis_for(views),
-                                factor=(1, config.chroma_factor, config.chroma_factor), missing=config.missing)
+                                factor=(1, f, f), missing=config.missing)
 
 
 def texture_views(mesh: TriangleMesh, photos: Callable[[int], np.ndarray], masks: Sequence[np.ndarray],
@@ -191,7 +202,8 @@ def texture_views(mesh: TriangleMesh, photos: Callable[[int], np.ndarray], masks
     with log.stage("warp") as entry:
         bar = None if progress is None else lambda n: progress("warp", n, len(cameras))
         if stream:
-            texture_plan(config.memory, cameras, atlas.size, fitting_of(config, len(cameras)))  # refuse before warping
+            # refuse before warping
+            texture_plan(config.memory, cameras, atlas.size, fitting_of(config, len(cameras), atlas.size))
             views = store_views(photos, masks, cameras, occluder, atlas.size, atlas.texels_per_unit, config.warp,
                                 bar, surface=surface)
             entry["bytes"] = views.nbytes
@@ -223,7 +235,7 @@ def build_capture_model(photos: Callable[[int], np.ndarray], masks: Sequence[np.
     del full
     with log.stage("texture") as entry:
         smooth = replace(atlas.mesh, normals=welded_vertex_normals(atlas.mesh.positions, atlas.mesh.faces))
-        fitting = fitting_of(config, len(cameras))
+        fitting = fitting_of(config, len(cameras), atlas.size)
         plan = texture_plan(config.memory, cameras, atlas.size, fitting) if stream else None
         try:
             model = fit_view_dependent(views, smooth, fitting, camera_space=config.camera_space,

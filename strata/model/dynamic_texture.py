@@ -343,9 +343,11 @@ BLOCK_COPIES = 1
 
 @dataclass(frozen=True)
 class FitPlan:
-    """Where the stacks of a fit live: ``count`` images of ``texels`` values (all channels, at their own
-    resolutions), ``stack_bytes`` in all; in memory, or (``block`` > 0) in a scratch file read in blocks of
-    ``block`` texels, ``passes`` of them over the largest channel."""
+    """Where the stacks of a fit live: ``count`` images of ``texels`` values (all channels at their own
+    resolutions, or with ``by_channel`` the largest channel's: each channel's stack is filled and fitted before
+    the next one's, the images loaded once a channel), ``stack_bytes`` held at once; in memory, or
+    (``block`` > 0) in a scratch file read in blocks of ``block`` texels, ``passes`` of them over the largest
+    channel."""
 
     count: int
     texels: int
@@ -354,6 +356,7 @@ class FitPlan:
     passes: int = 1
 
     bits: int = 0
+    by_channel: bool = False
 
     @property
     def in_memory(self) -> bool:
@@ -365,10 +368,12 @@ class FitPlan:
         return self.stack_bytes if self.in_memory else self.bits + BLOCK_COPIES * 4 * self.count * self.block
 
     def summary(self) -> str:
+        each = ", a channel at a time" if self.by_channel else ""
         if self.in_memory:
-            return f"{self.count} views × {self.texels / 1e6:.2f} M texels in memory ({size_text(self.stack_bytes)})"
+            return (f"{self.count} views × {self.texels / 1e6:.2f} M texels in memory ({size_text(self.stack_bytes)})"
+                    + each)
         return (f"{self.passes} passes of {self.block / 1e6:.2f} M texels × {self.count} views through "
-                f"{size_text(self.stack_bytes - self.bits)} of scratch files")
+                f"{size_text(self.stack_bytes - self.bits)} of scratch files" + each)
 
 
 def _low_sizes(size: tuple[int, int], config: DynamicTextureConfig) -> list[tuple[int, int]]:
@@ -389,21 +394,27 @@ def _band_rows(size: tuple[int, int], config: DynamicTextureConfig) -> int:
 
 def fit_plan(count: int, size: tuple[int, int], config: DynamicTextureConfig, memory: float | None = None,
              masks: bool = True) -> FitPlan:
-    """How a fit of ``count`` H×W images lays out its stacks within ``memory`` bytes (None: no bound): in memory
-    when they fit, else in scratch files read in blocks of as many whole chunks as fit (at least one).
+    """How a fit of ``count`` H×W images lays out its stacks within ``memory`` bytes (None: no bound, all
+    channels loaded together): with a bound, one channel at a time, in memory when its stack fits, else in
+    scratch files read in blocks of as many whole chunks as fit (at least one).
 
-    The stacks take 4 bytes per image and texel of every channel (their bit-packed missing-entry masks one more
-    bit, in memory either way); a block of b texels takes :data:`BLOCK_COPIES` · 4 · m · b bytes."""
-    texels = sum(h * w for h, w in _low_sizes(size, config))
+    The stacks take 4 bytes per image and texel of a channel (their bit-packed missing-entry masks one more
+    bit, in memory either way); a block of b texels takes :data:`BLOCK_COPIES` · 4 · m · b bytes. A bounded fit
+    loads each image three times, once a channel: the streamed views are read back from scratch files, far
+    cheaper than holding every channel's stack (lego's 100 views at full-resolution chroma: 1.2 GiB, against
+    0.4 GiB a channel)."""
+    low = _low_sizes(size, config)
+    by_channel = memory is not None
+    held = [h * w for h, w in low]
+    texels = max(held) if by_channel else sum(held)
     values = 4 * count * texels
-    bits = count * sum(-(-h * w // 8) for h, w in _low_sizes(size, config)) if masks else 0
+    bits = (max if by_channel else sum)(count * -(-n // 8) for n in held) if masks else 0
     if memory is None or values + bits <= memory:
-        return FitPlan(count, texels, values + bits, bits=bits)
+        return FitPlan(count, texels, values + bits, bits=bits, by_channel=by_channel)
     chunk = config.chunk_texels
-    largest = max(h * w for h, w in _low_sizes(size, config))
     chunks = int(max(memory - bits, 0) // (BLOCK_COPIES * 4 * count * chunk))
-    block = min(max(1, chunks) * chunk, -(-largest // chunk) * chunk)
-    return FitPlan(count, texels, values + bits, block, -(-largest // block), bits)
+    block = min(max(1, chunks) * chunk, -(-max(held) // chunk) * chunk)
+    return FitPlan(count, texels, values + bits, block, -(-max(held) // block), bits, by_channel)
 
 
 def fit_bytes(size: tuple[int, int], config: DynamicTextureConfig) -> int:
@@ -449,7 +460,8 @@ def fit_dynamic_texture(load: Callable[[int], np.ndarray], count: int,
     ``masks`` (a callable or sequence, H×W bool, True = valid) marks the texels each image observes; the
     others are missing and filled as ``config.missing`` says. ``texel_weights`` (H×W, ≥ 0) fits in camera
     space (see the module). ``memory`` bounds the stacks' bytes in memory (:func:`fit_plan`; None: no bound):
-    past it they go to scratch files, with the same result. Each image is loaded once. Raises
+    with a bound the channels are fitted one after another and past it their stacks go to scratch files, with
+    the same result. Each image is loaded once, or with a bound once a channel. Raises
     :class:`InputError` naming the image index and field for images of different sizes, masks of the wrong
     shape and non-finite valid texels.
     """
@@ -470,50 +482,60 @@ def fit_dynamic_texture(load: Callable[[int], np.ndarray], count: int,
         channel_weights = [downsample_box(tw, tw, f)[1].ravel() for f in config.factor]  # summed weights
     low = _low_sizes(size, config)
     plan = fit_plan(count, size, config, memory, mask_of is not None)
-    stacks: list[Stack | None] = [np.empty((count, h * w), dtype=np.float32) if plan.in_memory
-                                  else ScratchMatrix(count, h * w, plan.block) for h, w in low]
-    # bit-packed: a mask costs an eighth of a bool array, and the fit reads it a chunk at a time
-    missing = [np.zeros((count, -(-h * w // 8)), dtype=np.uint8) for h, w in low] if mask_of is not None else None
-    sums = [np.zeros(h * w, dtype=np.float64) for h, w in low]
-    counts = [np.zeros(h * w, dtype=np.int32) for h, w in low]
+    channels = []
+    for group in ((0,), (1,), (2,)) if plan.by_channel else ((0, 1, 2),):
+        stacks: dict[int, Stack | None] = {c: np.empty((count, low[c][0] * low[c][1]), dtype=np.float32)
+                                           if plan.in_memory else ScratchMatrix(count, low[c][0] * low[c][1],
+                                                                                plan.block) for c in group}
+        # bit-packed: a mask costs an eighth of a bool array, and the fit reads it a chunk at a time
+        missing = {c: np.zeros((count, -(-low[c][0] * low[c][1] // 8)), dtype=np.uint8) for c in group} \
+            if mask_of is not None else None
+        sums = {c: np.zeros(low[c][0] * low[c][1], dtype=np.float64) for c in group}
+        counts = {c: np.zeros(low[c][0] * low[c][1], dtype=np.int32) for c in group}
+        try:
+            for i in range(count):
+                img, mask = (first, mask0) if i == 0 and first is not None else _load_checked(load, mask_of, i, size)
+                first = mask0 = None
+                for c, (values, valid) in _converted(img, mask, group, low, config).items():
+                    stacks[c][i] = values
+                    sums[c] += values
+                    counts[c] += valid
+                    if missing is not None:
+                        missing[c][i] = np.packbits(~valid)
+                del img, mask
+            channels += [_fit_channel(stacks, c, missing, sums[c], counts[c], channel_weights[c], low[c], count,
+                                      config) for c in group]
+        finally:
+            for s in stacks.values():
+                if isinstance(s, ScratchMatrix):
+                    s.close()
+    return DynamicTexture(channels=tuple(channels), size=size)
+
+
+def _converted(img: np.ndarray, mask: np.ndarray | None, group: Sequence[int], low: list[tuple[int, int]],
+               config: DynamicTextureConfig) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+    """Channels ``group`` of one image in YUV at their own resolutions: per channel the box-filtered values and
+    where any texel of a box was valid (flat arrays)."""
+    size = img.shape[:2]
+    out = {c: (np.empty(low[c][0] * low[c][1], np.float32), np.empty(low[c][0] * low[c][1], bool)) for c in group}
     rows = _band_rows(size, config)
-    try:
-        for i in range(count):
-            img, mask = (first, mask0) if i == 0 else _load_checked(load, mask_of, i, size)
-            first = mask0 = None
-            low_values = [np.empty(h * w, np.float32) for h, w in low]
-            low_valid = [np.empty(h * w, bool) for h, w in low]
-            # converted a band of rows at a time (the blocks of every factor lie inside one band), so a large
-            # texture's YUV and box sums are never all in memory at once
-            for r in range(0, size[0], rows):
-                yuv = rgb_to_yuv(img[r:r + rows])
-                weights = None if mask is None else mask[r:r + rows].astype(np.float32)
-                for c, f in enumerate(config.factor):
-                    # an unmasked image that its factor does not divide is averaged with unit weights as a whole:
-                    # so is each band of it (not by the faster mean that a band's whole blocks would allow)
-                    whole = weights is not None or (size[0] % f == 0 and size[1] % f == 0)
-                    values, n = downsample_box(yuv[..., c], weights if whole else np.ones(yuv.shape[:2], np.float32),
-                                               f)
-                    at = r // f * low[c][1]
-                    low_values[c][at:at + values.size], low_valid[c][at:at + values.size] = values.ravel(), \
-                        n.ravel() > 0
-            del img, mask, yuv
-            for c in range(3):
-                stacks[c][i] = low_values[c]
-                sums[c] += low_values[c]
-                counts[c] += low_valid[c]
-                if missing is not None:
-                    missing[c][i] = np.packbits(~low_valid[c])
-        return DynamicTexture(channels=tuple(_fit_channel(stacks, c, missing, sums[c], counts[c],
-                                                          channel_weights[c], low[c], count, config)
-                                             for c in range(3)), size=size)
-    finally:
-        for s in stacks:
-            if isinstance(s, ScratchMatrix):
-                s.close()
+    # converted a band of rows at a time (the blocks of every factor lie inside one band), so a large texture's YUV
+    # and box sums are never all in memory at once
+    for r in range(0, size[0], rows):
+        yuv = rgb_to_yuv(img[r:r + rows])
+        weights = None if mask is None else mask[r:r + rows].astype(np.float32)
+        for c in group:
+            f = config.factor[c]
+            # an unmasked image that its factor does not divide is averaged with unit weights as a whole: so is
+            # each band of it (not by the faster mean that a band's whole blocks would allow)
+            whole = weights is not None or (size[0] % f == 0 and size[1] % f == 0)
+            values, n = downsample_box(yuv[..., c], weights if whole else np.ones(yuv.shape[:2], np.float32), f)
+            at = r // f * low[c][1]
+            out[c][0][at:at + values.size], out[c][1][at:at + values.size] = values.ravel(), n.ravel() > 0
+    return out
 
 
-def _fit_channel(stacks: list[Stack | None], c: int, missing: list[np.ndarray] | None, sums: np.ndarray,
+def _fit_channel(stacks: dict[int, Stack | None], c: int, missing: dict[int, np.ndarray] | None, sums: np.ndarray,
                  counts: np.ndarray, weights: np.ndarray | None, shape: tuple[int, int], count: int,
                  config: DynamicTextureConfig) -> ChannelBasis:
     """Channel c's mean, basis and coefficients from its stack, which is centred in place and then let go."""

@@ -42,8 +42,11 @@ and uniqueness c − c₂ (c₂ the best other local maximum of the score along 
 lego's studs gives two peaks and a small uniqueness). A depth is kept when c ≥ ``min_score`` and the uniqueness ≥
 ``min_uniqueness``.
 
-Matching runs at ``scale`` × the photos' resolution (cameras scaled with pixel centres kept: u' = s(u + ½) − ½);
-memory is the grey images and hull depth maps of all views at that scale, 8 bytes a pixel a view.
+Matching runs at ``scale`` × the photos' resolution, and at most ``max_side`` pixels along a photo's longer side
+(cameras scaled with pixel centres kept: u' = s(u + ½) − ½); memory is the grey images and hull depth maps of all
+views at that scale, 8 bytes a pixel a view. The cap keeps large photos to the detail the fusion grid can hold:
+lego's 800² photos match at 400², a 16 MP photo at 800² rather than 2000² (6 times the pixels to sweep), and
+matching lego at its full resolution did not score higher (docs/architecture.md, issue 12).
 """
 
 from __future__ import annotations
@@ -71,9 +74,9 @@ MAX_NEIGHBOURS = 32
 class SweepConfig:
     """Search depth behind the hull (fraction of the bounding-box diagonal), candidates per pixel, window side
     and stride (pixels at the matching scale), neighbour views, best-k aggregation, least angle between a
-    reference and a neighbour (degrees), matching scale, least reference contrast (grey, 0..1), least score and
-    uniqueness for a depth to be kept; ``slanted``: windows on the plane of the surface the search starts from
-    (the hull, or a refined surface) instead of fronto-parallel."""
+    reference and a neighbour (degrees), matching scale and the matching image's largest side, least reference
+    contrast (grey, 0..1), least score and uniqueness for a depth to be kept; ``slanted``: windows on the plane
+    of the surface the search starts from (the hull, or a refined surface) instead of fronto-parallel."""
 
     depth: float = 0.25
     steps: int = 40
@@ -83,6 +86,7 @@ class SweepConfig:
     best: int = 2
     min_angle: float = 3.0
     scale: float = 0.5
+    max_side: int = 800
     min_contrast: float = 0.02
     min_score: float = 0.5
     min_uniqueness: float = 0.05
@@ -102,6 +106,8 @@ class SweepConfig:
             raise InputError("--mvs", "sweep best", f"{self.best} is outside 1..{self.neighbours} (neighbours)")
         if not 0 < self.scale <= 1:
             raise InputError("--mvs", "sweep scale", f"{self.scale} is outside (0, 1]")
+        if self.max_side < 16:
+            raise InputError("--mvs", "sweep max_side", f"must be ≥ 16 pixels, got {self.max_side}")
         for name in ("min_angle", "min_contrast", "min_score", "min_uniqueness"):
             fields.number(getattr(self, name), "--mvs", name)
         return self
@@ -457,7 +463,7 @@ def prepare(cameras: Sequence[Camera], photos: Callable[[int], np.ndarray], hull
         if photo.shape[:2] != (camera.height, camera.width):
             raise InputError(camera.name or "photos", "image", f"is {photo.shape[1]}×{photo.shape[0]}, camera "
                              f"says {camera.width}×{camera.height}")
-        cam, w, h = scaled_camera(camera, config.scale)
+        cam, w, h = scaled_camera(camera, min(config.scale, config.max_side / max(camera.width, camera.height)))
         scaled.append(cam)
         grey.append(grey_of(photo, w, h))
         hull_depth.append(rasterize(hull.positions, hull.faces, cam).depth)

@@ -8,7 +8,14 @@ import pytest
 
 from strata.core.profile import StageLog
 from strata.model import texture_warp
-from strata.model.capture_model import LARGEST_BASIS, CaptureConfig, basis_for, build_capture_model, capture_surfaces
+from strata.model.capture_model import (
+    LARGEST_BASIS,
+    CaptureConfig,
+    basis_for,
+    build_capture_model,
+    capture_surfaces,
+    chroma_factor_for,
+)
 from strata.model.displacement_bake import displaced_surface, surface_distance
 from strata.synthetic.turntable import object_sdf as turntable_sdf
 from strata.synthetic.turntable import render_view, turntable_cameras
@@ -63,3 +70,9 @@ def test_without_meso_there_is_no_displacement(turntable):
     config = CaptureConfig(resolution=64, faces=300, texture=64, memory=None)
     result = build_capture_model(lambda i: images[i][..., :3], masks, cameras, config)
     assert result.displacement is None and "bake" not in result.log.stages
+
+
+def test_chroma_is_kept_at_full_resolution_up_to_large_atlases():
+    assert chroma_factor_for(None, (1008, 1003)) == 1 and chroma_factor_for(None, (2048, 1500)) == 1
+    assert chroma_factor_for(None, (4044, 4055)) == 2  # 16 MP textures: 4:2:0, as photos keep it
+    assert chroma_factor_for(2, (512, 512)) == 2 and chroma_factor_for(1, (4096, 4096)) == 1  # as asked

@@ -106,6 +106,16 @@ def test_scaled_camera_keeps_pixel_centres():
     assert np.allclose(uv2, (uv + 0.5) * [50 / 101, 30 / 60] - 0.5)
 
 
+def test_large_photos_match_at_most_max_side_pixels_across(sphere_views):
+    cameras, images = sphere_views
+    hull = uv_sphere(0.7, 12, 24)
+    photos = lambda i: images[i][..., :3]  # noqa: E731
+    capped = prepare(cameras[:2], photos, hull, SweepConfig(scale=1.0, max_side=48))
+    assert [g.shape for g in capped.grey] == [(48, 48)] * 2 and capped.cameras[0].width == 48
+    assert capped.hull_depth[0].shape == (48, 48)
+    assert prepare(cameras[:2], photos, hull, SweepConfig(scale=0.5, max_side=800)).grey[0].shape == (48, 48)
+
+
 def test_neighbours_are_the_nearest_directions_but_not_the_view_itself():
     cameras = ring_cameras(12, (32, 32), (20.0,))
     n = neighbour_views(cameras, np.zeros(3), 2, 1.0)
@@ -114,7 +124,7 @@ def test_neighbours_are_the_nearest_directions_but_not_the_view_itself():
 
 
 @pytest.mark.parametrize("change", [{"window": 4}, {"window": 1}, {"steps": 2}, {"neighbours": 0},
-                                    {"best": 3, "neighbours": 2}, {"scale": 0.0}, {"depth": -0.1},
+                                    {"best": 3, "neighbours": 2}, {"scale": 0.0}, {"max_side": 8}, {"depth": -0.1},
                                     {"min_score": float("nan")}])
 def test_bad_settings_are_refused(change):
     with pytest.raises(InputError):

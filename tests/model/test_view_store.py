@@ -76,11 +76,21 @@ def test_the_capture_streams_within_its_memory_and_keeps_no_views(capture):
     streamed = build_capture_model(lambda i: shots[i][..., :3], masks, cameras, CaptureConfig(**SMALL, memory=64 << 20))
     assert held.views is not None and streamed.views is None
     assert "split" not in held.log.stages["texture"]
-    assert streamed.log.stages["texture"]["split"].startswith("texture: 12 views × ")  # one pass, in memory
+    split = streamed.log.stages["texture"]["split"]
+    assert split.startswith("texture: 12 views × ")
+    assert split.endswith(", a channel at a time, within --memory 64.0 MiB")
     for a, b in zip(held.model.texture.channels, streamed.model.texture.channels, strict=True):
         np.testing.assert_array_equal(a.mean, b.mean)
         np.testing.assert_array_equal(a.basis, b.basis)
     assert streamed.log.stages["warp"]["bytes"] < held.log.stages["warp"]["bytes"] / 4  # seen texels only
+
+
+def test_a_bounded_fit_holds_one_channels_stack_at_a_time():
+    config = DynamicTextureConfig(basis=(6, 2, 2), factor=(1, 1, 1))
+    free, bounded = fit_plan(12, (100, 80), config), fit_plan(12, (100, 80), config, 1 << 30)
+    assert not free.by_channel and free.texels == 3 * 8000 and free.in_memory
+    assert bounded.by_channel and bounded.texels == 8000 and bounded.stack_bytes == 12 * (4 * 8000 + 1000)
+    assert bounded.summary().endswith(", a channel at a time")
 
 
 def test_a_bound_that_cannot_hold_one_view_names_the_option(capture):
