@@ -54,7 +54,8 @@ def test_capture_writes_a_view_dependent_model_and_its_stage_table(model_file):
     before, after = stages["offset"]["mismatch"]  # the silhouette offset never fits them worse
     assert 0 <= stages["offset"]["offset"] <= 1 and after <= before
     # the default streams the views, and holds these few stacks in memory
-    assert re.fullmatch(r"texture: 48 views × 0\.\d\d M texels in memory \([\d.]+ MiB\), within --memory 2\.0 GiB",
+    assert re.fullmatch(r"texture: 48 views × 0\.\d\d M texels in memory \([\d.]+ MiB\), a channel at a time, "
+                        r"within --memory 2\.0 GiB",
                         stages["texture"]["split"])
 
 
