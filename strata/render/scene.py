@@ -28,6 +28,7 @@ For a distant light the three coincide; for a view direction they differ when th
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -161,7 +162,7 @@ class Scene:
         return points.min(axis=0), points.max(axis=0)
 
 
-def bounding_spheres(objects: tuple[SceneObject, ...] | list[SceneObject]) -> tuple[np.ndarray, np.ndarray]:
+def bounding_spheres(objects: Sequence[SceneObject]) -> tuple[np.ndarray, np.ndarray]:
     """World centres (k, 3) and radii (k,) of spheres around the objects' meshes: each mesh box's centre and half
     diagonal, placed by the object's transform (each mesh's box found once, however many objects share it)."""
     boxes: dict[int, tuple[np.ndarray, np.ndarray]] = {}
@@ -169,9 +170,16 @@ def bounding_spheres(objects: tuple[SceneObject, ...] | list[SceneObject]) -> tu
         if id(obj.mesh) not in boxes:
             boxes[id(obj.mesh)] = obj.mesh.bounds()
     lo, hi = (np.array([boxes[id(obj.mesh)][i] for obj in objects], np.float64) for i in (0, 1))
-    m = np.asarray([obj.transform for obj in objects], np.float64)
+    m, scale = transforms_and_scales(objects)
     centre = np.einsum("kij,kj->ki", m[:, :3, :3], (lo + hi) / 2) + m[:, :3, 3]
-    return centre, np.cbrt(np.linalg.det(m[:, :3, :3])) * np.linalg.norm(hi - lo, axis=1) / 2
+    return centre, scale * np.linalg.norm(hi - lo, axis=1) / 2
+
+
+def transforms_and_scales(objects: Sequence[SceneObject]) -> tuple[np.ndarray, np.ndarray]:
+    """Every object's transform (k, 4, 4) float64 and its uniform scale (k,) (:attr:`SceneObject.scale`), all at
+    once."""
+    m = np.asarray([obj.transform for obj in objects], np.float64)
+    return m, np.cbrt(np.linalg.det(m[:, :3, :3]))
 
 
 def _matrix(value: object) -> np.ndarray:

@@ -26,7 +26,14 @@ from strata.render.frame import Frame
 from strata.render.gpu import material
 from strata.render.gpu.base import SurfacePasses, View, clip_matrix, depth_range
 from strata.render.gpu.context import set_uniforms
-from strata.render.scene import GRANULARITIES, Granularity, Scene, SceneObject, bounding_spheres
+from strata.render.scene import (
+    GRANULARITIES,
+    Granularity,
+    Scene,
+    SceneObject,
+    bounding_spheres,
+    transforms_and_scales,
+)
 from strata.render.techniques import names, technique
 
 TECHNIQUES: tuple[str, ...] = tuple(n for n in names("surface") if technique(n).gpu and n != "raster")
@@ -151,7 +158,7 @@ class GpuRenderer(SurfacePasses):
         if group[0].displacement is not None:  # a three-tier object: its mesh is the displacement's base
             return [(None, group)]
         levels = self.cache.get(mesh, "detail levels", lambda: detail_levels(mesh))
-        s = np.cbrt(np.linalg.det(np.asarray([obj.transform for obj in group], np.float64)[:, :3, :3]))
+        _, s = transforms_and_scales(group)
         centre, radius = bounding_spheres(group)
         camera = view.camera
         z = centre @ camera.R[2] + camera.t[2] - radius

@@ -32,7 +32,7 @@ from strata.render.gpu.base import (
     dynamic_texture_defines,
 )
 from strata.render.gpu.context import Limits, column_major, require, require_texture, set_uniforms
-from strata.render.scene import Granularity, SceneObject
+from strata.render.scene import Granularity, SceneObject, transforms_and_scales
 
 SAMPLERS = 4  # three plane arrays and the table (the deferred resolve's surface record takes unit SAMPLERS)
 EMPTY_SURFACE = -1.0e30  # the surface record's u where no instance was drawn
@@ -86,8 +86,7 @@ def instance_rows(view: View, objects: Sequence[SceneObject]) -> np.ndarray:
     first light (0 without one) and object-granularity direction (scene.py's ``to_model_point``,
     ``to_model_direction`` and ``object_direction``, for all objects at once)."""
     scene, camera = view.scene, view.camera
-    m = np.asarray([obj.transform for obj in objects], np.float64)
-    s = np.cbrt(np.linalg.det(m[:, :3, :3]))
+    m, s = transforms_and_scales(objects)
     rotation = m[:, :3, :3] / s[:, None, None]
     world_to_camera = np.eye(4)
     world_to_camera[:3, :3], world_to_camera[:3, 3] = camera.R, camera.t
