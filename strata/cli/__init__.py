@@ -18,18 +18,27 @@ import warnings
 from strata import __version__
 from strata.core.errors import InputError
 
-# Each entry is a module strata/cli/<name>.py; a new command is one new module and one entry here.
-COMMAND_MODULES: tuple[str, ...] = ("demo", "import_capture", "calibrate", "segment", "hull", "relight", "render",
-                                    "view", "planar", "blender", "scan", "batch", "cameras",
-                                    "capture", "eval", "track", "edit_tracks", "sfm", "displace", "relief", "web")
+# Each command and the module strata/cli/<module>.py whose ``register`` adds it; a new command is one new module
+# and one entry here.
+COMMANDS: dict[str, str] = {
+    "demo": "demo", "import": "import_capture", "calibrate": "calibrate", "segment": "segment", "hull": "hull",
+    "relight": "relight", "render": "render", "view": "view", "planar": "planar", "blender": "blender",
+    "scan": "scan", "batch": "batch", "cameras": "cameras", "capture": "capture", "eval": "eval",
+    "track": "track", "edit-tracks": "edit_tracks", "sfm": "sfm", "displace": "displace", "relief": "relief",
+    "web": "web", "serve": "web",
+}
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+    """The parser of every command; or, when ``argv``'s first word names one, of that command alone, so that a
+    command imports only its own module's libraries (``strata hull`` starts without the renderer's, the
+    web viewer's or Dask's)."""
     parser = argparse.ArgumentParser(prog="strata", description=__doc__.splitlines()[0].replace("``", ""))
     parser.add_argument("--version", action="version", version=f"strata {__version__}")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for name in COMMAND_MODULES:
-        importlib.import_module(f"strata.cli.{name}").register(subparsers)
+    named = next((word for word in argv or () if not word.startswith("-")), None)
+    for module in [COMMANDS[named]] if named in COMMANDS else dict.fromkeys(COMMANDS.values()):
+        importlib.import_module(f"strata.cli.{module}").register(subparsers)
     return parser
 
 
@@ -51,7 +60,8 @@ def joined_negative_values(argv: list[str]) -> list[str]:
 
 def main(argv: list[str] | None = None) -> int:
     try:
-        args = build_parser().parse_args(joined_negative_values(sys.argv[1:] if argv is None else argv))
+        argv = joined_negative_values(sys.argv[1:] if argv is None else argv)
+        args = build_parser(argv).parse_args(argv)
         try:
             with warnings.catch_warnings():  # a warning (e.g. views listed without an image) is one line too
                 warnings.simplefilter("default", UserWarning)  # once per place per run

@@ -8,19 +8,11 @@ import numpy as np
 import pytest
 from PIL import Image
 
-import strata.cli
 from strata.capture.formats.native import read_native
 from strata.cli import main
 from strata.core.images import write_png
 from strata.exchange.model_file import read_model_glb
 from strata.synthetic.planar_relief import write_planar_relief_capture
-
-
-@pytest.fixture(autouse=True)
-def planar_command(monkeypatch):
-    """The planar command as `strata.cli` will list it."""
-    if "planar" not in strata.cli.COMMAND_MODULES:
-        monkeypatch.setattr(strata.cli, "COMMAND_MODULES", (*strata.cli.COMMAND_MODULES, "planar"))
 
 
 @pytest.fixture(scope="module")
