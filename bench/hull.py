@@ -60,7 +60,9 @@ DEFAULT_DATA = (REPO / ".." / "shared" / "data" / "nerf_synthetic_lego_train").r
 OUT_DIR = REPO / "bench" / "out"
 RESULT_MARK = "HULL_BENCH_RESULT "
 WARM_N, WARM_VIEWS = 16, 2
-TARGET_TIME, TARGET_MEMORY = 20.0, 30.0
+TARGET_TIME, TARGET_MEMORY = 20.0, 30.0  # the hulls alone (issue 2)
+# With --faces, hull and decimation together (issue 19): ratios, and MI's own seconds.
+FACES_TARGET_TIME, FACES_TARGET_MEMORY, FACES_TARGET_SECONDS = 8.0, 5.0, 6.0
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -387,12 +389,16 @@ def main(argv: list[str] | None = None) -> None:
     target: dict[str, Any] | None = None
     if top in ratios:
         rt, rm = ratios[top]["time"], ratios[top]["memory"]
-        ok = "met" if rt >= TARGET_TIME and rm >= TARGET_MEMORY else "NOT met"
+        time_target, memory_target = (FACES_TARGET_TIME, FACES_TARGET_MEMORY) if args.faces else \
+            (TARGET_TIME, TARGET_MEMORY)
+        mi_seconds = results[top]["mi"]["wall_s"]
+        met = rt >= time_target and rm >= memory_target and (not args.faces or mi_seconds <= FACES_TARGET_SECONDS)
+        seconds = f", MI {mi_seconds:.1f} s (≤ {FACES_TARGET_SECONDS:.0f} s)" if args.faces else ""
         extrap = f"; voxel carve extrapolated from {k2} views" if k2 is not None else ""
         print(f"\nMI at {top}: {_ratio(rt)}× faster, {_ratio(rm)}× less memory than voxel at {top} "
-              f"(target ≥ {TARGET_TIME:.0f}×, ≥ {TARGET_MEMORY:.0f}×: {ok}{extrap})")
-        target = {"n": top, "time_ratio": rt, "memory_ratio": rm, "time_target": TARGET_TIME,
-                  "memory_target": TARGET_MEMORY, "met": ok == "met"}
+              f"(target ≥ {time_target:.0f}×, ≥ {memory_target:.0f}×{seconds}: {'met' if met else 'NOT met'}{extrap})")
+        target = {"n": top, "time_ratio": rt, "memory_ratio": rm, "time_target": time_target,
+                  "memory_target": memory_target, "met": met}
 
     if args.plot is not None:
         _plot(results, args.plot)

@@ -24,10 +24,13 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections import deque
 from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from functools import cache
 
+import numba
 import numpy as np
 from numba import njit, prange
 
@@ -449,7 +452,7 @@ def _index_vertices(keys, n_crossings):
     return keys, np.flatnonzero(used), mids
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _crossing_positions(ids, n, lo, h, off0, b0, off1, b1, off2, b2, bases, out):
     """World positions of stored crossings, by id (family base + 2 · interval + column), into ``out``."""
     for q in range(len(ids)):
@@ -470,7 +473,7 @@ def _crossing_positions(ids, n, lo, h, off0, b0, off1, b1, off2, b2, bases, out)
         out[q, c] = lo[c] + (lo_r % n) * h[c]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _midpoints(codes, n, lo, h, out):
     """Edge midpoints, into ``out``, for the vertex keys −1 − code of edges without their own crossing."""
     me = n + 2
@@ -535,7 +538,9 @@ class HullSurface:
 
 
 # A slab reducer: (vertices, faces, the slab's share of all faces) → (vertices, faces, per output vertex its
-# index in the slab's vertices, or −1 for a new one). It must keep the slab's border edges as they are.
+# index in the slab's vertices, or −1 for a new one). It must keep the slab's border edges as they are. It runs
+# on worker threads, one per numba thread, several slabs at once: it may share no state between calls, and
+# gains from the threads only where it releases the GIL (numba's nogil kernels do).
 SlabReducer = Callable[[np.ndarray, np.ndarray, float], tuple[np.ndarray, np.ndarray, np.ndarray]]
 SLAB_FACES = 500_000  # triangles per slab when the surface is streamed
 
@@ -544,9 +549,10 @@ def extract_surface(hull: MIHull, reduce: SlabReducer | None = None) -> HullSurf
     """Triangle mesh of the hull's boundary (see the module docstring).
 
     With ``reduce`` the surface is made in slabs of about ``SLAB_FACES`` triangles (runs of cells in x
-    order), each handed to ``reduce`` (a decimation that keeps the slab's border) as soon as it is made, and
-    the reduced slabs are joined along their borders, whose vertices are the same stored crossings in both:
-    the full-resolution mesh is never held whole, and the result is the joined, reduced surface.
+    order), each handed to ``reduce`` (a decimation that keeps the slab's border) on a worker thread as soon
+    as it is made, and the reduced slabs are joined in order along their borders, whose vertices are the same
+    stored crossings in both: the full-resolution mesh is never held whole, and the result is the joined,
+    reduced surface, the same for any number of threads.
     """
     grid = hull.grid
     n = grid.n
@@ -608,19 +614,29 @@ def extract_surface(hull: MIHull, reduce: SlabReducer | None = None) -> HullSurf
         total = int(first[-1])
         bounds = np.searchsorted(first, np.arange(0, total, SLAB_FACES), side="right") - 1
         bounds = np.unique(np.concatenate([bounds, [len(cells)]]))
+
+        def reduced(raw: np.ndarray, share: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+            keys, local = np.unique(raw, return_inverse=True)
+            v, f, origin = reduce(place(keys), local.reshape(-1, 3), share)
+            return keys[np.maximum(origin, 0)], origin < 0, v, f, int(np.searchsorted(keys, 0))
+
+        # Slabs are emitted here and reduced on worker threads (the reducer releases the GIL), at most
+        # ``workers`` of them waiting, so memory stays a few slabs' worth.
+        workers = max(1, numba.get_num_threads())
         ids, positions, slab_faces, interpolated, fresh, offset = [], [], [], 0, n_crossings, 0
-        for start, stop in itertools.pairwise(bounds):
-            keys, local = np.unique(emit(start, stop), return_inverse=True)
-            interpolated += int(np.searchsorted(keys, 0))  # a border midpoint counts once per slab
-            v, f, origin = reduce(place(keys), local.reshape(-1, 3), (first[stop] - first[start]) / total)
-            key = keys[np.maximum(origin, 0)]
-            new = origin < 0
-            key[new] = fresh + np.arange(int(new.sum()))  # copies made by handle cuts: ids of their own
-            fresh += int(new.sum())
-            ids.append(key)
-            positions.append(v)
-            slab_faces.append(f + offset)
-            offset += len(key)
+        with ThreadPoolExecutor(workers) as pool:
+            waiting: deque[Future] = deque()
+            for start, stop in itertools.pairwise(bounds):
+                waiting.append(pool.submit(reduced, emit(start, stop), (first[stop] - first[start]) / total))
+                while len(waiting) > (workers if stop < len(cells) else 0):
+                    key, new, v, f, midpoints = waiting.popleft().result()
+                    interpolated += midpoints  # a border midpoint counts once per slab
+                    key[new] = fresh + np.arange(int(new.sum()))  # copies made by handle cuts: ids of their own
+                    fresh += int(new.sum())
+                    ids.append(key)
+                    positions.append(v)
+                    slab_faces.append(f + offset)
+                    offset += len(key)
         del cells, cell_configs
         keys, joined = np.unique(np.concatenate(ids), return_inverse=True)
         vertices = np.empty((len(keys), 3))

@@ -7,7 +7,7 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def vertex_roots(faces: np.ndarray, count: int) -> np.ndarray:
     """Per vertex of ``count``, the root vertex of the connected piece its faces ``faces`` (m, 3) join it to (a
     vertex no face uses is its own piece)."""

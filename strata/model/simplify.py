@@ -49,7 +49,8 @@ and after: each would keep at least 4 faces of the budget and add nothing at the
 ``decimate_piece`` decimates an open piece of a closed surface (a slab of a hull, made and reduced one at a
 time by :func:`strata.capture.mi_surface.extract_surface`): the vertices of its border edges are locked (no
 collapse touches them, no loop through them is cut), so the reduced pieces join along their borders, and a
-final ``decimate`` of the joined surface does the cost-ordered part.
+final ``decimate`` of the joined surface does the cost-ordered part. Every kernel releases the GIL (numba's
+``nogil``), so that the slabs decimate on several threads at once.
 """
 
 from __future__ import annotations
@@ -75,7 +76,7 @@ MAX_LOOP = 3.0
 SPECK = 1.0
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _add_plane(V, F, f, Q, t):
     """Add face f's plane quadric (weighted by its area) to Q[t]."""
     i, j, k = F[f, 0], F[f, 1], F[f, 2]
@@ -96,26 +97,26 @@ def _add_plane(V, F, f, Q, t):
             m += 1
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _face_quadrics(V, F, Q):
     for f in range(len(F)):
         for c in range(3):
             _add_plane(V, F, f, Q, F[f, c])
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _summed(Q, u, v):
     return (Q[u, 0] + Q[v, 0], Q[u, 1] + Q[v, 1], Q[u, 2] + Q[v, 2], Q[u, 3] + Q[v, 3], Q[u, 4] + Q[v, 4],
             Q[u, 5] + Q[v, 5], Q[u, 6] + Q[v, 6], Q[u, 7] + Q[v, 7], Q[u, 8] + Q[v, 8], Q[u, 9] + Q[v, 9])
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _error(q, x, y, z):
     return (q[0] * x * x + 2 * q[1] * x * y + 2 * q[2] * x * z + 2 * q[3] * x + q[4] * y * y + 2 * q[5] * y * z
             + 2 * q[6] * y + q[7] * z * z + 2 * q[8] * z + q[9])
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _best_point(Q, V, u, v):
     """(x, y, z, error): the point minimizing Q_u + Q_v (if well conditioned and within one edge length of
     the edge's midpoint), else the best of u, v and their midpoint.
@@ -154,7 +155,7 @@ def _best_point(Q, V, u, v):
     return best
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _slot_cost(Q, V, F, f, j):
     """Cost of face f's edge j (F[f, j] → F[f, j + 1]) where that face is its candidate slot, else ∞."""
     u, v = F[f, j], F[f, (j + 1) % 3]
@@ -163,14 +164,14 @@ def _slot_cost(Q, V, F, f, j):
     return _best_point(Q, V, u, v)[3]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _all_costs(Q, V, F, cost):
     for f in range(len(F)):
         for j in range(3):
             cost[3 * f + j] = _slot_cost(Q, V, F, f, j)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _pieces(V, F, nv):
     """Per face, its connected piece (a root vertex); per vertex root, the piece's box diagonal and area."""
     parent = vertex_roots(F, nv)
@@ -209,7 +210,7 @@ def _specks(V: np.ndarray, F: np.ndarray, target_faces: int, speck: float,
     return edge, small[piece]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _copy_faces(src, drop, dst):
     """Copy the faces of src not dropped into dst; how many."""
     count = 0
@@ -220,7 +221,7 @@ def _copy_faces(src, drop, dst):
     return count
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _first_use(F, nv):
     """New index of each vertex, in order of first use by the faces (in place on F); unused ones last."""
     new = np.full(nv, -1, dtype=np.int32)
@@ -239,7 +240,7 @@ def _first_use(F, nv):
     return new
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _incidence(F, nv, head, nxt):
     """Linked lists of each vertex's corners (node 3f + j) over the faces."""
     for f in range(len(F)):
@@ -250,7 +251,7 @@ def _incidence(F, nv, head, nxt):
             head[v] = node
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _lock_border(F, head, nxt, nv, locked):
     """Lock both vertices of every edge that only one face has."""
     for a in range(nv):
@@ -269,7 +270,7 @@ def _lock_border(F, head, nxt, nv, locked):
             node = nxt[node]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _candidates(alive, cost, n_faces):
     """The finite-cost slots of the living faces and their costs."""
     count = 0
@@ -292,12 +293,12 @@ def _candidates(alive, cost, n_faces):
     return slots, costs
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _has(F, f, w):
     return F[f, 0] == w or F[f, 1] == w or F[f, 2] == w
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _keeps_faces(V, F, head, nxt, moving, other, px, py, pz):
     """Whether moving vertex ``moving`` to p flips or degenerates none of its faces that lack ``other``."""
     node = head[moving]
@@ -321,7 +322,7 @@ def _keeps_faces(V, F, head, nxt, moving, other, px, py, pz):
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _has_face(F, head, nxt, a, b, c):
     """Whether a living face of vertex a also has vertices b and c."""
     node = head[a]
@@ -333,7 +334,7 @@ def _has_face(F, head, nxt, a, b, c):
     return False
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _unlink_face(F, head, nxt, w, f):
     """Remove face f's corner from vertex w's list."""
     prev = -1
@@ -349,7 +350,7 @@ def _unlink_face(F, head, nxt, w, f):
         node = nxt[node]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _corner_to(F, head, nxt, x, b):
     """The node (3f + j) of x's face that traverses x → b, or -1."""
     node = head[x]
@@ -361,7 +362,7 @@ def _corner_to(F, head, nxt, x, b):
     return -1
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _left_fan(F, head, nxt, x, p, s, left, count):
     """Append to ``left`` x's faces on the left of the path p → x → s (counter-clockwise about x from the face
     of x → s to the face of p → x); the new count, or -1 if the fan does not close within the buffer."""
@@ -377,7 +378,7 @@ def _left_fan(F, head, nxt, x, p, s, left, count):
     return -1
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _relabel_right(F, head, nxt, x, x_new, left, start, stop):
     """Move x's corners whose face is not in left[start:stop] to the new vertex x_new."""
     node = head[x]
@@ -400,7 +401,7 @@ def _relabel_right(F, head, nxt, x, x_new, left, start, stop):
     head[x], head[x_new] = keep, move
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _add_face(F, head, nxt, alive, f, a, b, c):
     F[f, 0], F[f, 1], F[f, 2] = a, b, c
     alive[f] = True
@@ -410,7 +411,7 @@ def _add_face(F, head, nxt, alive, f, a, b, c):
         head[F[f, j]] = node
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _visit_face(F, f, seen, mark, queue, count):
     """Queue face f's unseen vertices; the new count, or −1 when the queue is full."""
     for j in range(3):
@@ -424,7 +425,7 @@ def _visit_face(F, f, seen, mark, queue, count):
     return count
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _side_is_large(F, head, nxt, loop, fans, start, stop, seen, mark, queue):
     """Whether more than len(queue) vertices lie on the side of the loop that fans[start:stop] face: a cut
     that would split off a smaller piece (the cap around a low-valence vertex, a speck) is not made."""
@@ -447,7 +448,7 @@ def _side_is_large(F, head, nxt, loop, fans, start, stop, seen, mark, queue):
     return False
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _cut_loop(V, F, Q, head, nxt, alive, loop, n_vertices, n_faces, fans, seen, mark, queue):
     """Cut the surface along the loop of edges loop[0] → loop[1] → loop[2] → loop[0] (no face) and cap both
     sides: the loop's vertices keep their faces on its left, copies n_vertices.. take those on its right.
@@ -483,7 +484,7 @@ def _cut_loop(V, F, Q, head, nxt, alive, loop, n_vertices, n_faces, fans, seen, 
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _toward_neighbours(V, F, head, nxt, x, t):
     """Move x the fraction t toward the mean of its faces' other corners, unless a face would flip."""
     mean = np.zeros(3)
@@ -500,7 +501,7 @@ def _toward_neighbours(V, F, head, nxt, x, t):
         V[x] = p
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _refresh_costs(Q, V, F, head, nxt, cost, x):
     """Recompute the slots of the edges at x (their cost changed, and so may have which slot is the candidate)."""
     node = head[x]
@@ -511,13 +512,13 @@ def _refresh_costs(Q, V, F, head, nxt, cost, x):
         node = nxt[node]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _loop_length(V, u, v, w):
     return (np.sqrt(((V[u] - V[v]) ** 2).sum()) + np.sqrt(((V[v] - V[w]) ** 2).sum())
             + np.sqrt(((V[w] - V[u]) ** 2).sum()))
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _collapse_pass(V, F, Q, head, nxt, cost, alive, order, threshold, moved, locked, pass_id, stamp, seen, tick,
                    alive_count, target, sizes, max_loop):
     """Collapse the edges of ``order`` (cheapest first) that are still at most ``threshold`` and valid; cut

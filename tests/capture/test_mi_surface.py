@@ -9,6 +9,7 @@ import trimesh
 from strata.capture import mi_surface
 from strata.capture.marching_intersections import Grid, carve, initial_hull
 from strata.capture.mi_surface import EDGES, extract_surface, triangle_table
+from strata.model.simplify import decimate_piece
 
 
 def test_table_uses_only_mixed_edges_and_empty_for_uniform_cubes():
@@ -96,3 +97,18 @@ def test_a_streamed_surface_joins_its_slabs_into_the_same_surface(sphere_views, 
     assert len(slabs) > 5 and abs(sum(slabs) - 1) < 1e-9
     assert len(streamed.vertices) == len(whole.vertices) and len(streamed.faces) == len(whole.faces)
     assert _faces_by_position(streamed.vertices, streamed.faces) == _faces_by_position(whole.vertices, whole.faces)
+
+
+def test_slabs_reduced_on_two_threads_join_as_on_one(sphere_views, monkeypatch):
+    """The slabs are decimated on worker threads; the joined surface must not depend on how many."""
+    cams, masks = sphere_views
+    hull = carve(Grid(np.full(3, -1.2), np.full(3, 1.2), 40), cams, masks, line_tolerance=0.0)
+    monkeypatch.setattr(mi_surface, "SLAB_FACES", 1000)
+    reduce = lambda v, f, share: decimate_piece(v, f, max(4, round(2000 * share)))  # noqa: E731
+    joined = []
+    for threads in (1, 2):
+        monkeypatch.setattr(mi_surface.numba, "get_num_threads", lambda t=threads: t)
+        joined.append(extract_surface(hull, reduce))
+    np.testing.assert_array_equal(joined[0].vertices, joined[1].vertices)
+    np.testing.assert_array_equal(joined[0].faces, joined[1].faces)
+    assert len(joined[0].faces) < 4000 and trimesh.Trimesh(joined[0].vertices, joined[0].faces).is_watertight
