@@ -36,6 +36,7 @@ from numba import njit, prange
 
 from strata.capture.marching_intersections import MIHull
 from strata.core.components import vertex_roots
+from strata.core.profile import release_freed_memory
 
 # Corner c of a cube sits at offset (c & 1, c >> 1 & 1, c >> 2 & 1).
 CORNERS = np.array([[c & 1, (c >> 1) & 1, (c >> 2) & 1] for c in range(8)], dtype=np.int64)
@@ -542,7 +543,7 @@ class HullSurface:
 # on worker threads, one per numba thread, several slabs at once: it may share no state between calls, and
 # gains from the threads only where it releases the GIL (numba's nogil kernels do).
 SlabReducer = Callable[[np.ndarray, np.ndarray, float], tuple[np.ndarray, np.ndarray, np.ndarray]]
-SLAB_FACES = 500_000  # triangles per slab when the surface is streamed
+SLAB_FACES = 250_000  # triangles per slab when the surface is streamed
 
 
 def extract_surface(hull: MIHull, reduce: SlabReducer | None = None) -> HullSurface:
@@ -612,31 +613,40 @@ def extract_surface(hull: MIHull, reduce: SlabReducer | None = None) -> HullSurf
         interpolated = len(midpoint_codes)
     else:
         total = int(first[-1])
+        workers = max(1, numba.get_num_threads())
         bounds = np.searchsorted(first, np.arange(0, total, SLAB_FACES), side="right") - 1
         bounds = np.unique(np.concatenate([bounds, [len(cells)]]))
 
         def reduced(raw: np.ndarray, share: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
             keys, local = np.unique(raw, return_inverse=True)
             v, f, origin = reduce(place(keys), local.reshape(-1, 3), share)
+            release_freed_memory()
             return keys[np.maximum(origin, 0)], origin < 0, v, f, int(np.searchsorted(keys, 0))
 
         # Slabs are emitted here and reduced on worker threads (the reducer releases the GIL), at most
-        # ``workers`` of them waiting, so memory stays a few slabs' worth.
-        workers = max(1, numba.get_num_threads())
-        ids, positions, slab_faces, interpolated, fresh, offset = [], [], [], 0, n_crossings, 0
+        # ``workers`` slabs made and not yet reduced at a time, so memory stays a few slabs' worth.
+        ids, positions, slab_faces = [], [], []
+        counts = {"interpolated": 0, "fresh": n_crossings, "offset": 0}
+
+        def join(slab: Future) -> None:
+            key, new, v, f, midpoints = slab.result()
+            counts["interpolated"] += midpoints  # a border midpoint counts once per slab
+            key[new] = counts["fresh"] + np.arange(int(new.sum()))  # copies made by handle cuts: ids of their own
+            counts["fresh"] += int(new.sum())
+            ids.append(key)
+            positions.append(v)
+            slab_faces.append(f + counts["offset"])
+            counts["offset"] += len(key)
+
         with ThreadPoolExecutor(workers) as pool:
             waiting: deque[Future] = deque()
             for start, stop in itertools.pairwise(bounds):
+                while len(waiting) >= workers:
+                    join(waiting.popleft())
                 waiting.append(pool.submit(reduced, emit(start, stop), (first[stop] - first[start]) / total))
-                while len(waiting) > (workers if stop < len(cells) else 0):
-                    key, new, v, f, midpoints = waiting.popleft().result()
-                    interpolated += midpoints  # a border midpoint counts once per slab
-                    key[new] = fresh + np.arange(int(new.sum()))  # copies made by handle cuts: ids of their own
-                    fresh += int(new.sum())
-                    ids.append(key)
-                    positions.append(v)
-                    slab_faces.append(f + offset)
-                    offset += len(key)
+            while waiting:
+                join(waiting.popleft())
+        interpolated = counts["interpolated"]
         del cells, cell_configs
         keys, joined = np.unique(np.concatenate(ids), return_inverse=True)
         vertices = np.empty((len(keys), 3))
