@@ -286,8 +286,9 @@ def _across_mixed_faces(ci, cj, ck, cfg, n, out):
 
 
 @njit(cache=True)
-def _slab_missing(si, n, cand, configs, counts, cap_off, out, o, write):
-    """Cells across a mixed face of slab si's candidates that are not candidates themselves."""
+def _slab_missing(si, n, cand, configs, counts, cap_off, missing):
+    """Mark in ``missing`` (a bit per face of each candidate of slab si, in ``_across_mixed_faces``' order) the
+    cells across a mixed face that are not candidates themselves; how many."""
     m = n + 1
     ci = si - 1
     found = 0
@@ -301,8 +302,7 @@ def _slab_missing(si, n, cand, configs, counts, cap_off, out, o, write):
             ni, nj, nk = across[t, 0], across[t, 1], across[t, 2]
             sj = ni + 1
             if not _in_slab((nj + 1) * m + (nk + 1), cand, cap_off[sj], cap_off[sj] + counts[sj]):
-                if write:
-                    out[o + found] = _cell_id(ni, nj, nk, m)
+                missing[q] |= 1 << t
                 found += 1
     return found
 
@@ -312,16 +312,28 @@ def _missing_neighbours(n, cand, configs, counts, cap_off):
     """Global ids of cells across a mixed face of a candidate that are not candidates (with repeats).
 
     They exist only where the ray families disagree about a sample; growing into them keeps the surface
-    closed.
+    closed. The search marks them (one pass), then only the marked candidates are visited again.
     """
+    m = n + 1
     found = np.zeros(n + 2, dtype=np.int64)
-    dummy = np.empty(0, dtype=np.int64)
+    missing = np.zeros(len(cand), dtype=np.uint8)
     for si in prange(n + 1):
-        found[si + 1] = _slab_missing(si, n, cand, configs, counts, cap_off, dummy, 0, False)
+        found[si + 1] = _slab_missing(si, n, cand, configs, counts, cap_off, missing)
     starts = np.cumsum(found)
     out = np.empty(starts[-1], dtype=np.int64)
     for si in prange(n + 1):
-        _slab_missing(si, n, cand, configs, counts, cap_off, out, starts[si], True)
+        if found[si + 1] == 0:
+            continue
+        o = starts[si]
+        across = np.empty((6, 3), dtype=np.int64)
+        for q in range(cap_off[si], cap_off[si] + counts[si]):
+            if missing[q] == 0:
+                continue
+            cj, ck = cand[q] // m - 1, cand[q] % m - 1
+            for t in range(_across_mixed_faces(si - 1, cj, ck, configs[q], n, across)):
+                if missing[q] >> t & 1:
+                    out[o] = _cell_id(across[t, 0], across[t, 1], across[t, 2], m)
+                    o += 1
     return out
 
 
