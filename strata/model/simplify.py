@@ -67,8 +67,10 @@ PASS_FRACTION = 1.0
 # Passes go through their edges in memory order while the mesh has more than this many times the target's
 # faces (cache-friendly, and at those errors the order hardly matters), cheapest first after that.
 COARSE_RATIO = 8
-# The same for the slabs of decimate_piece, which a final decimate follows: memory order all the way.
-PIECE_COARSE_RATIO = 0
+# The same for the slabs of decimate_piece, which a final decimate follows: memory order until twice the slab's
+# target (cost order after that cost no time on lego's 250k-face slabs and took the final surface's mean distance
+# from 5.67 to 4.95 × 10⁻⁴ of the diagonal; docs/architecture.md, scale).
+PIECE_COARSE_RATIO = 2
 # A loop is cut only where more than this many vertices lie on either side of it.
 SMALL_PIECE = 32
 # Defaults of decimate, in edges of the target resolution: the longest loop cut, the largest speck dropped.
