@@ -637,18 +637,18 @@ def extract_surface(hull: MIHull, reduce: SlabReducer | None = None) -> HullSurf
 
         # Slabs are emitted here and reduced on worker threads (the reducer releases the GIL), at most
         # ``workers`` slabs made and not yet reduced at a time, so memory stays a few slabs' worth.
-        ids, positions, slab_faces = [], [], []
-        counts = {"interpolated": 0, "fresh": n_crossings, "offset": 0}
+        ids, positions, slab_faces, interpolated, fresh, offset = [], [], [], 0, n_crossings, 0
 
         def join(slab: Future) -> None:
+            nonlocal interpolated, fresh, offset
             key, new, v, f, midpoints = slab.result()
-            counts["interpolated"] += midpoints  # a border midpoint counts once per slab
-            key[new] = counts["fresh"] + np.arange(int(new.sum()))  # copies made by handle cuts: ids of their own
-            counts["fresh"] += int(new.sum())
+            interpolated += midpoints  # a border midpoint counts once per slab
+            key[new] = fresh + np.arange(int(new.sum()))  # copies made by handle cuts: ids of their own
+            fresh += int(new.sum())
             ids.append(key)
             positions.append(v)
-            slab_faces.append(f + counts["offset"])
-            counts["offset"] += len(key)
+            slab_faces.append(f + offset)
+            offset += len(key)
 
         with ThreadPoolExecutor(workers) as pool:
             waiting: deque[Future] = deque()
@@ -658,7 +658,6 @@ def extract_surface(hull: MIHull, reduce: SlabReducer | None = None) -> HullSurf
                 waiting.append(pool.submit(reduced, emit(start, stop), (first[stop] - first[start]) / total))
             while waiting:
                 join(waiting.popleft())
-        interpolated = counts["interpolated"]
         del cells, cell_configs
         keys, joined = np.unique(np.concatenate(ids), return_inverse=True)
         vertices = np.empty((len(keys), 3))

@@ -49,7 +49,7 @@ and after: each would keep at least 4 faces of the budget and add nothing at the
 ``decimate_piece`` decimates an open piece of a closed surface (a slab of a hull, made and reduced one at a
 time by :func:`strata.capture.mi_surface.extract_surface`): the vertices of its border edges are locked (no
 collapse touches them, no loop through them is cut), so the reduced pieces join along their borders, and a
-final ``decimate`` of the joined surface does the cost-ordered part. Every kernel releases the GIL (numba's
+final ``decimate`` of the joined surface does the rest. Every kernel releases the GIL (numba's
 ``nogil``), so that the slabs decimate on several threads at once.
 """
 
