@@ -33,7 +33,7 @@ from strata.core.outputs import atomic_path
 from strata.core.profile import StageLog
 from strata.eval.silhouette import reprojection_iou
 from strata.exchange.model_file import write_displaced_glb, write_model_glb
-from strata.model.capture_model import FULL_CHROMA_SIDE, LARGEST_BASIS, CaptureConfig, build_capture_model
+from strata.model.capture_model import FULL_CHROMA_SIDE, LARGEST_BASIS, CaptureConfig, basis_for, build_capture_model
 from strata.model.depth_fusion import MVSConfig
 from strata.model.plane_sweep import SweepConfig
 from strata.model.silhouette_offset import MAX_OFFSET
@@ -224,8 +224,12 @@ def run(args: argparse.Namespace) -> int:
         else:
             write_model_glb(args.output, result.model, result.orientation)
         entry["bytes"] = args.output.stat().st_size
+    counts = result.model.basis_counts
+    flat = [name for name, k, asked in zip("YUV", counts, basis_for(len(capture)), strict=True) if asked and not k] \
+        if config.basis is None else []
     print(f"model {args.output}: {len(capture)} views, {len(result.model.mesh.faces)} faces, "
-          f"{result.atlas.summary()}, basis {'/'.join(map(str, result.model.basis_counts))}")
+          f"{result.atlas.summary()}, basis {'/'.join(map(str, counts))}"
+          + (f" ({' and '.join(flat)} hardly vary with the view: their mean alone)" if flat else ""))
     if result.displacement is not None:
         dmap = result.displacement
         print(f"  meso: displacement {dmap.size[1]}×{dmap.size[0]}, scale {dmap.scale:.4g}, "

@@ -31,7 +31,7 @@ from strata.core.outputs import atomic_path
 from strata.core.profile import StageLog
 from strata.eval.plots import plot_psnr_vs_size
 from strata.eval.relight import folds
-from strata.eval.views import DEFAULT_BASES, merge, methods_for, score_views, summarize
+from strata.eval.views import AUTO, DEFAULT_BASES, Size, merge, methods_for, score_views, summarize
 from strata.exchange.model_file import read_model_glb
 from strata.model.capture_model import capture_surfaces, texture_views
 from strata.model.exposure import corrected, estimate_exposure
@@ -42,10 +42,14 @@ from strata.render.scene import GRANULARITIES
 PICTURES = 3
 
 
-def parse_bases(text: str) -> tuple[tuple[int, ...], ...]:
-    """``Y,U,V[/F]:…``: basis sizes, each with its chroma factor F where given."""
-    sizes = []
+def parse_bases(text: str) -> tuple[Size, ...]:
+    """``Y,U,V[/F]:…``: basis sizes, each with its chroma factor F where given; ``auto``: what strata capture
+    chooses."""
+    sizes: list[Size] = []
     for part in filter(None, text.split(":")):
+        if part == AUTO:
+            sizes.append(AUTO)
+            continue
         counts, slash, factor = part.partition("/")
         if slash and factor not in ("1", "2"):
             raise argparse.ArgumentTypeError(f"expected a chroma factor of 1 or 2 after '/', got {part!r}")
@@ -71,7 +75,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     views.add_argument("--folds", type=int, metavar="F", help="run only the first F folds")
     views.add_argument("--bases", type=parse_bases, default=DEFAULT_BASES, metavar="Y,U,V[/F]:…",
                        help="dynamic-texture sizes, each with its chroma factor F (1 or 2; default --chroma-factor), "
-                            "e.g. 16,8,8:16,4,4/2 (default 4,2,2:8,4,4:16,8,8)")
+                            "or auto (what strata capture chooses for the training views), e.g. "
+                            "auto:16,8,8:16,4,4/2 (default 4,2,2:8,4,4:auto)")
     views.add_argument("--granularity", choices=GRANULARITIES, default="object",
                        help="where the dynamic texture takes its view direction (default object: as it was fitted, "
                             "one direction per photo)")

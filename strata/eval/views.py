@@ -23,7 +23,7 @@ import numpy as np
 from strata.core.camera import Camera
 from strata.core.colour import linear_to_srgb8
 from strata.eval.relight import masked_ssim, psnr
-from strata.model.capture_model import basis_for, chroma_factor_for
+from strata.model.capture_model import CaptureConfig, basis_for, chroma_factor_for, fitting_of
 from strata.model.displacement_bake import DisplacementMap
 from strata.model.dynamic_model import DynamicModel
 from strata.model.dynamic_texture import DynamicTextureConfig
@@ -34,9 +34,12 @@ from strata.render.scene import Granularity, Scene, SceneObject
 from strata.render.software import render
 from strata.render.vdtm import render_vdtm, vdtm_nbytes
 
-DEFAULT_BASES: tuple[tuple[int, int, int], ...] = ((4, 2, 2), (8, 4, 4), (16, 8, 8))
-# A size to score: basis images (Y, U, V), or (Y, U, V, F) with F the chroma planes' box factor.
-Size = tuple[int, ...]
+# A size to score: basis images (Y, U, V), or (Y, U, V, F) with F the chroma planes' box factor; or AUTO, what
+# `strata capture` chooses for the training views (:func:`~strata.model.capture_model.fitting_of`: its basis, and
+# the chroma's basis images only where the chroma varies with the view).
+Size = tuple[int, ...] | str
+AUTO = "auto"
+DEFAULT_BASES: tuple[Size, ...] = ((4, 2, 2), (8, 4, 4), AUTO)
 
 
 @dataclass(frozen=True, eq=False)
@@ -69,16 +72,21 @@ def methods_for(views: ViewTextures, mesh, bases: Sequence[Size] = DEFAULT_BASES
 
     methods = []
     spaces = (False, True) if camera_space else (False,)
-    def fitted(size: Size, space: bool) -> tuple[str, DynamicModel]:
-        f = size[3] if len(size) > 3 else chroma_factor_for(chroma_factor, views.size)
-        config = DynamicTextureConfig(basis=size[:3], factor=(1, f, f), missing=missing)
+    def fitted(size: Size, space: bool) -> tuple[str, str, DynamicModel]:
+        if size == AUTO:
+            config = fitting_of(CaptureConfig(missing=missing, chroma_factor=chroma_factor), len(views), views.size)
+        else:
+            f = size[3] if len(size) > 3 else chroma_factor_for(chroma_factor, views.size)
+            config = DynamicTextureConfig(basis=size[:3], factor=(1, f, f), missing=missing)
+        f = config.factor[1]
         suffix = ("" if f == 1 else f" chroma/{f}") + (" camera" if space else "")
-        return suffix, fit_view_dependent(views, mesh, config, camera_space=space).stored()
+        return ("auto " if size == AUTO else ""), suffix, fit_view_dependent(views, mesh, config,
+                                                                               camera_space=space).stored()
 
-    models = [("", model)] if model is not None else [
+    models = [("", "", model)] if model is not None else [
         fitted(b, space) for b in fitting_bases(bases, len(views)) for space in spaces]
-    for suffix, m in models:
-        methods.append(Method("DT " + "/".join(map(str, m.basis_counts)) + suffix, dynamic(m), m.nbytes()))
+    for prefix, suffix, m in models:
+        methods.append(Method(f"DT {prefix}" + "/".join(map(str, m.basis_counts)) + suffix, dynamic(m), m.nbytes()))
     flat = flat_model(views, mesh).stored()
     methods.append(Method("flat", dynamic(flat), flat.nbytes()))
     filled = views.filled()
@@ -89,9 +97,12 @@ def methods_for(views: ViewTextures, mesh, bases: Sequence[Size] = DEFAULT_BASES
 def fitting_bases(bases: Sequence[Size], views: int) -> list[Size]:
     """The sizes to fit from ``views`` training views: each of ``bases`` that fits, and one too large for
     the views shrunk as ``strata capture`` shrinks its default (:func:`~strata.model.capture_model.basis_for`;
-    a chroma factor kept); duplicates once."""
+    a chroma factor kept); :data:`AUTO` as it is; duplicates once."""
     out = []
     for b in bases:
+        if b == AUTO:
+            out += [] if AUTO in out else [AUTO]
+            continue
         counts = tuple(b[:3])
         b = tuple(b) if max(counts) < views else basis_for(views, counts) + tuple(b[3:])
         if b not in out:

@@ -62,6 +62,12 @@ def chroma_factor_for(requested: int | None, size: tuple[int, int]) -> int:
     return 1 if max(size) <= FULL_CHROMA_SIDE else 2
 
 
+# The automatic basis gives a chroma channel basis images only where its variation across the photos is at least
+# this fraction of the luma's (both per texel; :class:`~strata.model.dynamic_texture.DynamicTextureConfig`): the
+# grey Middlebury dinos' chroma varies 0.4–2 % as much, lego's and the demo turntable's 4.2–12 %.
+CHROMA_FLOOR = 0.03
+
+
 def basis_for(views: int, largest: tuple[int, int, int] = LARGEST_BASIS) -> tuple[int, int, int]:
     """The default basis for ``views`` photos: Y = min(16, views − 1) (m photos minus their mean span at most
     m − 1 directions, so a larger basis only pads with empty images), U = V = min(8, ⌈Y/2⌉), the 2 : 1 luma to
@@ -166,11 +172,13 @@ def refine_mesh(mesh: TriangleMesh, photos: Callable[[int], np.ndarray], masks: 
 
 
 def fitting_of(config: CaptureConfig, views: int, size: tuple[int, int]) -> DynamicTextureConfig:
-    """The dynamic texture's fit for ``views`` photos into an H×W atlas: the basis asked for or :func:`basis_for`
-    them, chroma at :func:`chroma_factor_for` the atlas."""
+    """The dynamic texture's fit for ``views`` photos into an H×W atlas: the basis asked for, or :func:`basis_for`
+    them with the chroma's basis images only where the chroma varies with the view (:data:`CHROMA_FLOOR`);
+    chroma at :func:`chroma_factor_for` the atlas."""
     f = chroma_factor_for(config.chroma_factor, size)
-    return DynamicTextureConfig(basis=config.basis if config.basis is not None else basis_for(views),
-                                factor=(1, f, f), missing=config.missing)
+    automatic = config.basis is None
+    return DynamicTextureConfig(basis=basis_for(views) if automatic else config.basis, factor=(1, f, f),
+                                missing=config.missing, chroma_floor=CHROMA_FLOOR if automatic else 0.0)
 
 
 def texture_views(mesh: TriangleMesh, photos: Callable[[int], np.ndarray], masks: Sequence[np.ndarray],

@@ -78,7 +78,9 @@ RELATIVE_EIGEN_FLOOR = 1e-6
 @dataclass(frozen=True)
 class DynamicTextureConfig:
     """Fitting options: basis images per channel (Y, U, V), box downsampling factor per channel, missing-texel
-    method, EM iteration limit and tolerance, and the texel chunk size of the streamed linear algebra."""
+    method, EM iteration limit and tolerance, the texel chunk size of the streamed linear algebra, and the
+    chroma floor (a chroma channel whose variation across the images is below this fraction of the luma's
+    gets no basis images, only its mean; 0: every channel gets what ``basis`` asks)."""
 
     basis: tuple[int, int, int] = (16, 4, 4)
     factor: tuple[int, int, int] = (1, 2, 2)
@@ -86,6 +88,7 @@ class DynamicTextureConfig:
     em_iterations: int = 30
     em_tolerance: float = 1e-4
     chunk_texels: int = 1 << 16
+    chroma_floor: float = 0.0
 
     def __post_init__(self) -> None:
         if len(self.basis) != 3 or any(int(k) != k or k < 0 for k in self.basis):
@@ -99,6 +102,8 @@ class DynamicTextureConfig:
                              "need em_iterations ≥ 1 and em_tolerance ≥ 0")
         if self.chunk_texels < 1:
             raise InputError("DynamicTextureConfig", "chunk_texels", "must be ≥ 1")
+        if not 0 <= self.chroma_floor < 1:
+            raise InputError("DynamicTextureConfig", "chroma_floor", f"must be in [0, 1), got {self.chroma_floor}")
 
 
 @dataclass(frozen=True)
@@ -503,8 +508,11 @@ def fit_dynamic_texture(load: Callable[[int], np.ndarray], count: int,
                     if missing is not None:
                         missing[c][i] = np.packbits(~valid)
                 del img, mask
-            channels += [_fit_channel(stacks, c, missing, sums[c], counts[c], channel_weights[c], low[c], count,
-                                      config) for c in group]
+            for c in group:  # in order: the chroma floor compares U and V with Y
+                luma = None if not channels or not len(channels[0].eigenvalues) else \
+                    _variation(channels[0].eigenvalues[0], channel_weights[0], low[0])
+                channels.append(_fit_channel(stacks, c, missing, sums[c], counts[c], channel_weights[c], low[c],
+                                             count, config, luma))
         finally:
             for s in stacks.values():
                 if isinstance(s, ScratchMatrix):
@@ -535,10 +543,20 @@ def _converted(img: np.ndarray, mask: np.ndarray | None, group: Sequence[int], l
     return out
 
 
+def _variation(first: float, weights: np.ndarray | None, shape: tuple[int, int]) -> float:
+    """A channel's first eigenvalue (its largest variation across the images) per unit of texel weight: an
+    eigenvalue sums over the texels, and a chroma channel at half resolution has a quarter of them (weighted,
+    each carries its block's summed weight)."""
+    return first / (float(weights.sum()) if weights is not None else shape[0] * shape[1])
+
+
 def _fit_channel(stacks: dict[int, Stack | None], c: int, missing: dict[int, np.ndarray] | None, sums: np.ndarray,
                  counts: np.ndarray, weights: np.ndarray | None, shape: tuple[int, int], count: int,
-                 config: DynamicTextureConfig) -> ChannelBasis:
-    """Channel c's mean, basis and coefficients from its stack, which is centred in place and then let go."""
+                 config: DynamicTextureConfig, luma: float | None = None) -> ChannelBasis:
+    """Channel c's mean, basis and coefficients from its stack, which is centred in place and then let go. A
+    chroma channel whose variation is below ``config.chroma_floor`` × ``luma`` (the fitted Y's) keeps its mean
+    alone: on a grey object its basis images fit noise (the Middlebury dinos' chroma varies 1–2 % as much as
+    their luma, lego's and the demo turntable's 4–12 %; docs/architecture.md, issue 12)."""
     stack, chunk = stacks[c], config.chunk_texels
     mean = np.divide(sums, counts, out=np.zeros_like(sums), where=counts > 0).astype(np.float32)
     miss = None if missing is None else missing[c]
@@ -548,6 +566,8 @@ def _fit_channel(stacks: dict[int, Stack | None], c: int, missing: dict[int, np.
     if config.missing == "em" and miss is not None:
         rounds, change = _em_fill(stack, miss, mean, k, config)
     lam, vec = top_eigenpairs(gram_matrix(stack, chunk, weights), k) if k else (np.zeros(0), np.zeros((count, 0)))
+    if c > 0 and len(lam) and luma is not None and _variation(lam[0], weights, shape) < config.chroma_floor * luma:
+        lam, vec = lam[:0], vec[:, :0]
     basis = _basis_from(stack, lam, vec) if len(lam) else np.zeros((0, shape[0] * shape[1]), dtype=np.float32)
     if isinstance(stack, ScratchMatrix):
         stack.close()

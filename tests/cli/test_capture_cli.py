@@ -19,6 +19,7 @@ from strata.core.images import read_image, read_mask, write_png
 from strata.eval.relight import psnr
 from strata.eval.silhouette import mask_iou
 from strata.exchange.model_file import read_any_glb, read_model_glb, read_model_rotation, write_model_glb
+from strata.model import capture_model
 from strata.model.displacement_bake import DisplacementMap
 from strata.render.frame_renderer import FrameRenderer
 from strata.render.scene import Scene, SceneObject
@@ -74,6 +75,18 @@ def test_the_defaults_work_on_sixteen_views(sixteen_views, tmp_path, run_bad):
     assert (np.abs(luma).reshape(len(luma), -1).max(axis=1) > 0).all()  # every image carries a direction
     line = run_bad(["capture", str(sixteen_views), "-o", str(tmp_path / "n.glb"), "--basis", "16,4,4", *SMALL])
     assert "--basis: basis: at most 15 basis images from 16 views" in line  # an explicit basis is taken as asked
+
+
+def test_chroma_below_the_floor_keeps_its_mean_alone_and_the_summary_says_so(sixteen_views, tmp_path, capsys,
+                                                                             monkeypatch):
+    # the synthetic object is coloured (its chroma passes the real floor, above); a floor it cannot pass drops both
+    monkeypatch.setattr(capture_model, "CHROMA_FLOOR", 0.99)
+    out = tmp_path / "m.glb"
+    assert main(["capture", str(sixteen_views), "-o", str(out), *SMALL]) == 0
+    assert read_model_glb(out).basis_counts == (15, 0, 0)
+    assert "basis 15/0/0 (U and V hardly vary with the view: their mean alone)" in capsys.readouterr().out
+    assert main(["capture", str(sixteen_views), "-o", str(out), *SMALL, "--basis", "6,3,3", "--overwrite"]) == 0
+    assert read_model_glb(out).basis_counts == (6, 3, 3)  # an explicit basis is taken as asked
 
 
 def test_the_silhouette_offset_can_be_switched_off_or_set(sixteen_views, tmp_path, capsys):
@@ -268,6 +281,7 @@ def test_eval_sizes_take_a_chroma_factor():
     from strata.cli.eval import parse_bases
 
     assert parse_bases("16,8,8:16,4,4/2") == ((16, 8, 8), (16, 4, 4, 2))
-    for bad in ("16,4,4/3", "16,4/2", "auto", "16,4,4/"):
+    assert parse_bases("auto:4,2,2") == ("auto", (4, 2, 2))
+    for bad in ("16,4,4/3", "16,4/2", "auto/2", "16,4,4/"):
         with pytest.raises(argparse.ArgumentTypeError):
             parse_bases(bad)

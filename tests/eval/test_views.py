@@ -4,16 +4,18 @@ from __future__ import annotations
 
 import pytest
 
-from strata.eval.views import DEFAULT_BASES, fitting_bases
+from strata.eval.views import AUTO, DEFAULT_BASES, fitting_bases
 from strata.model.capture_model import basis_for
 
 
 @pytest.mark.parametrize("views", range(2, 30))
-def test_every_size_fits_the_training_views_and_the_largest_is_the_capture_default(views):
+def test_every_size_fits_the_training_views_and_the_last_is_the_capture_default(views):
     sizes = fitting_bases(DEFAULT_BASES, views)
-    assert all(max(b) < views for b in sizes) and len(set(sizes)) == len(sizes)
-    assert sizes[-1] == basis_for(views)  # what `strata capture` would build from these views
-    assert [b for b in DEFAULT_BASES if max(b) < views] == [b for b in sizes if b in DEFAULT_BASES]
+    fixed = [b for b in sizes if b != AUTO]
+    assert all(max(b) < views for b in fixed) and len(set(sizes)) == len(sizes)
+    assert sizes[-1] == AUTO  # what `strata capture` would build from these views
+    assert [b for b in DEFAULT_BASES if b != AUTO and max(b) < views] == [b for b in fixed if b in DEFAULT_BASES]
+    assert fitting_bases(((16, 8, 8),), views) == [(16, 8, 8) if views > 16 else basis_for(views)]
 
 
 @pytest.mark.parametrize("views", [5, 12, 40])

@@ -9,12 +9,14 @@ import pytest
 from strata.core.profile import StageLog
 from strata.model import texture_warp
 from strata.model.capture_model import (
+    CHROMA_FLOOR,
     LARGEST_BASIS,
     CaptureConfig,
     basis_for,
     build_capture_model,
     capture_surfaces,
     chroma_factor_for,
+    fitting_of,
 )
 from strata.model.displacement_bake import displaced_surface, surface_distance
 from strata.synthetic.turntable import object_sdf as turntable_sdf
@@ -37,6 +39,13 @@ def test_the_default_sizes_are_fixed_points():
     for basis in ((4, 2, 2), (8, 4, 4), (16, 8, 8)):
         assert basis_for(basis[0] + 1, basis) == basis
         assert basis_for(100, basis) == basis
+
+
+def test_only_the_automatic_basis_drops_chroma_that_does_not_vary():
+    automatic = fitting_of(CaptureConfig(), 12, (512, 512))
+    assert automatic.basis == basis_for(12) and automatic.chroma_floor == CHROMA_FLOOR > 0
+    asked = fitting_of(CaptureConfig(basis=(6, 3, 3)), 12, (512, 512))
+    assert asked.basis == (6, 3, 3) and asked.chroma_floor == 0  # a basis the user asked for is what they get
 
 
 @pytest.fixture(scope="module")

@@ -210,3 +210,38 @@ def test_bad_texel_weights_are_refused():
     for weights in (np.ones((6, 6)), np.full((6, 7), -1.0), np.full((6, 7), np.nan)):
         with pytest.raises(InputError, match="texel weights"):
             fit_dynamic_texture(stack.__getitem__, len(stack), texel_weights=weights)
+
+
+def _yuv_stack(m: int, chroma: float, seed: int = 5) -> np.ndarray:
+    """m images (linear RGB) whose luma varies along 4 patterns by 0.1 and whose U and V each vary along 3 by
+    ``chroma`` across them."""
+    rng = np.random.default_rng(seed)
+    h, w = 16, 18
+    yuv = np.empty((m, h, w, 3))
+    for c, (level, size, rank) in enumerate(((0.4, 0.1, 4), (0.02, chroma, 3), (0.02, chroma, 3))):
+        yuv[..., c] = level + size * np.tensordot(rng.normal(size=(m, rank)), rng.normal(size=(rank, h, w)), axes=1)
+    return (yuv @ YUV_TO_RGB.T).astype(np.float32)
+
+
+@pytest.mark.parametrize("factor", [1, 2])
+@pytest.mark.parametrize("weighted", [False, True])
+def test_chroma_that_hardly_varies_gets_no_basis_images_under_the_floor(factor, weighted):
+    weights = np.random.default_rng(6).uniform(0.5, 2.0, (16, 18)) if weighted else None
+    for chroma, kept in ((0.01, False), (0.03, True)):  # (0.01 / 0.1)² = 1 % and 9 % of the luma's variation
+        stack = _yuv_stack(10, chroma)
+        floored = fit_dynamic_texture(stack.__getitem__, len(stack), DynamicTextureConfig(
+            basis=(4, 3, 3), factor=(1, factor, factor), chroma_floor=0.03), texel_weights=weights)
+        plain = fit_dynamic_texture(stack.__getitem__, len(stack), DynamicTextureConfig(
+            basis=(4, 3, 3), factor=(1, factor, factor)), texel_weights=weights)
+        counts = [len(ch.basis) for ch in floored.channels]
+        assert counts == ([4, 3, 3] if kept else [4, 0, 0]), (chroma, counts)
+        assert [len(ch.basis) for ch in plain.channels] == [4, 3, 3]
+        for a, b in zip(floored.channels, plain.channels, strict=True):  # the means and the luma are the same fit
+            np.testing.assert_array_equal(a.mean, b.mean)
+        np.testing.assert_array_equal(floored.channels[0].basis, plain.channels[0].basis)
+
+
+def test_the_chroma_floor_must_be_a_fraction():
+    for floor in (-0.1, 1.0, float("nan")):
+        with pytest.raises(InputError, match="chroma_floor"):
+            DynamicTextureConfig(chroma_floor=floor)
