@@ -36,6 +36,11 @@ Missing texels (invalid in an image's mask, or outside it for every full-resolut
 
 Texels valid in no image at all get the value 0 (no observation to fill from).
 
+**Chroma floor** (``chroma_floor`` φ). The channels are fitted Y first. A chroma channel c whose first
+eigenvalue per unit of texel weight (texel count, or with camera-space weights their sum) is below φ times the
+luma's, λ₁(c)/n_c < φ λ₁(Y)/n_Y, keeps its mean alone: its largest variation across the images is too small
+to be worth basis images (a grey object's chroma under changing view).
+
 **Camera space** (thesis §7.1.3; ``texel_weights``). The fit above minimises the error of the *texels*, each
 texel counting once. What a viewer sees is the error of the *pictures*, in which a texel counts as often as
 the photo pixels it covers: with a per-texel weight w_t (the pixels it covers summed over the views,
