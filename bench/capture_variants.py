@@ -3,10 +3,10 @@
 Variants: the hull alone (``hull``), the hull carved by multi-view stereo (``mvs``), and each with the meso tier
 (``meso``, ``mvs+meso``: the full-resolution surface baked onto the ``--faces`` base as a displacement map, the
 photos warped through it, DT and flat drawn by the CPU ray caster). For each variant and fold the model is built
-from the training views (the default basis for them) and every held-out view is scored as ``strata eval views``
-scores it: masked PSNR and SSIM of the 8-bit render; bytes are the texture's (VDTM: every view's), beside the
-displacement's raw image bytes for the meso variants. With ``--picture`` the first fold's first two held-out
-views are drawn as photo | DT of each variant.
+from the training views (the basis ``strata capture`` chooses for them) and every held-out view is scored as
+``strata eval views`` scores it: masked PSNR and SSIM of the 8-bit render; bytes are the texture's (VDTM: every
+view's), beside the displacement's raw image bytes for the meso variants. With ``--picture`` the first fold's
+first two held-out views are drawn as photo | DT of each variant.
 
     OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/capture_variants.py ../shared/data/middlebury_dinoSparseRing \\
         --threshold 0.19 --holdout 4 --faces 2000 --picture bench/out/dino_variants.png
@@ -26,8 +26,8 @@ from strata.capture.formats import load_capture
 from strata.capture.segment import threshold_recipe
 from strata.core.profile import StageLog
 from strata.eval.relight import folds
-from strata.eval.views import merge, methods_for, score_views, summarize
-from strata.model.capture_model import CaptureConfig, basis_for, capture_surfaces, texture_views
+from strata.eval.views import AUTO, merge, methods_for, score_views, summarize
+from strata.model.capture_model import CaptureConfig, capture_surfaces, texture_views
 from strata.model.depth_fusion import MVSConfig
 
 VARIANTS = {"hull": (False, False), "mvs": (True, False), "meso": (False, True), "mvs+meso": (True, True)}
@@ -46,7 +46,7 @@ def run_variant(capture, masks, held, config: CaptureConfig, keep: int):
     mesh, full = capture_surfaces(cams, train_masks, config, log, photos=photo)
     atlas, views, _, dmap = texture_views(mesh, photo, train_masks, cams, config, log,
                                           high=full if config.meso else None)
-    methods = methods_for(views, atlas.mesh, (basis_for(len(cams)),), displacement=dmap)
+    methods = methods_for(views, atlas.mesh, (AUTO,), displacement=dmap)
     scores, tiles = score_views(methods, [capture.cameras[i] for i in held], [capture.image(i) for i in held],
                                 [masks[i] for i in held], keep=keep)
     # as the file stores them before PNG compression: 16-bit heights and two 8-bit RGB normal maps (model, tangent)
