@@ -75,7 +75,7 @@ def main() -> None:
     base = CaptureConfig(faces=args.faces, memory=None)
     print(f"{args.capture.name}: {len(capture)} views, {len(held_folds)} fold(s) of {len(held_folds[0])} held out, "
           f"--faces {args.faces}")
-    print(f"  {'variant':9s} {'method':10s} {'PSNR dB':>8s} {'SSIM':>7s} {'bytes':>11s} {'meso bytes':>11s}  time")
+    print(f"  {'variant':9s} {'method':16s} {'PSNR dB':>8s} {'SSIM':>7s} {'bytes':>11s} {'meso bytes':>11s}  time")
     columns = []
     for name in names:
         mvs, meso = VARIANTS[name]
@@ -88,7 +88,7 @@ def main() -> None:
                 columns.append((name, tiles))
         seconds = time.perf_counter() - started
         for row in summarize(total):
-            print(f"  {name:9s} {row['method']:10s} {row['psnr']:8.2f} {row['ssim']:7.4f} {row['bytes']:11d} "
+            print(f"  {name:9s} {row['method']:16s} {row['psnr']:8.2f} {row['ssim']:7.4f} {row['bytes']:11d} "
                   f"{meso_bytes if not row['method'].startswith('VDTM') else 0:11d}  {seconds:.0f} s", flush=True)
     if args.picture is not None:
         rows = []
