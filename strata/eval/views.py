@@ -57,10 +57,11 @@ def methods_for(views: ViewTextures, mesh, bases: Sequence[Size] = DEFAULT_BASES
                 chroma_factor: int | None = None) -> list[Method]:
     """DT at each basis size (or the given ``model``), flat texture and VDTM, all on ``mesh`` (atlased); the DT
     drawn at ``granularity``; a size's chroma planes at its own factor F, else ``chroma_factor`` or as
-    ``strata capture`` chooses for the atlas (named "DT Y/U/V chroma/F" where F is not 1); with
-    ``camera_space``, each size also fitted in camera space ("DT … camera"); with ``displacement`` (over
-    ``mesh``), DT and flat are drawn as three-tier models, looked up where each pixel's ray hits the displaced
-    surface (the CPU ``software-tetra`` caster; VDTM stays on ``mesh``)."""
+    ``strata capture`` chooses for the atlas (named "DT Y/U/V chroma/F" where F is not 1; :data:`AUTO` as
+    "DT auto Y/U/V", the counts it came to); with ``camera_space``, each size also fitted in camera space
+    ("DT … camera"); with ``displacement`` (over ``mesh``), DT and flat are drawn as three-tier models, looked
+    up where each pixel's ray hits the displaced surface (the CPU ``software-tetra`` caster; VDTM stays on
+    ``mesh``)."""
     caster = FrameRenderer("software-tetra") if displacement is not None else None
 
     def dynamic(m: DynamicModel) -> Callable[[Camera], np.ndarray]:
