@@ -23,10 +23,9 @@ import numpy as np
 from strata.core.camera import Camera
 from strata.core.colour import linear_to_srgb8
 from strata.eval.relight import masked_ssim, psnr
-from strata.model.capture_model import CaptureConfig, basis_for, chroma_factor_for, fitting_of
+from strata.model.capture_model import CaptureConfig, basis_for, fitting_of
 from strata.model.displacement_bake import DisplacementMap
 from strata.model.dynamic_model import DynamicModel
-from strata.model.dynamic_texture import DynamicTextureConfig
 from strata.model.view_dependent import fit_view_dependent, flat_model
 from strata.model.view_textures import ViewTextures
 from strata.render.frame_renderer import FrameRenderer
@@ -74,15 +73,13 @@ def methods_for(views: ViewTextures, mesh, bases: Sequence[Size] = DEFAULT_BASES
     methods = []
     spaces = (False, True) if camera_space else (False,)
     def fitted(size: Size, space: bool) -> tuple[str, str, DynamicModel]:
-        if size == AUTO:
-            config = fitting_of(CaptureConfig(missing=missing, chroma_factor=chroma_factor), len(views), views.size)
-        else:
-            f = size[3] if len(size) > 3 else chroma_factor_for(chroma_factor, views.size)
-            config = DynamicTextureConfig(basis=size[:3], factor=(1, f, f), missing=missing)
+        auto = size == AUTO  # else the counts, and their chroma factor where given
+        asked = CaptureConfig(basis=None if auto else size[:3], missing=missing,
+                              chroma_factor=size[3] if not auto and len(size) > 3 else chroma_factor)
+        config = fitting_of(asked, len(views), views.size)  # as strata capture fits them
         f = config.factor[1]
         suffix = ("" if f == 1 else f" chroma/{f}") + (" camera" if space else "")
-        return ("auto " if size == AUTO else ""), suffix, fit_view_dependent(views, mesh, config,
-                                                                               camera_space=space).stored()
+        return ("auto " if auto else ""), suffix, fit_view_dependent(views, mesh, config, camera_space=space).stored()
 
     models = [("", "", model)] if model is not None else [
         fitted(b, space) for b in fitting_bases(bases, len(views)) for space in spaces]
