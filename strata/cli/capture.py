@@ -71,23 +71,23 @@ def add_capture_options(parser: argparse.ArgumentParser) -> None:
                              "fronto-parallel")
     parser.add_argument("--offset", type=offset_value, default=None, metavar="auto|T",
                         help="move the decimated surface T grid spacings along its normals to fit the silhouettes "
-                             f"(0..{MAX_OFFSET}; default auto: the T of least silhouette mismatch in the photos; "
-                             "0: off)")
+                             f"(-{MAX_OFFSET}..{MAX_OFFSET}, negative inward; default auto: the T of least "
+                             "silhouette mismatch in the photos; 0: off)")
     parser.add_argument("--meso", action="store_true",
                         help="three tiers: bake the full-resolution surface (the hull's, or the carved one with --mvs) "
                              "onto the --faces base as a displacement map, and warp the photos through it")
 
 
 def offset_value(text: str) -> float | None:
-    """``--offset``: None for auto, else grid spacings in 0..MAX_OFFSET."""
+    """``--offset``: None for auto, else grid spacings in −MAX_OFFSET..MAX_OFFSET."""
     if text == "auto":
         return None
     try:
         value = float(text)
     except ValueError:
         value = float("nan")
-    if not 0 <= value <= MAX_OFFSET:
-        raise argparse.ArgumentTypeError(f"expected auto or grid spacings in 0..{MAX_OFFSET}, got {text!r}")
+    if not -MAX_OFFSET <= value <= MAX_OFFSET:
+        raise argparse.ArgumentTypeError(f"expected auto or grid spacings in -{MAX_OFFSET}..{MAX_OFFSET}, got {text!r}")
     return value
 
 

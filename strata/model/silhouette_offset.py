@@ -21,10 +21,13 @@ minimizes the summed symmetric difference of the silhouettes,
 
 is kept: E trades pixels the mesh leaves undrawn inside the masks (δ too small) against pixels it spills
 outside them (δ too large), both measured on the photos the model is built from. δ = 0 is a candidate, so a
-surface that already fits stays as it is. At most :data:`VIEWS` views, spread over the capture, are drawn for
-each candidate. Masks known to be wider than the object by ``margin`` pixels (a recipe that dilates more than
-it erodes, as the Middlebury dino's does to stay conservative) are eroded by that much first, so the surface
-fits the object's outline rather than the margin.
+surface that already fits stays as it is. Where none of the outward candidates beats 0, the search goes
+inward in steps of :data:`INWARD_STEP` while each step lowers E by at least :data:`INWARD_GAIN` of E(0) (down
+to −:data:`MAX_OFFSET`): a surface that stands outside the object's outline (a hull carved from masks wider
+than the object, then fitted to them eroded by the margin) is pulled in to it. At most :data:`VIEWS` views,
+spread over the capture, are drawn for each candidate. Masks known to be wider than the object by ``margin``
+pixels (a recipe that dilates more than it erodes, as the Middlebury dino's does to stay conservative) are
+eroded by that much first, so the surface fits the object's outline rather than the margin.
 """
 
 from __future__ import annotations
@@ -41,8 +44,11 @@ from strata.core.mesh import TriangleMesh
 from strata.core.rasterize import rasterize
 
 CANDIDATES = (0.0, 0.25, 0.5, 0.75, 1.0)  # in grid spacings; refined by ±⅛ around the best
+# A step of the inward search: grid spacings, and the share of E(0) it must remove to be taken (on a surface
+# that fits, E barely changes over a step either way, and a step for a few pixels cost held-out views)
+INWARD_STEP, INWARD_GAIN = 0.5, 0.02
 VIEWS = 24
-MAX_OFFSET = 4.0  # grid spacings a given offset may ask for
+MAX_OFFSET = 4.0  # grid spacings an offset may be, either way
 OUTLINE_BAND, OUTLINE_COS = 2, 0.35  # pixels from a drawn silhouette's edge; |cos| of a grazing normal
 
 
@@ -128,11 +134,17 @@ def offset_to_silhouettes(mesh: TriangleMesh, cameras: Sequence[Camera], masks: 
 
     if offset is None:
         best = min(CANDIDATES, key=error)
+        if best == 0:
+            gain = INWARD_GAIN * error(0.0)
+            while best - INWARD_STEP >= -MAX_OFFSET and error(best - INWARD_STEP) < error(best) - gain:
+                best -= INWARD_STEP
         step = (CANDIDATES[1] - CANDIDATES[0]) / 2
-        best = min((t for t in (best - step, best, best + step) if t >= 0), key=error)
+        lowest = -MAX_OFFSET if best < 0 else 0.0
+        best = min((t for t in (best - step, best, best + step) if t >= lowest), key=error)
     else:
         best = float(offset)
-        if not 0 <= best <= MAX_OFFSET:
-            raise InputError("--offset", "offset", f"expected grid spacings in 0..{MAX_OFFSET}, got {offset}")
+        if not -MAX_OFFSET <= best <= MAX_OFFSET:
+            raise InputError("--offset", "offset",
+                             f"expected grid spacings in −{MAX_OFFSET}..{MAX_OFFSET}, got {offset}")
     before, after = error(0.0), error(best)
     return SilhouetteOffset(moved(best) if best else mesh, best, before / total, after / total)

@@ -94,10 +94,10 @@ def test_the_silhouette_offset_can_be_switched_off_or_set(sixteen_views, tmp_pat
     assert main(["capture", str(sixteen_views), "-o", str(out), "--offset", "0", *SMALL]) == 0
     stages = json.loads(out.with_suffix(".json").read_text())["stages"]
     assert stages["offset"]["offset"] == 0 and stages["offset"]["mismatch"][0] == stages["offset"]["mismatch"][1]
-    for bad in ("-1", "5", "nan", "some"):
+    for bad in ("-4.5", "5", "nan", "some"):
         with pytest.raises(SystemExit):  # argparse's usage error
             main(["capture", str(sixteen_views), "-o", str(tmp_path / "n.glb"), "--offset", bad])
-        assert "--offset: expected auto or grid spacings in 0..4.0" in capsys.readouterr().err
+        assert "--offset: expected auto or grid spacings in -4.0..4.0" in capsys.readouterr().err
     assert not (tmp_path / "n.glb").exists()
 
 

@@ -36,6 +36,18 @@ def test_a_shrunk_sphere_is_moved_back_onto_its_silhouettes(sphere_views):
     assert offset_to_silhouettes(shrunk, cams, wide, spacing=0.06).offset > 1.0  # without it, it fits the margin too
 
 
+def test_a_grown_sphere_is_pulled_in_onto_its_silhouettes(sphere_views):
+    cams, _ = sphere_views
+    truth = uv_sphere(1.0, 24, 48)
+    masks = [rasterize(truth.positions, truth.faces, c).mask for c in cams]
+    grown = TriangleMesh(truth.positions * 1.03, truth.faces)
+    fit = offset_to_silhouettes(grown, cams, masks, spacing=0.06)  # no outward candidate beats 0: it goes inward
+    assert fit.offset == -0.5
+    assert fit.after < 0.05 * fit.before
+    w = outline_weights(grown, cams)
+    assert np.abs(np.linalg.norm(fit.mesh.positions, axis=1)[w == 1] - 1.0).max() < 1e-3
+
+
 def test_only_vertices_on_some_views_outline_are_moved():
     box = sdf_mesh(dented_box_sdf, [-0.7, -0.7, -0.5], [0.7, 0.7, 0.5], 48)
     cams = ring_cameras(24, (160, 160), (60.0, 30.0, -30.0))
@@ -61,8 +73,10 @@ def test_a_given_offset_is_applied_and_checked(sphere_views):
     mesh = uv_sphere(1.0, 16, 32)
     moved = offset_to_silhouettes(mesh, cams, masks, spacing=0.1, offset=1.0, outline=False).mesh
     assert np.abs(np.median(np.linalg.norm(moved.positions, axis=1)) - 1.1) < 1e-3
+    inward = offset_to_silhouettes(mesh, cams, masks, spacing=0.1, offset=-1.0, outline=False).mesh
+    assert np.abs(np.median(np.linalg.norm(inward.positions, axis=1)) - 0.9) < 1e-3
     with pytest.raises(InputError, match="--offset"):
-        offset_to_silhouettes(mesh, cams, masks, spacing=0.1, offset=-1.0)
+        offset_to_silhouettes(mesh, cams, masks, spacing=0.1, offset=-4.5)
     with pytest.raises(InputError, match="masks for"):
         offset_to_silhouettes(mesh, cams, masks[:-1], spacing=0.1)
     with pytest.raises(InputError, match="mask margin"):
