@@ -44,11 +44,11 @@ MODEL = "model.glb"
 
 
 def capture_option_names() -> list[str]:
-    """The ``strata capture`` options a batch passes on: those :func:`capture.add_capture_options` defines, and
-    ``--basis``."""
+    """The ``strata capture`` options a batch passes on: those :func:`capture.add_capture_options` defines,
+    ``--basis`` and ``--unlit``."""
     parser = argparse.ArgumentParser(add_help=False)
     capture.add_capture_options(parser)
-    return [*vars(parser.parse_args([])), "basis"]
+    return [*vars(parser.parse_args([])), "basis", "unlit"]
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -67,6 +67,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                              "its workers must see COLLECTION and OUT at the same paths")
     parser.add_argument("--basis", type=parse_basis, default=None, metavar="Y,U,V",
                         help="basis images per channel, as for strata capture (default: by each object's views)")
+    capture.add_unlit_option(parser)
     capture.add_capture_options(parser)
     for action in parser._actions:  # the capture option's help speaks of one capture; here it is per object
         if action.dest == "masks":

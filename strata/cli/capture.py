@@ -105,8 +105,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help=f"memory the texture stages may hold (e.g. 1500M, 4G; default "
                              f"{size_text(DEFAULT_MEMORY)}): the views stream through scratch files in TMPDIR, the "
                              "fit's stacks too where they do not fit")
+    add_unlit_option(parser)
     add_capture_options(parser)
     parser.set_defaults(func=run)
+
+
+def add_unlit_option(parser: argparse.ArgumentParser) -> None:
+    """``--unlit``, for the commands that write a model file (not ``strata eval views``)."""
+    parser.add_argument("--unlit", action="store_true",
+                        help="mark the material KHR_materials_unlit, so glTF viewers (three.js, Blender, "
+                             "model-viewer) draw the texture with the photos' own shading instead of lighting it "
+                             "again")
 
 
 # The texture stages' default bound: lego's 100 views at 800² (a 1008² atlas) fit their stacks in it in one pass.
@@ -220,9 +229,10 @@ def run(args: argparse.Namespace) -> int:
     ious, check = silhouette_check(result.model.mesh, capture.cameras, masks, result.log)
     with result.log.stage("write") as entry:
         if result.displacement is not None:
-            write_displaced_glb(args.output, result.displacement, result.model, result.orientation)
+            write_displaced_glb(args.output, result.displacement, result.model, result.orientation,
+                                unlit=args.unlit)
         else:
-            write_model_glb(args.output, result.model, result.orientation)
+            write_model_glb(args.output, result.model, result.orientation, unlit=args.unlit)
         entry["bytes"] = args.output.stat().st_size
     counts = result.model.basis_counts
     flat = [name for name, k, asked in zip("YUV", counts, basis_for(len(capture)), strict=True) if asked and not k] \

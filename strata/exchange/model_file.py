@@ -11,7 +11,9 @@
   see the model as the photos did. :func:`read_model_rotation` gives the rotation (identity for files
   without one). A relightable model's quad is placed in its capture's world, with the capture's camera
   beside it (:mod:`strata.exchange.capture_camera`); :func:`read_any_glb` returns that
-  :class:`~strata.model.image_plane.ImagePlane` (inferred for files written before it).
+  :class:`~strata.model.image_plane.ImagePlane` (inferred for files written before it). Optionally the
+  material is ``KHR_materials_unlit``, so viewers draw the mean texture with the photos' shading as it is instead
+  of lighting it again.
 * :func:`write_displaced_glb` / :func:`read_displaced_glb`: a displacement-mapped model (thesis §5). The base
   mesh with ``NORMAL`` (the displacement directions) and ``TANGENT``, ``materials[0].extensions.
   STRATA_displacement`` (:mod:`strata.exchange.displacement_ext`) and the tangent-space normal map as the
@@ -40,8 +42,11 @@ from strata.model.dynamic_model import DynamicModel
 from strata.model.image_plane import ImagePlane, legacy_image_plane
 from strata.model.orientation import Orientation
 
-__all__ = ["DISPLACEMENT", "EXTENSION", "StoredModel", "read_any_glb", "read_displaced_glb", "read_model_glb",
+__all__ = ["DISPLACEMENT", "EXTENSION", "UNLIT", "StoredModel", "read_any_glb", "read_displaced_glb", "read_model_glb",
            "read_model_rotation", "write_displaced_glb", "write_model_glb"]
+
+# glTF's own extension for materials drawn without lighting: a captured texture holds the photos' shading already
+UNLIT = "KHR_materials_unlit"
 
 SAMPLERS = [{"magFilter": 9729, "minFilter": 9729}]  # LINEAR
 
@@ -66,11 +71,20 @@ def scene_nodes(name: str, orientation: Orientation | None, plane: ImagePlane | 
     return {"nodes": nodes, "cameras": cameras}
 
 
+def _unlit(gltf: dict, unlit: bool) -> dict:
+    """``gltf`` with its material marked ``KHR_materials_unlit`` when ``unlit``."""
+    if unlit:
+        gltf["materials"][0].setdefault("extensions", {})[UNLIT] = {}
+        gltf["extensionsUsed"].append(UNLIT)
+    return gltf
+
+
 def write_model_glb(path: str | os.PathLike, model: DynamicModel, orientation: Orientation | None = None,
-                    plane: ImagePlane | None = None) -> Path:
+                    plane: ImagePlane | None = None, unlit: bool = False) -> Path:
     """Write ``model`` as a .glb (atomically); with ``orientation`` (a capture's up), its root node turns the
     capture's frame to glTF's +Y up; with ``plane`` (a relightable model's), the mesh stands in the capture's
-    world and the capture's camera is written beside it."""
+    world and the capture's camera is written beside it; with ``unlit``, the material is ``KHR_materials_unlit``
+    (viewers draw the base colour as it is, unshaded)."""
     if plane is not None and model.parameter != "light":
         raise ValueError("only a relightable (fixed-camera) model has an image plane")
     b = GlbBuilder()
@@ -87,7 +101,7 @@ def write_model_glb(path: str | os.PathLike, model: DynamicModel, orientation: O
                        "extensions": {EXTENSION: extension}}],
         "textures": [{"source": base, "sampler": 0}], "samplers": SAMPLERS,
     }
-    return write_glb(Path(path), gltf, b)
+    return write_glb(Path(path), _unlit(gltf, unlit), b)
 
 
 def read_model_glb(path: str | os.PathLike) -> DynamicModel:
@@ -108,10 +122,11 @@ def root_rotation(glb: GlbFile) -> np.ndarray:
 
 
 def write_displaced_glb(path: str | os.PathLike, dmap: DisplacementMap, appearance: DynamicModel | None = None,
-                        orientation: Orientation | None = None, plane: ImagePlane | None = None) -> Path:
+                        orientation: Orientation | None = None, plane: ImagePlane | None = None,
+                        unlit: bool = False) -> Path:
     """Write the base mesh (with ``NORMAL`` and ``TANGENT``), its displacement map and normal maps, and
-    optionally a dynamic texture over the same mesh, as one .glb (atomically); ``orientation`` and ``plane``
-    (a relief over a fixed-camera model's quad) place it as :func:`write_model_glb` does."""
+    optionally a dynamic texture over the same mesh, as one .glb (atomically); ``orientation``, ``plane`` (a
+    relief over a fixed-camera model's quad) and ``unlit`` as for :func:`write_model_glb`."""
     mesh = dmap.base
     if appearance is not None and (appearance.mesh.faces.shape != mesh.faces.shape or appearance.mesh.uvs is None
                                    or appearance.mesh.uvs.shape != mesh.uvs.shape
@@ -137,7 +152,7 @@ def write_displaced_glb(path: str | os.PathLike, dmap: DisplacementMap, appearan
         "meshes": [{"primitives": [primitive]}], "materials": [material],
         "textures": textures, "samplers": SAMPLERS,
     }
-    return write_glb(Path(path), gltf, b)
+    return write_glb(Path(path), _unlit(gltf, unlit), b)
 
 
 def read_displaced_glb(path: str | os.PathLike) -> DisplacementMap:

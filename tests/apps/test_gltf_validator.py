@@ -1,10 +1,12 @@
 """glTF hygiene (issue 14): Khronos glTF-Validator (npm ``gltf-validator``, pinned in web/package-lock.json, run by
-node through web/validate.mjs) on each kind of model file the writers make: 0 errors and 0 warnings.
+node through web/validate.mjs) on each kind of model file the writers make: 0 errors and 0 warnings (unlit files:
+the one warning the validator gives KHR_materials_unlit beside another material extension).
 
 Kinds: a view-dependent model with its capture's +Y-up rotation (``write_model_glb`` with an orientation), a
 relightable model standing on its image plane with the capture camera (``write_model_glb`` with a plane), a
 displaced model without and with a dynamic texture (``write_displaced_glb``; the three tiers over the unit quad,
-a +z height field), and a relief as ``strata relief build`` writes it (projective, over a grid base whose normals
+a +z height field), the view-dependent and three-tier ones with ``KHR_materials_unlit`` (``--unlit``), and a relief
+as ``strata relief build`` writes it (projective, over a grid base whose normals
 converge on the capture's camera, on its image plane with the camera). Skips when node or the validator
 (``make web``) is missing.
 """
@@ -64,7 +66,10 @@ def files(tmp_path_factory):
         "relightable": write_model_glb(d / "relight.glb", replace(model, mesh=plane.quad()),
                                        capture_orientation([CAPTURE], plane.translation), plane),
         "displaced": write_displaced_glb(d / "displaced.glb", sphere_map(1, 64)),
+        "view-dependent, unlit": write_model_glb(d / "unlit.glb", view_dependent_model(),
+                                                 capture_orientation(turntable_cameras(12), np.zeros(3)), unlit=True),
         "three-tier": write_displaced_glb(d / "three.glb", relief, model),
+        "three-tier, unlit": write_displaced_glb(d / "three_unlit.glb", relief, model, unlit=True),
         "relief": write_displaced_glb(d / "relief.glb", built, replace(model, mesh=built.base),
                                       capture_orientation([CAPTURE], plane.translation), plane),
     }
@@ -78,10 +83,18 @@ def validate(paths: list[Path]) -> list[dict]:
     return [json.loads(line) for line in out.stdout.splitlines()]
 
 
-@pytest.mark.parametrize("kind", ["view-dependent", "relightable", "displaced", "three-tier", "relief"])
+@pytest.mark.parametrize("kind", ["view-dependent", "view-dependent, unlit", "relightable", "displaced", "three-tier",
+                                  "three-tier, unlit", "relief"])
 def test_the_validator_finds_no_errors_or_warnings(files, kind):
     (report,) = validate([files[kind]])
     serious = [m for m in report["messages"] if m["severity"] <= 1]
     print(f"{kind}: {report['errors']} errors, {report['warnings']} warnings, {report['infos']} infos, "
           f"{report['hints']} hints: {sorted({m['code'] for m in report['messages']})}")
-    assert report["errors"] == 0 and report["warnings"] == 0, serious
+    if "unlit" in kind:
+        # the validator cautions against KHR_materials_unlit beside any other material extension, as it does for
+        # VRMC_materials_mtoon's same use of it: the fallback for viewers that do not know the other one
+        cautions = [m for m in serious if m["code"] == "MULTIPLE_EXTENSIONS"
+                    and m["pointer"] == "/materials/0/extensions/KHR_materials_unlit"]
+        assert len(cautions) == report["warnings"] == 1, serious
+        serious = [m for m in serious if m not in cautions]
+    assert report["errors"] == 0 and not serious, serious

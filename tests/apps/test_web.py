@@ -14,6 +14,7 @@ import hashlib
 import io
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -36,11 +37,13 @@ from strata.cli import main
 from strata.core.camera import Camera, intrinsics, look_at
 from strata.core.errors import InputError
 from strata.eval.relight import psnr
-from strata.exchange.model_file import write_displaced_glb
+from strata.exchange.model_file import read_model_rotation, write_displaced_glb, write_model_glb
 from strata.model.image_plane import image_plane
 from strata.model.orientation import capture_orientation
 from strata.model.relief import height_field_displacement, projective_displacement
 from strata.render.gpu.context import UnsupportedTechnique, create_context
+from strata.synthetic.turntable import turntable_cameras
+from tests.fixtures.gpu_scenes import view_dependent_model
 from tests.fixtures.model_kinds import write_model_kinds
 
 pytestmark = pytest.mark.web
@@ -355,6 +358,47 @@ def test_without_webgl2_the_page_shows_the_mean_texture(models):
                 break
             time.sleep(0.1)
         assert plain.evaluate("document.querySelector('img.mean').naturalWidth") == 64  # the mean texture's width
+
+
+STOCK_PAGE = """<!doctype html><meta charset="utf-8">
+<script type="importmap">{"imports": {"three": "./three.module.js"}}</script>
+<script type="module">
+import * as THREE from "three";
+import { GLTFLoader } from "./jsm/loaders/GLTFLoader.js";
+new GLTFLoader().load("model.glb", (gltf) => {
+  const materials = [];
+  gltf.scene.traverse((o) => { if (o.isMesh) materials.push(o.material.type); });
+  const size = new THREE.Box3().setFromObject(gltf.scene).getSize(new THREE.Vector3());
+  document.title = "strata:" + JSON.stringify({ materials, size: size.toArray() });
+}, undefined, (e) => { document.title = "strata:error " + e; });
+</script>"""
+
+
+@needs_browser
+@pytest.mark.parametrize("unlit", [False, True])
+def test_three_js_own_gltf_loader_shows_a_capture_standing_and_unlit_when_asked(models, browser, tmp_path, unlit):
+    """The file as any three.js app opens it (the stock GLTFLoader, not Strata's viewer): a model tall along the
+    capture's up (+z) stands along three.js's +Y, and ``unlit`` gives the unshaded MeshBasicMaterial."""
+    model = view_dependent_model()
+    tall = replace(model, mesh=replace(model.mesh, positions=model.mesh.positions * np.array([0.3, 0.5, 1.0])))
+    site = tmp_path / "stock"
+    site.mkdir()
+    write_model_glb(site / "model.glb", tall, capture_orientation(turntable_cameras(12), np.zeros(3)), unlit=unlit)
+    three = three_folder()
+    for name in ("build/three.module.js", "build/three.core.js", "examples/jsm/loaders/GLTFLoader.js",
+                 "examples/jsm/utils/BufferGeometryUtils.js", "examples/jsm/utils/SkeletonUtils.js"):
+        target = site / name.replace("build/", "").replace("examples/", "")
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(three / name, target)
+    (site / "index.html").write_text(STOCK_PAGE)
+    with Served(site) as base:
+        title = browser.load(base, 64, 64)
+    assert not title.startswith("strata:error"), title
+    seen = json.loads(title.removeprefix("strata:"))
+    assert seen["materials"] == ["MeshBasicMaterial" if unlit else "MeshStandardMaterial"]
+    turned = tall.mesh.positions @ read_model_rotation(site / "model.glb").T  # the root node's rotation, as written
+    np.testing.assert_allclose(seen["size"], np.ptp(turned, axis=0), rtol=1e-4)
+    assert abs(seen["size"][1] - np.ptp(tall.mesh.positions[:, 2])) < 1e-4  # the capture's up (+z) is three's +Y
 
 
 def test_web_writes_a_self_contained_site(models, tmp_path):

@@ -18,7 +18,8 @@ from strata.core.errors import InputError
 from strata.core.images import read_image, read_mask, write_png
 from strata.eval.relight import psnr
 from strata.eval.silhouette import mask_iou
-from strata.exchange.model_file import read_any_glb, read_model_glb, read_model_rotation, write_model_glb
+from strata.exchange.gltf_container import read_glb
+from strata.exchange.model_file import UNLIT, read_any_glb, read_model_glb, read_model_rotation, write_model_glb
 from strata.model import capture_model
 from strata.model.displacement_bake import DisplacementMap
 from strata.render.frame_renderer import FrameRenderer
@@ -87,6 +88,14 @@ def test_chroma_below_the_floor_keeps_its_mean_alone_and_the_summary_says_so(six
     assert "basis 15/0/0 (U and V hardly vary with the view: their mean alone)" in capsys.readouterr().out
     assert main(["capture", str(sixteen_views), "-o", str(out), *SMALL, "--basis", "6,3,3", "--overwrite"]) == 0
     assert read_model_glb(out).basis_counts == (6, 3, 3)  # an explicit basis is taken as asked
+
+
+def test_unlit_writes_a_material_viewers_draw_unshaded(sixteen_views, tmp_path):
+    out = tmp_path / "u.glb"
+    assert main(["capture", str(sixteen_views), "-o", str(out), "--unlit", *SMALL]) == 0
+    gltf = read_glb(out).root.object()
+    assert UNLIT in gltf["extensionsUsed"] and gltf["materials"][0]["extensions"][UNLIT] == {}
+    assert read_model_glb(out).basis_counts  # still Strata's model
 
 
 def test_the_silhouette_offset_can_be_switched_off_or_set(sixteen_views, tmp_path, capsys):

@@ -11,7 +11,7 @@ from fixtures.lit_captures import relief_capture
 from strata.core.colour import srgb_to_linear
 from strata.core.errors import InputError
 from strata.eval.relight import to_surface_frame
-from strata.exchange.model_file import EXTENSION, read_model_glb, write_model_glb
+from strata.exchange.model_file import EXTENSION, UNLIT, read_model_glb, write_model_glb
 from strata.model.dynamic_texture import DynamicTextureConfig
 from strata.model.relightable import fit_relightable
 
@@ -42,6 +42,18 @@ def test_other_gltf_readers_open_it_and_see_the_mean_texture(tmp_path, model):
     gltf = pygltflib.GLTF2().load(str(path))
     assert gltf.extensionsUsed == [EXTENSION]
     assert EXTENSION in gltf.materials[0].extensions
+
+
+def test_unlit_marks_the_material_and_reads_back_the_same_model(tmp_path, model):
+    stored = model[0].stored()
+    lit, unlit = write_model_glb(tmp_path / "lit.glb", stored), write_model_glb(tmp_path / "u.glb", stored, unlit=True)
+    gltf = pygltflib.GLTF2().load(str(unlit))
+    assert gltf.extensionsUsed == [EXTENSION, UNLIT] and not gltf.extensionsRequired
+    assert gltf.materials[0].extensions[UNLIT] == {} and EXTENSION in gltf.materials[0].extensions
+    assert gltf.materials[0].pbrMetallicRoughness.baseColorTexture.index == 0  # the fallback stays for the spec
+    assert UNLIT not in (pygltflib.GLTF2().load(str(lit)).extensionsUsed or [])
+    a, b = read_model_glb(lit), read_model_glb(unlit)
+    np.testing.assert_array_equal(a.texture_at(np.array([0.0, 0.0, 1.0])), b.texture_at(np.array([0.0, 0.0, 1.0])))
 
 
 def test_not_a_model_file(tmp_path):
