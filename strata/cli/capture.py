@@ -166,24 +166,26 @@ MIN_IOU = 0.9
 NAMED_VIEWS = 5
 
 
-def silhouette_check(mesh, cameras, masks, log: StageLog | None = None) -> tuple[np.ndarray, str]:
-    """Per view, the reprojection IoU of ``mesh`` (the decimated hull) against the silhouettes, and one line
-    saying how they agree: the mean and the worst view, or which views are below :data:`MIN_IOU`."""
+def silhouette_check(mesh, cameras, masks, log: StageLog | None = None, what: str = "hull", stage: str = "check"
+                     ) -> tuple[np.ndarray, str]:
+    """Per view, the reprojection IoU of ``mesh`` (``what``: the decimated hull, or the refined surface) against
+    the silhouettes (timed as ``stage``), and one line saying how they agree: the mean and the worst view, or
+    which views are below :data:`MIN_IOU`."""
     if log is None:
         log = StageLog()
-    with log.stage("check") as entry:
+    with log.stage(stage) as entry:
         ious = reprojection_iou(mesh.positions, mesh.faces, cameras, masks)
         entry["min_iou"] = round(float(ious.min()), 4)
     names = [c.name or f"view {i}" for i, c in enumerate(cameras)]
     worst = int(np.argmin(ious))
-    line = (f"silhouettes: hull reprojection IoU mean {ious.mean():.3f}, lowest {ious[worst]:.3f} "
+    line = (f"silhouettes: {what} reprojection IoU mean {ious.mean():.3f}, lowest {ious[worst]:.3f} "
             f"({names[worst]})")
     low = np.flatnonzero(ious < MIN_IOU)
     if len(low):
         low = low[np.argsort(ious[low])]
         shown = ", ".join(f"{names[i]} {ious[i]:.2f}" for i in low[:NAMED_VIEWS])
         more = f", and {len(low) - NAMED_VIEWS} more" if len(low) > NAMED_VIEWS else ""
-        line = (f"silhouettes disagree: the hull's reprojection IoU is below {MIN_IOU} in {len(low)} of "
+        line = (f"silhouettes disagree: the {what}'s reprojection IoU is below {MIN_IOU} in {len(low)} of "
                 f"{len(ious)} views ({shown}{more}; mean {ious.mean():.3f}): check those masks and cameras")
     return ious, line
 
@@ -226,7 +228,11 @@ def run(args: argparse.Namespace) -> int:
                                      capture.source)
     finally:
         bars.close()
-    ious, check = silhouette_check(result.model.mesh, capture.cameras, masks, result.log)
+    final = "hull" if result.hull is None else "refined surface"  # what the model's mesh is
+    checks = {final: silhouette_check(result.model.mesh, capture.cameras, masks, result.log, final)}
+    if result.hull is not None:  # and the hull stereo carved, where a wrong camera or mask shows first
+        checks = {"hull": silhouette_check(result.hull, capture.cameras, masks, result.log, "hull", "hull check"),
+                  **checks}
     with result.log.stage("write") as entry:
         if result.displacement is not None:
             write_displaced_glb(args.output, result.displacement, result.model, result.orientation,
@@ -247,7 +253,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"  {result.orientation.summary()}")
     if result.exposure is not None:
         print(f"  {result.exposure.summary()}")
-    print(f"  {check}")
+    for _, line in checks.values():
+        print(f"  {line}")
     if "split" in result.log.stages.get("texture", {}):
         print(f"  {result.log.stages['texture']['split']}")
     for line in result.log.table():
@@ -261,7 +268,8 @@ def run(args: argparse.Namespace) -> int:
                                    "exposure_gains": None if result.exposure is None else {
                                        c.name: [round(float(g), 4) for g in gains]
                                        for c, gains in zip(capture.cameras, result.exposure.gains, strict=True)},
-                                   "reprojection_iou": {c.name: round(float(v), 4)
-                                                        for c, v in zip(capture.cameras, ious, strict=True)}},
+                                   **{("reprojection_iou" if what == final else "hull_reprojection_iou"):
+                                      {c.name: round(float(v), 4) for c, v in zip(capture.cameras, ious, strict=True)}
+                                      for what, (ious, _) in checks.items()}},
                                   indent=1))
     return 0

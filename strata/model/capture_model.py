@@ -118,17 +118,27 @@ class CaptureResult:
     orientation: Orientation
     exposure: Exposure | None = None
     displacement: DisplacementMap | None = None  # the meso tier, over the model's mesh (``config.meso``)
+    hull: TriangleMesh | None = None  # the decimated hull before stereo carved it (``config.mvs``)
 
 
 def capture_surfaces(cameras: Sequence[Camera], masks: Sequence[np.ndarray], config: CaptureConfig, log: StageLog,
                      progress: Callable[[str, int, int], object] | None = None, source: str = "capture",
                      photos: Callable[[int], np.ndarray] | None = None) -> tuple[TriangleMesh, TriangleMesh]:
-    """Hull and decimate: the macro-scale mesh of the silhouettes; with ``config.mvs``, carved where the sRGB
-    ``photos(i)`` show empty space inside it (stages ``sweep``, ``fuse``, ``simplify``); then offset to fit the
-    silhouettes (stage ``offset``). Returns the decimated mesh and the full-resolution surface it was decimated
-    from (the meso tier's source)."""
+    """Hull and decimate: the macro-scale mesh of the silhouettes (:func:`decimated_hull`); with ``config.mvs``,
+    carved where the sRGB ``photos(i)`` show empty space inside it, then offset to fit the silhouettes
+    (:func:`refined_surfaces`). Returns the decimated mesh and the full-resolution surface it was decimated from
+    (the meso tier's source)."""
     if config.mvs is not None and photos is None:
         raise InputError(source, "photos", "multi-view stereo (mvs) needs the photos")
+    return refined_surfaces(*decimated_hull(cameras, masks, config, log, progress, source), cameras, masks, config,
+                            log, progress, photos, source)
+
+
+def decimated_hull(cameras: Sequence[Camera], masks: Sequence[np.ndarray], config: CaptureConfig, log: StageLog,
+                   progress: Callable[[str, int, int], object] | None = None, source: str = "capture"
+                   ) -> tuple[TriangleMesh, TriangleMesh]:
+    """The visual hull decimated to ``config.faces`` (stages ``hull``, ``simplify``), and its full-resolution
+    surface."""
     with log.stage("hull") as entry:
         hull = visual_hull(cameras, masks, HullConfig(resolution=config.resolution),
                            None if progress is None else lambda n=1: progress("hull", n, len(cameras)), source=source)
@@ -136,7 +146,16 @@ def capture_surfaces(cameras: Sequence[Camera], masks: Sequence[np.ndarray], con
     with log.stage("simplify") as entry:
         vertices, faces = decimate(hull.mesh.positions, hull.mesh.faces, min(config.faces, len(hull.mesh.faces)))
         entry["faces"] = len(faces)
-    mesh, full = TriangleMesh(vertices, faces), hull.mesh
+    return TriangleMesh(vertices, faces), hull.mesh
+
+
+def refined_surfaces(mesh: TriangleMesh, full: TriangleMesh, cameras: Sequence[Camera], masks: Sequence[np.ndarray],
+                     config: CaptureConfig, log: StageLog, progress: Callable[[str, int, int], object] | None = None,
+                     photos: Callable[[int], np.ndarray] | None = None, source: str = "capture"
+                     ) -> tuple[TriangleMesh, TriangleMesh]:
+    """The decimated hull ``mesh`` (of the surface ``full``) carved by multi-view stereo with ``config.mvs``
+    (stages ``sweep``, ``fuse``, ``mvs simplify``), then offset to fit the silhouettes (stage ``offset``): the
+    decimated mesh and the full-resolution surface it was decimated from."""
     lo, hi = mesh.bounds()  # the fusion lays its grid over this box; the hull's rays spanned about the same
     grid = config.resolution if config.mvs is None else config.mvs.fusion.resolution
     if config.mvs is not None:
@@ -235,7 +254,9 @@ def build_capture_model(photos: Callable[[int], np.ndarray], masks: Sequence[np.
     """Every stage, from sRGB photos (``photos(i)``), silhouettes and cameras to the stored model; with
     ``config.memory`` the views are streamed (and the result keeps none); with ``config.meso`` three tiers."""
     log = StageLog()
-    mesh, full = capture_surfaces(cameras, masks, config, log, progress, source, photos)
+    hull, hull_full = decimated_hull(cameras, masks, config, log, progress, source)
+    mesh, full = refined_surfaces(hull, hull_full, cameras, masks, config, log, progress, photos, source)
+    del hull_full
     mesh = refine_mesh(mesh, photos, masks, cameras, config, log)
     stream = config.memory is not None
     atlas, views, exposure, dmap = texture_views(mesh, photos, masks, cameras, config, log, progress, stream,
@@ -256,4 +277,4 @@ def build_capture_model(photos: Callable[[int], np.ndarray], masks: Sequence[np.
             entry["split"] = plan.summary()
     lo, hi = mesh.bounds()
     return CaptureResult(model, None if stream else views, atlas, log, capture_orientation(cameras, (lo + hi) / 2),
-                         exposure, dmap)
+                         exposure, dmap, hull if config.mvs is not None else None)

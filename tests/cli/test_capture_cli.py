@@ -66,9 +66,16 @@ def sixteen_views(tmp_path_factory):
     return write_synthetic_capture(tmp_path_factory.mktemp("cap16") / "capture", views=16, size=(120, 90), gloss=0.6)
 
 
-def test_the_defaults_work_on_sixteen_views(sixteen_views, tmp_path, run_bad):
+def test_the_defaults_work_on_sixteen_views(sixteen_views, tmp_path, run_bad, capsys):
     out = tmp_path / "m.glb"
     assert main(["capture", str(sixteen_views), "-o", str(out), *SIZES]) == 0  # no --basis: it adapts; --mvs on
+    # both the hull and the surface stereo refined it are checked against the masks, each view of each stored
+    lines = [line.strip() for line in capsys.readouterr().out.splitlines() if "silhouettes" in line]
+    assert [line.split(" reprojection")[0] for line in lines] == ["silhouettes: hull", "silhouettes: refined surface"]
+    summary = json.loads(out.with_suffix(".json").read_text())
+    assert len(summary["hull_reprojection_iou"]) == len(summary["reprojection_iou"]) == 16
+    assert min(summary["hull_reprojection_iou"].values()) > 0.9 and min(summary["reprojection_iou"].values()) > 0.9
+    assert {"hull check", "check"} <= set(summary["stages"])
     model = read_model_glb(out)
     assert model.basis_counts == (15, 8, 8)  # Y = views − 1, chroma ⌈Y/2⌉
     assert all(ch.factor == 1 for ch in model.texture.channels)  # chroma at the luma's resolution
