@@ -36,7 +36,7 @@ from strata.exchange.model_file import write_displaced_glb, write_model_glb
 from strata.model.capture_model import FULL_CHROMA_SIDE, LARGEST_BASIS, CaptureConfig, basis_for, build_capture_model
 from strata.model.depth_fusion import MVSConfig
 from strata.model.plane_sweep import SweepConfig
-from strata.model.silhouette_offset import MAX_OFFSET
+from strata.model.silhouette_offset import MAX_OFFSET, without_margin
 from strata.model.texture_memory import PHOTO_BYTES_PER_PIXEL
 
 
@@ -166,11 +166,11 @@ MIN_IOU = 0.9
 NAMED_VIEWS = 5
 
 
-def silhouette_check(mesh, cameras, masks, log: StageLog | None = None, what: str = "hull", stage: str = "check"
-                     ) -> tuple[np.ndarray, str]:
+def silhouette_check(mesh, cameras, masks, log: StageLog | None = None, what: str = "hull", stage: str = "check",
+                     against: str = "") -> tuple[np.ndarray, str]:
     """Per view, the reprojection IoU of ``mesh`` (``what``: the decimated hull, or the refined surface) against
-    the silhouettes (timed as ``stage``), and one line saying how they agree: the mean and the worst view, or
-    which views are below :data:`MIN_IOU`."""
+    the silhouettes (timed as ``stage``; ``against`` says which masks where they are not the given ones), and one
+    line saying how they agree: the mean and the worst view, or which views are below :data:`MIN_IOU`."""
     if log is None:
         log = StageLog()
     with log.stage(stage) as entry:
@@ -178,14 +178,14 @@ def silhouette_check(mesh, cameras, masks, log: StageLog | None = None, what: st
         entry["min_iou"] = round(float(ious.min()), 4)
     names = [c.name or f"view {i}" for i, c in enumerate(cameras)]
     worst = int(np.argmin(ious))
-    line = (f"silhouettes: {what} reprojection IoU mean {ious.mean():.3f}, lowest {ious[worst]:.3f} "
+    line = (f"silhouettes: {what} reprojection IoU{against} mean {ious.mean():.3f}, lowest {ious[worst]:.3f} "
             f"({names[worst]})")
     low = np.flatnonzero(ious < MIN_IOU)
     if len(low):
         low = low[np.argsort(ious[low])]
         shown = ", ".join(f"{names[i]} {ious[i]:.2f}" for i in low[:NAMED_VIEWS])
         more = f", and {len(low) - NAMED_VIEWS} more" if len(low) > NAMED_VIEWS else ""
-        line = (f"silhouettes disagree: the {what}'s reprojection IoU is below {MIN_IOU} in {len(low)} of "
+        line = (f"silhouettes disagree: the {what}'s reprojection IoU{against} is below {MIN_IOU} in {len(low)} of "
                 f"{len(ious)} views ({shown}{more}; mean {ious.mean():.3f}): check those masks and cameras")
     return ious, line
 
@@ -229,7 +229,11 @@ def run(args: argparse.Namespace) -> int:
     finally:
         bars.close()
     final = "hull" if result.hull is None else "refined surface"  # what the model's mesh is
-    checks = {final: silhouette_check(result.model.mesh, capture.cameras, masks, result.log, final)}
+    fitted, against = masks, ""  # the refined surface was fitted to the object's outline, inside a recipe's margin
+    if result.hull is not None and config.mask_margin:
+        fitted = without_margin(masks, config.mask_margin)
+        against = f" against the masks less their {config.mask_margin}-px margin"
+    checks = {final: silhouette_check(result.model.mesh, capture.cameras, fitted, result.log, final, against=against)}
     if result.hull is not None:  # and the hull stereo carved, where a wrong camera or mask shows first
         checks = {"hull": silhouette_check(result.hull, capture.cameras, masks, result.log, "hull", "hull check"),
                   **checks}

@@ -98,6 +98,15 @@ def outline_weights(mesh: TriangleMesh, cameras: Sequence[Camera], band: int = O
     return 0.5 * w + 0.5 * total / np.maximum(count, 1.0)
 
 
+def without_margin(masks: Sequence[np.ndarray], margin: int) -> list[np.ndarray]:
+    """The masks eroded by a disk of ``margin`` pixels: the object's outline, where a recipe made them that much
+    wider."""
+    if margin < 0:
+        raise InputError("capture", "mask margin", f"expected pixels ≥ 0, got {margin}")
+    disk = np.hypot(*np.mgrid[-margin:margin + 1, -margin:margin + 1]) <= margin
+    return [ndimage.binary_erosion(m, disk) if margin else np.asarray(m, dtype=bool) for m in masks]
+
+
 def offset_to_silhouettes(mesh: TriangleMesh, cameras: Sequence[Camera], masks: Sequence[np.ndarray],
                           spacing: float, offset: float | None = None, margin: int = 0,
                           outline: bool = True) -> SilhouetteOffset:
@@ -109,12 +118,7 @@ def offset_to_silhouettes(mesh: TriangleMesh, cameras: Sequence[Camera], masks: 
         raise InputError("capture", "grid spacing", f"expected a positive length, got {spacing}")
     pick = np.unique(np.linspace(0, len(cameras) - 1, min(VIEWS, len(cameras))).round().astype(np.int64))
     cams = [cameras[i] for i in pick]
-    if margin < 0:
-        raise InputError("capture", "mask margin", f"expected pixels ≥ 0, got {margin}")
-    disk = np.hypot(*np.mgrid[-margin:margin + 1, -margin:margin + 1]) <= margin
-    ms = [np.asarray(masks[i], dtype=bool) for i in pick]
-    if margin:
-        ms = [ndimage.binary_erosion(m, disk) for m in ms]
+    ms = without_margin([masks[i] for i in pick], margin)
     normals = mesh.vertex_normals().astype(np.float64)
     if outline:
         normals *= outline_weights(mesh, cams)[:, None]

@@ -85,6 +85,17 @@ def test_the_defaults_work_on_sixteen_views(sixteen_views, tmp_path, run_bad, ca
     assert "--basis: basis: at most 15 basis images from 16 views" in line  # an explicit basis is taken as asked
 
 
+def test_with_a_recipe_margin_the_refined_surface_is_checked_against_the_object_outline(sixteen_views, tmp_path,
+                                                                                        capsys):
+    # the threshold recipe's masks are 3 px wider than the object; the refined surface is fitted inside them
+    assert main(["capture", str(sixteen_views), "-o", str(tmp_path / "t.glb"), "--threshold", "0.05", *SIZES,
+                 "--texture", "256"]) == 0
+    lines = [line.strip() for line in capsys.readouterr().out.splitlines() if "silhouettes" in line]
+    assert lines[0].startswith("silhouettes: hull reprojection IoU mean")  # the hull: against the masks as given
+    assert "refined surface" in lines[1] and "reprojection IoU against the masks less their 3-px margin" in lines[1]
+    assert "hull" not in lines[1]
+
+
 def test_chroma_below_the_floor_keeps_its_mean_alone_and_the_summary_says_so(sixteen_views, tmp_path, capsys,
                                                                              monkeypatch):
     # the synthetic object is coloured (its chroma passes the real floor, above); a floor it cannot pass drops both
