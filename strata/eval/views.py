@@ -98,11 +98,9 @@ def fitting_bases(bases: Sequence[Size], views: int) -> list[Size]:
     a chroma factor kept); :data:`AUTO` as it is; duplicates once."""
     out = []
     for b in bases:
-        if b == AUTO:
-            out += [] if AUTO in out else [AUTO]
-            continue
-        counts = tuple(b[:3])
-        b = tuple(b) if max(counts) < views else basis_for(views, counts) + tuple(b[3:])
+        if b != AUTO:
+            counts = tuple(b[:3])
+            b = tuple(b) if max(counts) < views else basis_for(views, counts) + tuple(b[3:])
         if b not in out:
             out.append(b)
     return out
