@@ -22,12 +22,9 @@ from pathlib import Path
 
 from PIL import Image
 
-from strata.apps.web import three_folder
+from strata.apps.web import copy_gltf_loader, three_folder
 from strata.apps.web.chromium import Chromium
 from strata.apps.web.server import Served
-
-THREE_LOADER = ("build/three.module.js", "build/three.core.js", "examples/jsm/loaders/GLTFLoader.js",
-                "examples/jsm/utils/BufferGeometryUtils.js", "examples/jsm/utils/SkeletonUtils.js")
 
 PAGE = """<!doctype html><meta charset="utf-8"><style>body { margin: 0; background: #000; }</style>
 <script type="importmap">{"imports": {"three": "./three.module.js"}}</script>
@@ -69,10 +66,7 @@ def main() -> None:
     three = three_folder()
     with tempfile.TemporaryDirectory() as tmp:
         site = Path(tmp)
-        for name in THREE_LOADER:
-            target = site / name.removeprefix("build/").removeprefix("examples/")
-            target.parent.mkdir(parents=True, exist_ok=True)
-            shutil.copyfile(three / name, target)
+        copy_gltf_loader(three, site)
         shutil.copyfile(args.model, site / "model.glb")
         (site / "index.html").write_text(PAGE)
         with Served(site) as base, Chromium(timeout=120) as browser:

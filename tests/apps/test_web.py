@@ -14,7 +14,6 @@ import hashlib
 import io
 import json
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -30,7 +29,7 @@ import trimesh
 from PIL import Image
 from scipy.spatial.transform import Rotation
 
-from strata.apps.web import three_folder
+from strata.apps.web import copy_gltf_loader, three_folder
 from strata.apps.web.chromium import Chromium, find_chromium
 from strata.apps.web.server import Served
 from strata.cli import main
@@ -384,12 +383,7 @@ def test_three_js_own_gltf_loader_shows_a_capture_standing_and_unlit_when_asked(
     site = tmp_path / "stock"
     site.mkdir()
     write_model_glb(site / "model.glb", tall, capture_orientation(turntable_cameras(12), np.zeros(3)), unlit=unlit)
-    three = three_folder()
-    for name in ("build/three.module.js", "build/three.core.js", "examples/jsm/loaders/GLTFLoader.js",
-                 "examples/jsm/utils/BufferGeometryUtils.js", "examples/jsm/utils/SkeletonUtils.js"):
-        target = site / name.replace("build/", "").replace("examples/", "")
-        target.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(three / name, target)
+    copy_gltf_loader(three_folder(), site)
     (site / "index.html").write_text(STOCK_PAGE)
     with Served(site) as base:
         title = browser.load(base, 64, 64)

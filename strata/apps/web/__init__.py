@@ -29,6 +29,9 @@ REPO_WEB = HERE.parents[2] / "web"
 SITE_FILES = ("index.html", "viewer.js", "glb.js", "camera.js", "dynamic.glsl", "dynamic.vert", "dynamic.frag",
               "displacement.vert", "displacement.frag", "raycast.glsl", "planar.vert", "planar.frag")
 THREE_FILES = ("build/three.module.js", "build/three.core.js", "examples/jsm/controls/OrbitControls.js", "LICENSE")
+# three.js's own glTF loader and what it imports, for pages that open a model as any three.js app does
+GLTF_LOADER_FILES = ("build/three.module.js", "build/three.core.js", "examples/jsm/loaders/GLTFLoader.js",
+                     "examples/jsm/utils/BufferGeometryUtils.js", "examples/jsm/utils/SkeletonUtils.js")
 
 
 def three_folder() -> Path:
@@ -60,3 +63,12 @@ def build_site(model: Path, site: Path, three: Path) -> None:
     for name in THREE_FILES:
         shutil.copyfile(three / name, vendor / Path(name).name)
     shutil.copyfile(model, site / "model.glb")
+
+
+def copy_gltf_loader(three: Path, site: Path) -> None:
+    """Copy :data:`GLTF_LOADER_FILES` into ``site``: ``three.module.js`` (import map ``"three"``) beside
+    ``jsm/loaders/GLTFLoader.js`` and the ``jsm/utils/`` its relative imports name."""
+    for name in GLTF_LOADER_FILES:
+        target = site / name.removeprefix("build/").removeprefix("examples/")
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(three / name, target)
