@@ -24,6 +24,7 @@ from strata.core.camera import Camera
 from strata.core.errors import InputError
 from strata.core.memory import check_fits
 from strata.core.mesh import TriangleMesh
+from strata.core.profile import release_freed_memory
 
 METHODS = ("mi", "voxel")
 VOXEL_BYTES_PER_SAMPLE = 6  # the occupancy (1 byte) and marching cubes' padded float32 copy (4) and more
@@ -98,6 +99,7 @@ def visual_hull(cameras: list[Camera], masks: list[np.ndarray], config: HullConf
         structure_mb = hull.nbytes / 2**20
         if hull.is_empty:
             raise InputError(source, "silhouettes", "the hull is empty: no point is inside every silhouette")
+        release_freed_memory()  # the views' interval arrays, replaced as each view carved: tens of MB
         t0 = time.perf_counter()
         surface = extract_surface(hull, reduce)
         vertices, faces, interpolated = surface.vertices, surface.faces, surface.interpolated_vertices

@@ -24,9 +24,8 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections import deque
 from collections.abc import Callable
-from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from functools import cache
 
@@ -395,15 +394,15 @@ def _mixed_cells(n, cand, configs, counts, cap_off):
     return ids, cfgs
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True)
 def _emit(cells, configs, tri_counts, tri_edges, edges, edge_axis, edge_origin, n, lo, h, first,
-          off0, b0, off1, b1, off2, b2, bases):
-    """Vertex keys of every triangle corner: a stored crossing's id (≥ 0), or −1 − (edge code) for an edge
-    whose own ray stores no crossing of the right kind (its vertex goes to the edge midpoint)."""
+          off0, b0, off1, b1, off2, b2, bases, keys):
+    """Vertex keys of every triangle corner into ``keys`` (cell q's triangles from row first[q]): a stored
+    crossing's id (≥ 0), or −1 − (edge code) for an edge whose own ray stores no crossing of the right kind
+    (its vertex goes to the edge midpoint). Serial and free of the GIL: runs of cells go to threads."""
     m = n + 1
     me = n + 2
-    keys = np.empty((first[-1], 3), dtype=np.int64)
-    for q in prange(len(cells)):
+    for q in range(len(cells)):
         ci, cj, ck = _cell_coords(cells[q], m)
         cfg = configs[q]
         for t in range(tri_counts[cfg]):
@@ -434,7 +433,23 @@ def _emit(cells, configs, tri_counts, tri_edges, edges, edge_axis, edge_origin, 
                     if lo_t < offs[r + 1] and bnds[lo_t, col] <= s1:
                         key = bases[a] + 2 * lo_t + col
                 keys[first[q] + t, v] = key
-    return keys
+
+
+@njit(cache=True, nogil=True)
+def _distinct(keys):
+    """The sorted distinct values of ``keys`` and, per entry, its index among them (int32): np.unique's
+    values and inverse in about half its memory, and free of the GIL."""
+    order = np.argsort(keys)
+    inverse = np.empty(len(keys), dtype=np.int32)
+    count = 0
+    for i in range(len(order)):
+        if i == 0 or keys[order[i]] != keys[order[i - 1]]:
+            count += 1
+        inverse[order[i]] = count - 1
+    values = np.empty(count, dtype=keys.dtype)
+    for i in range(len(order)):
+        values[inverse[order[i]]] = keys[order[i]]
+    return values, inverse
 
 
 @njit(cache=True)
@@ -555,17 +570,18 @@ class HullSurface:
 # on worker threads, one per numba thread, several slabs at once: it may share no state between calls, and
 # gains from the threads only where it releases the GIL (numba's nogil kernels do).
 SlabReducer = Callable[[np.ndarray, np.ndarray, float], tuple[np.ndarray, np.ndarray, np.ndarray]]
-SLAB_FACES = 250_000  # triangles per slab when the surface is streamed
+SLAB_FACES = 250_000  # triangles per slab when the surface is streamed, and per thread's run when not
 
 
 def extract_surface(hull: MIHull, reduce: SlabReducer | None = None) -> HullSurface:
     """Triangle mesh of the hull's boundary (see the module docstring).
 
     With ``reduce`` the surface is made in slabs of about ``SLAB_FACES`` triangles (runs of cells in x
-    order), each handed to ``reduce`` (a decimation that keeps the slab's border) on a worker thread as soon
-    as it is made, and the reduced slabs are joined in order along their borders, whose vertices are the same
-    stored crossings in both: the full-resolution mesh is never held whole, and the result is the joined,
-    reduced surface, the same for any number of threads.
+    order), each made and handed to ``reduce`` (a decimation that keeps the slab's border) on a worker thread,
+    at most one slab per numba thread at a time, and the reduced slabs are joined in order along their
+    borders, whose vertices are the same stored crossings in both: the full-resolution mesh is never held
+    whole, and the result is the joined, reduced surface, the same for any number of threads. Without it the
+    same runs of cells are emitted on the threads into one array.
     """
     grid = hull.grid
     n = grid.n
@@ -601,11 +617,23 @@ def extract_surface(hull: MIHull, reduce: SlabReducer | None = None) -> HullSurf
     del grown, grown_configs
     bases = np.array([0, 2 * len(rays[1]), 2 * (len(rays[1]) + len(rays[3]))], dtype=np.int64)
     n_crossings = 2 * (len(rays[1]) + len(rays[3]) + len(rays[5]))
-    first = np.concatenate([[0], np.cumsum(tri_counts[cell_configs])])
+    workers = max(1, numba.get_num_threads())
+    # Runs of cells of about SLAB_FACES triangles (the slabs when streamed, the threads' shares of the emission),
+    # each with the rows its triangles take; the cells' own first rows are made per run, not kept for all.
+    first = np.zeros(len(cells) + 1, dtype=np.int64)
+    np.cumsum(tri_counts.astype(np.uint8)[cell_configs], dtype=np.int64, out=first[1:])
+    total = int(first[-1])
+    bounds = np.searchsorted(first, np.arange(0, total, SLAB_FACES), side="right") - 1
+    runs = [(a, b, int(first[a]), int(first[b])) for a, b in
+            itertools.pairwise(np.unique(np.concatenate([bounds, [len(cells)]])))]
+    del first, bounds
 
-    def emit(start: int, stop: int) -> np.ndarray:
-        return _emit(cells[start:stop], cell_configs[start:stop], tri_counts, tri_edges, EDGE_CORNERS, EDGE_AXIS,
-                     EDGE_ORIGIN, n, lo, h, first[start:stop + 1] - first[start], *rays, bases)
+    def emit(start: int, stop: int, keys: np.ndarray) -> np.ndarray:
+        """The keys of cells[start:stop]'s triangles, written into ``keys``."""
+        counts = tri_counts[cell_configs[start:stop]]
+        _emit(cells[start:stop], cell_configs[start:stop], tri_counts, tri_edges, EDGE_CORNERS, EDGE_AXIS,
+              EDGE_ORIGIN, n, lo, h, np.concatenate([[0], np.cumsum(counts)]), *rays, bases, keys)
+        return keys
 
     def place(keys: np.ndarray) -> np.ndarray:
         """Positions of sorted vertex keys (edge midpoints, negative, first)."""
@@ -616,7 +644,9 @@ def extract_surface(hull: MIHull, reduce: SlabReducer | None = None) -> HullSurf
         return out
 
     if reduce is None:
-        keys = emit(0, len(cells))
+        keys = np.empty((total, 3), dtype=np.int64)
+        with ThreadPoolExecutor(workers) as pool:
+            list(pool.map(lambda run: emit(run[0], run[1], keys[run[2]:run[3]]), runs))
         del cells, cell_configs
         faces, crossing_ids, midpoint_codes = _index_vertices(keys, n_crossings)
         vertices = np.empty((len(crossing_ids) + len(midpoint_codes), 3))
@@ -624,40 +654,26 @@ def extract_surface(hull: MIHull, reduce: SlabReducer | None = None) -> HullSurf
         _midpoints(midpoint_codes, n, lo, h, vertices[len(crossing_ids):])
         interpolated = len(midpoint_codes)
     else:
-        total = int(first[-1])
-        workers = max(1, numba.get_num_threads())
-        bounds = np.searchsorted(first, np.arange(0, total, SLAB_FACES), side="right") - 1
-        bounds = np.unique(np.concatenate([bounds, [len(cells)]]))
-
-        def reduced(raw: np.ndarray, share: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
-            keys, local = np.unique(raw, return_inverse=True)
-            v, f, origin = reduce(place(keys), local.reshape(-1, 3), share)
+        def reduced(start: int, stop: int, row0: int, row1: int) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                                          np.ndarray, int]:
+            keys, local = _distinct(emit(start, stop, np.empty((row1 - row0, 3), dtype=np.int64)).ravel())
+            v, f, origin = reduce(place(keys), local.reshape(-1, 3), (row1 - row0) / total)
+            del local
             release_freed_memory()
             return keys[np.maximum(origin, 0)], origin < 0, v, f, int(np.searchsorted(keys, 0))
 
-        # Slabs are emitted here and reduced on worker threads (the reducer releases the GIL), at most
-        # ``workers`` slabs made and not yet reduced at a time, so memory stays a few slabs' worth.
+        # Each slab is emitted and reduced on a worker thread (the kernels and the reducer release the GIL), so
+        # at most ``workers`` slabs exist at full resolution at a time; the reduced ones are joined in order.
         ids, positions, slab_faces, interpolated, fresh, offset = [], [], [], 0, n_crossings, 0
-
-        def join(slab: Future) -> None:
-            nonlocal interpolated, fresh, offset
-            key, new, v, f, midpoints = slab.result()
-            interpolated += midpoints  # a border midpoint counts once per slab
-            key[new] = fresh + np.arange(int(new.sum()))  # copies made by handle cuts: ids of their own
-            fresh += int(new.sum())
-            ids.append(key)
-            positions.append(v)
-            slab_faces.append(f + offset)
-            offset += len(key)
-
         with ThreadPoolExecutor(workers) as pool:
-            waiting: deque[Future] = deque()
-            for start, stop in itertools.pairwise(bounds):
-                while len(waiting) >= workers:
-                    join(waiting.popleft())
-                waiting.append(pool.submit(reduced, emit(start, stop), (first[stop] - first[start]) / total))
-            while waiting:
-                join(waiting.popleft())
+            for key, new, v, f, midpoints in pool.map(lambda run: reduced(*run), runs):
+                interpolated += midpoints  # a border midpoint counts once per slab
+                key[new] = fresh + np.arange(int(new.sum()))  # copies made by handle cuts: ids of their own
+                fresh += int(new.sum())
+                ids.append(key)
+                positions.append(v)
+                slab_faces.append(f + offset)
+                offset += len(key)
         del cells, cell_configs
         keys, joined = np.unique(np.concatenate(ids), return_inverse=True)
         vertices = np.empty((len(keys), 3))

@@ -174,6 +174,22 @@ def _all_costs(Q, V, F, cost):
 
 
 @njit(cache=True, nogil=True)
+def _face_area(V, F, f):
+    i, j, k = F[f, 0], F[f, 1], F[f, 2]
+    ux, uy, uz = V[j, 0] - V[i, 0], V[j, 1] - V[i, 1], V[j, 2] - V[i, 2]
+    wx, wy, wz = V[k, 0] - V[i, 0], V[k, 1] - V[i, 1], V[k, 2] - V[i, 2]
+    return 0.5 * np.sqrt((uy * wz - uz * wy) ** 2 + (uz * wx - ux * wz) ** 2 + (ux * wy - uy * wx) ** 2)
+
+
+@njit(cache=True, nogil=True)
+def _total_area(V, F):
+    total = 0.0
+    for f in range(len(F)):
+        total += _face_area(V, F, f)
+    return total
+
+
+@njit(cache=True, nogil=True)
 def _pieces(V, F, nv):
     """Per face, its connected piece (a root vertex); per vertex root, the piece's box diagonal and area."""
     parent = vertex_roots(F, nv)
@@ -187,11 +203,8 @@ def _pieces(V, F, nv):
     area = np.zeros(nv)
     piece = np.empty(len(F), dtype=np.int64)
     for f in range(len(F)):
-        i, j, k = F[f, 0], F[f, 1], F[f, 2]
-        ux, uy, uz = V[j, 0] - V[i, 0], V[j, 1] - V[i, 1], V[j, 2] - V[i, 2]
-        wx, wy, wz = V[k, 0] - V[i, 0], V[k, 1] - V[i, 1], V[k, 2] - V[i, 2]
-        piece[f] = parent[i]
-        area[parent[i]] += 0.5 * np.sqrt((uy * wz - uz * wy) ** 2 + (uz * wx - ux * wz) ** 2 + (ux * wy - uy * wx) ** 2)
+        piece[f] = parent[F[f, 0]]
+        area[piece[f]] += _face_area(V, F, f)
     diagonal = np.zeros(nv)
     for v in range(nv):
         if parent[v] == v and lo[v, 0] <= hi[v, 0]:
@@ -203,13 +216,21 @@ def _specks(V: np.ndarray, F: np.ndarray, target_faces: int, speck: float,
             edge: float | None = None) -> tuple[float, np.ndarray]:
     """The target resolution's edge (unless given: that of ``target_faces`` equilateral triangles of the mesh's
     area) and, per face, whether its piece is a speck: box diagonal below ``speck`` such edges (never the
-    largest piece)."""
+    largest piece). With ``speck`` 0 nothing is a speck and the pieces are not looked for (a slab's
+    decimation: their arrays would be a third of its memory)."""
+    if speck <= 0:
+        return _target_edge(_total_area(V, F), target_faces) if edge is None else edge, np.zeros(len(F), bool)
     piece, diagonal, area = _pieces(V, F, len(V))
     if edge is None:
-        edge = float(np.sqrt(4.0 * area.sum() / (np.sqrt(3.0) * target_faces)))
+        edge = _target_edge(area.sum(), target_faces)
     small = diagonal < speck * edge
     small[np.argmax(area)] = False
     return edge, small[piece]
+
+
+def _target_edge(area: float, target_faces: int) -> float:
+    """The edge of ``target_faces`` equilateral triangles of total ``area``."""
+    return float(np.sqrt(4.0 * area / (np.sqrt(3.0) * target_faces)))
 
 
 @njit(cache=True, nogil=True)

@@ -112,3 +112,23 @@ def test_slabs_reduced_on_two_threads_join_as_on_one(sphere_views, monkeypatch):
     np.testing.assert_array_equal(joined[0].vertices, joined[1].vertices)
     np.testing.assert_array_equal(joined[0].faces, joined[1].faces)
     assert len(joined[0].faces) < 4000 and trimesh.Trimesh(joined[0].vertices, joined[0].faces).is_watertight
+
+
+def test_the_whole_surface_emitted_in_runs_on_threads_is_the_one_emitted_at_once(sphere_views, monkeypatch):
+    cams, masks = sphere_views
+    hull = carve(Grid(np.full(3, -1.2), np.full(3, 1.2), 40), cams, masks, line_tolerance=0.0)
+    whole = extract_surface(hull)
+    monkeypatch.setattr(mi_surface, "SLAB_FACES", 700)
+    monkeypatch.setattr(mi_surface.numba, "get_num_threads", lambda: 2)
+    runs = extract_surface(hull)
+    np.testing.assert_array_equal(runs.vertices, whole.vertices)
+    np.testing.assert_array_equal(runs.faces, whole.faces)
+
+
+def test_distinct_keys_are_numpys_unique_values_and_inverse():
+    keys = np.random.default_rng(3).integers(-50, 200, size=3000)
+    values, inverse = mi_surface._distinct(keys)
+    expected, expected_inverse = np.unique(keys, return_inverse=True)
+    np.testing.assert_array_equal(values, expected)
+    np.testing.assert_array_equal(inverse, expected_inverse.ravel())
+    assert inverse.dtype == np.int32
