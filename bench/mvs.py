@@ -34,7 +34,7 @@ from strata.synthetic.textured_object import dented_box_sdf, ring_cameras, sdf_m
 LEGO = Path(__file__).resolve().parents[2] / "shared" / "data" / "nerf_synthetic_lego_train"
 
 
-def _samples(mesh: TriangleMesh, n: int, seed: int) -> np.ndarray:
+def samples(mesh: TriangleMesh, n: int, seed: int) -> np.ndarray:
     tm = trimesh.Trimesh(mesh.positions, mesh.faces, process=False)
     return np.asarray(trimesh.sample.sample_surface(tm, n, seed=seed)[0])
 
@@ -42,9 +42,9 @@ def _samples(mesh: TriangleMesh, n: int, seed: int) -> np.ndarray:
 def distances(mesh: TriangleMesh, sdf, truth: np.ndarray, seen, concavity) -> tuple[float, float, float]:
     """(mean |sdf| over the mesh's seen samples, mean distance of the seen true samples to the mesh, mean |sdf|
     over the mesh's samples in the concavity)."""
-    p = _samples(mesh, 60000, 0)
+    p = samples(mesh, 60000, 0)
     p = p[seen(p)]
-    tree = cKDTree(_samples(mesh, 300000, 1))
+    tree = cKDTree(samples(mesh, 300000, 1))
     return (float(np.abs(sdf(p)).mean()), float(tree.query(truth[seen(truth)])[0].mean()),
             float(np.abs(sdf(p[concavity(p)])).mean()))
 
@@ -85,7 +85,7 @@ def synthetic(args) -> None:
           "stages (seconds / peak MB)")
     for name, cams, images, sdf, truth, seen, concavity in scenes(args.size):
         masks = [im[..., 3] >= 128 for im in images]
-        truth_points = _samples(truth, 60000, 2)
+        truth_points = samples(truth, 60000, 2)
         rows = {}
         for label, mvs in (("hull", None), ("mvs", mvs_config(args))):
             log = StageLog()
