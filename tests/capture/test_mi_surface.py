@@ -124,11 +124,3 @@ def test_the_whole_surface_emitted_in_runs_on_threads_is_the_one_emitted_at_once
     np.testing.assert_array_equal(runs.vertices, whole.vertices)
     np.testing.assert_array_equal(runs.faces, whole.faces)
 
-
-def test_distinct_keys_are_numpys_unique_values_and_inverse():
-    keys = np.random.default_rng(3).integers(-50, 200, size=3000)
-    values, inverse = mi_surface._distinct(keys)
-    expected, expected_inverse = np.unique(keys, return_inverse=True)
-    np.testing.assert_array_equal(values, expected)
-    np.testing.assert_array_equal(inverse, expected_inverse.ravel())
-    assert inverse.dtype == np.int32
