@@ -217,7 +217,7 @@ def _specks(V: np.ndarray, F: np.ndarray, target_faces: int, speck: float,
     """The target resolution's edge (unless given: that of ``target_faces`` equilateral triangles of the mesh's
     area) and, per face, whether its piece is a speck: box diagonal below ``speck`` such edges (never the
     largest piece). With ``speck`` 0 nothing is a speck and the pieces are not looked for (a slab's
-    decimation: their arrays would be a third of its memory)."""
+    decimation, which drops none: their per-vertex boxes and roots are about 11 MB of a 250k-face slab)."""
     if speck <= 0:
         return _target_edge(_total_area(V, F), target_faces) if edge is None else edge, np.zeros(len(F), bool)
     piece, diagonal, area = _pieces(V, F, len(V))
