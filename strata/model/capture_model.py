@@ -128,8 +128,6 @@ def capture_surfaces(cameras: Sequence[Camera], masks: Sequence[np.ndarray], con
     carved where the sRGB ``photos(i)`` show empty space inside it, then offset to fit the silhouettes
     (:func:`refined_surfaces`). Returns the decimated mesh and the full-resolution surface it was decimated from
     (the meso tier's source)."""
-    if config.mvs is not None and photos is None:
-        raise InputError(source, "photos", "multi-view stereo (mvs) needs the photos")
     return refined_surfaces(*decimated_hull(cameras, masks, config, log, progress, source), cameras, masks, config,
                             log, progress, photos, source)
 
@@ -156,6 +154,8 @@ def refined_surfaces(mesh: TriangleMesh, full: TriangleMesh, cameras: Sequence[C
     """The decimated hull ``mesh`` (of the surface ``full``) carved by multi-view stereo with ``config.mvs``
     (stages ``sweep``, ``fuse``, ``mvs simplify``), then offset to fit the silhouettes (stage ``offset``): the
     decimated mesh and the full-resolution surface it was decimated from."""
+    if config.mvs is not None and photos is None:
+        raise InputError(source, "photos", "multi-view stereo (mvs) needs the photos")
     lo, hi = mesh.bounds()  # the fusion lays its grid over this box; the hull's rays spanned about the same
     grid = config.resolution if config.mvs is None else config.mvs.fusion.resolution
     if config.mvs is not None:
