@@ -246,9 +246,20 @@ def _slab_candidates(n, lo, h, off0, b0, off1, b1, off2, b2, corners, x_starts, 
                         count = _stamp(y - 1, ia, n, stamp, cand, base, count)
                         count = _stamp(y, ia, n, stamp, cand, base, count)
         cand[base:base + count] = np.sort(cand[base:base + count])
+        # A grid point is a corner of up to four of the slab's cells: vote once per point, on the slab's two
+        # planes of points (0 unknown, 1 outside, 2 inside).
+        known = np.zeros((2, (n + 2) * (n + 2)), dtype=np.uint8)
         for q in range(base, base + count):
             cj, ck = cand[q] // m - 1, cand[q] % m - 1
-            configs[q] = _cell_config(ci, cj, ck, n, lo, h, off0, b0, off1, b1, off2, b2, corners)
+            cfg = 0
+            for c in range(8):
+                di, j, k = corners[c, 0], cj + corners[c, 1], ck + corners[c, 2]
+                point = (j + 1) * (n + 2) + k + 1
+                if known[di, point] == 0:
+                    known[di, point] = 2 if _occupied(ci + di, j, k, n, lo, h, off0, b0, off1, b1, off2, b2) else 1
+                if known[di, point] == 2:
+                    cfg |= 1 << c
+            configs[q] = cfg
         counts[si] = count
     return cand, configs, counts
 
