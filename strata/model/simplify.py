@@ -294,25 +294,23 @@ def _lock_border(F, head, nxt, nv, locked):
 
 
 @njit(cache=True, nogil=True)
-def _candidates(alive, cost, n_faces):
-    """The finite-cost slots of the living faces and their costs."""
+def _candidates(living, cost):
+    """The finite-cost slots of the ``living`` faces (ascending) and their costs."""
     count = 0
-    for f in range(n_faces):
-        if alive[f]:
-            for j in range(3):
-                if cost[3 * f + j] < np.inf:
-                    count += 1
+    for f in living:
+        for j in range(3):
+            if cost[3 * f + j] < np.inf:
+                count += 1
     slots = np.empty(count, dtype=np.int32)
     costs = np.empty(count, dtype=np.float32)
     count = 0
-    for f in range(n_faces):
-        if alive[f]:
-            for j in range(3):
-                c = cost[3 * f + j]
-                if c < np.inf:
-                    slots[count] = 3 * f + j
-                    costs[count] = c
-                    count += 1
+    for f in living:
+        for j in range(3):
+            c = cost[3 * f + j]
+            if c < np.inf:
+                slots[count] = 3 * f + j
+                costs[count] = c
+                count += 1
     return slots, costs
 
 
@@ -712,7 +710,7 @@ def _decimate(vertices: np.ndarray, faces: np.ndarray, target_faces: int, max_pa
     sizes = np.array([nv, nf, max_cuts, 0], dtype=np.int64)
     alive_count, tick, widen = nf, 0, 1.0
     for pass_id in range(1, max_passes + 1):
-        slots, costs = _candidates(alive, cost, sizes[1])
+        slots, costs = _candidates(np.flatnonzero(alive[:sizes[1]]), cost)
         needed = (alive_count - target_faces + 1) // 2
         if len(costs) == 0 or needed <= 0:
             break
