@@ -55,6 +55,9 @@ final ``decimate`` of the joined surface does the rest. Every kernel releases th
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+
+import numba
 import numpy as np
 from numba import njit
 
@@ -71,6 +74,13 @@ COARSE_RATIO = 8
 # target (cost order after that cost no time on lego's 250k-face slabs and took the final surface's mean distance
 # from 5.67 to 4.95 × 10⁻⁴ of the diagonal; docs/architecture.md, scale).
 PIECE_COARSE_RATIO = 2
+# decimate cuts a mesh of more than PARTS_ABOVE × the target's faces into PARTS slices, decimates them on threads
+# with their borders locked to PART_FACTOR × their share of the target, joins them and decimates the rest.
+# Not where a slice's share is under BORDER_FACTOR × the border vertices (locked, they would crowd it out).
+PARTS_ABOVE = 8
+PARTS = 4
+PART_FACTOR = 4
+BORDER_FACTOR = 2
 # A loop is cut only where more than this many vertices lie on either side of it.
 SMALL_PIECE = 32
 # Defaults of decimate, in edges of the target resolution: the longest loop cut, the largest speck dropped.
@@ -662,8 +672,55 @@ def decimate(vertices: np.ndarray, faces: np.ndarray, target_faces: int, max_pas
         raise ValueError("target_faces must be positive")
     if len(faces) <= target_faces:
         return vertices, faces
+    if len(faces) > PARTS_ABOVE * target_faces:
+        vertices, faces = _decimated_parts(np.asarray(vertices, dtype=np.float64), np.asarray(faces),
+                                           target_faces, max_passes, max_loop)
     v, f, _ = _decimate(vertices, faces, target_faces, max_passes, max_loop, speck, False, COARSE_RATIO)
     return v, f
+
+
+def _decimated_parts(vertices: np.ndarray, faces: np.ndarray, target_faces: int, max_passes: int,
+                     max_loop: float) -> tuple[np.ndarray, np.ndarray]:
+    """The mesh cut into ``PARTS`` slices of equal face counts along its box's longest axis (by face centroid),
+    each decimated on a worker thread with its border locked to ``PART_FACTOR`` × its share of the target, and
+    joined again along the borders (whose vertices no collapse moved); the mesh as it is where a slice's share
+    is under ``BORDER_FACTOR`` × all the border vertices. The slices are fixed, so the result does not depend
+    on the number of threads."""
+    centre = vertices[faces].mean(axis=1)
+    axis = int(np.argmax(np.ptp(vertices, axis=0)))
+    part = np.searchsorted(np.quantile(centre[:, axis], np.arange(1, PARTS) / PARTS), centre[:, axis])
+    del centre
+    # A border vertex is in faces of two slices; no collapse touches it, so a slice whose target is not well
+    # above its border's size would have to take everything from its inside.
+    lowest, highest = np.full(len(vertices), PARTS), np.full(len(vertices), -1)
+    for c in range(3):
+        np.minimum.at(lowest, faces[:, c], part)
+        np.maximum.at(highest, faces[:, c], part)
+    border = (highest > lowest) & (highest >= 0)
+    share = max(4, round(PART_FACTOR * target_faces / PARTS))
+    for k in range(PARTS):  # a slice's border: its vertices that a face of another slice uses
+        if share < BORDER_FACTOR * np.count_nonzero(border & (lowest <= k) & (highest >= k)):
+            return vertices, faces
+
+    def reduced(k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        used, local = np.unique(faces[part == k], return_inverse=True)
+        v, f, origin = decimate_piece(vertices[used], local.reshape(-1, 3), share, max_passes, max_loop)
+        return np.where(origin >= 0, used[np.maximum(origin, 0)], -1), v, f
+
+    with ThreadPoolExecutor(max(1, numba.get_num_threads())) as pool:
+        pieces = list(pool.map(reduced, range(PARTS)))
+    ids, fresh, offset, joined_faces = [], len(vertices), 0, []
+    for key, _, f in pieces:
+        new = key < 0  # the copies that handle cuts make: ids of their own
+        key[new] = fresh + np.arange(int(new.sum()))
+        fresh += int(new.sum())
+        ids.append(key)
+        joined_faces.append(f + offset)
+        offset += len(key)
+    keys, joined = np.unique(np.concatenate(ids), return_inverse=True)
+    positions = np.empty((len(keys), 3))
+    positions[joined] = np.concatenate([v for _, v, _ in pieces])
+    return positions, joined[np.concatenate(joined_faces)]
 
 
 def decimate_piece(vertices: np.ndarray, faces: np.ndarray, target_faces: int, max_passes: int = 200,

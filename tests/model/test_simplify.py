@@ -3,12 +3,14 @@ small handles that would stop it, or keeping the genus when asked)."""
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 import trimesh
 
 from strata.capture import mi_surface
 from strata.capture.hull import HullConfig, visual_hull
 from strata.eval.volume import volume_iou
+from strata.model import simplify
 from strata.model.displacement_bake import nonmanifold_edges
 from strata.model.simplify import decimate, decimate_piece
 from strata.synthetic.turntable import render_view, turntable_cameras
@@ -112,3 +114,31 @@ def test_a_hull_decimated_slab_by_slab_is_closed_and_keeps_the_shape(monkeypatch
         assert mesh.is_watertight and mesh.is_winding_consistent and nonmanifold_edges(f) == 0
         assert volume_iou(v, f, full.positions, full.faces) > 0.985
     assert len(f) <= 2000
+
+
+def test_a_large_mesh_is_decimated_in_parts_the_same_on_any_number_of_threads(monkeypatch):
+    """Past 8× the target the mesh is cut into four slices decimated on threads with their borders locked, then
+    joined: closed, manifold, the shape kept, and the slices fixed, so one thread gives the same mesh as two. A
+    target whose slices would be crowded by their locked borders is decimated whole."""
+    cams = turntable_cameras(16, (200, 150))
+    hull = visual_hull(cams, [render_view(c)[:, :, 3] >= 128 for c in cams], HullConfig(resolution=96)).mesh
+    pieces = []
+    monkeypatch.setattr(simplify, "decimate_piece", lambda *a, **k: pieces.append(len(a[1])) or decimate_piece(*a, **k))
+    threads = numba.get_num_threads()
+    results = []
+    for n in (1, min(2, numba.config.NUMBA_NUM_THREADS)):
+        numba.set_num_threads(n)
+        try:
+            results.append(decimate(hull.positions, hull.faces, 5000))
+        finally:
+            numba.set_num_threads(threads)
+    assert len(pieces) == 8 and sum(pieces) == 2 * len(hull.faces)  # four slices, twice
+    (v, f), (v2, f2) = results
+    np.testing.assert_array_equal(f, f2)
+    np.testing.assert_array_equal(v, v2)
+    mesh = trimesh.Trimesh(v, f, process=False)
+    assert len(f) <= 5000 and mesh.is_watertight and mesh.is_winding_consistent and nonmanifold_edges(f) == 0
+    assert volume_iou(v, f, hull.positions, hull.faces) > 0.99
+    pieces.clear()
+    decimate(hull.positions, hull.faces, 1000)
+    assert not pieces
