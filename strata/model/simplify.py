@@ -50,7 +50,10 @@ and after: each would keep at least 4 faces of the budget and add nothing at the
 time by :func:`strata.capture.mi_surface.extract_surface`): the vertices of its border edges are locked (no
 collapse touches them, no loop through them is cut), so the reduced pieces join along their borders, and a
 final ``decimate`` of the joined surface does the rest. Every kernel releases the GIL (numba's
-``nogil``), so that the slabs decimate on several threads at once.
+``nogil``), so that the slabs decimate on several threads at once. ``decimate`` itself does the same with a
+mesh of more than ``PARTS_ABOVE`` × the target's faces: four fixed slices along the longest axis, each reduced
+on a thread to ``PART_FACTOR`` × its share with its border locked, then joined and finished (unless a slice's
+border is too large for its share), so its first collapses use every core and its last ones go cheapest first.
 """
 
 from __future__ import annotations
@@ -666,7 +669,8 @@ def decimate(vertices: np.ndarray, faces: np.ndarray, target_faces: int, max_pas
     input's area). ``max_loop``: the longest loop (perimeter) around a handle or neck that may be cut to let
     a collapse through (0: never cut, keep the genus). ``speck``: connected pieces whose box diagonal is
     below this are dropped, before and after (a speck of a cell or two cannot be kept in fewer than 4 faces,
-    and a hull has hundreds; 0: keep every piece).
+    and a hull has hundreds; 0: keep every piece). A mesh of more than ``PARTS_ABOVE`` × the target is first
+    reduced in four slices on threads (the module docstring); the result does not depend on the threads.
     """
     if target_faces <= 0:
         raise ValueError("target_faces must be positive")
