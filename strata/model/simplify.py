@@ -688,8 +688,8 @@ def _decimated_parts(vertices: np.ndarray, faces: np.ndarray, target_faces: int,
     """The mesh cut into ``PARTS`` slices of equal face counts along its box's longest axis (by face centroid),
     each decimated on a worker thread with its border locked to ``PART_FACTOR`` × its share of the target, and
     joined again along the borders (whose vertices no collapse moved); the mesh as it is where a slice's share
-    is under ``BORDER_FACTOR`` × all the border vertices. The slices are fixed, so the result does not depend
-    on the number of threads."""
+    is under ``BORDER_FACTOR`` × its border vertices. The slices are fixed, so the result does not depend on
+    the number of threads."""
     centre = vertices[faces].mean(axis=1)
     axis = int(np.argmax(np.ptp(vertices, axis=0)))
     part = np.searchsorted(np.quantile(centre[:, axis], np.arange(1, PARTS) / PARTS), centre[:, axis])
