@@ -118,7 +118,7 @@ def _run_worker(spec: dict[str, Any]) -> dict[str, Any]:
     faces = len(result.mesh.faces)
     if spec.get("faces"):
         t1 = time.perf_counter()
-        faces = len(decimate(result.mesh.positions, result.mesh.faces, spec["faces"])[1])
+        faces = len(decimate(result.mesh.positions, result.mesh.faces, spec["faces"], in_parts=True)[1])
         seconds["decimate"] = time.perf_counter() - t1
     wall = time.perf_counter() - t0
     cpu = time.process_time() - cpu0

@@ -89,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
     streamed = args.faces is not None and args.method == "mi"  # the slabs came decimated: say so
     full_faces = f"{'slabs decimated to ' if streamed else ''}{len(faces)}"
     if args.faces is not None:
-        vertices, faces = decimate(vertices, faces, args.faces)
+        vertices, faces = decimate(vertices, faces, args.faces, in_parts=True)
     write_mesh(args.output, vertices, faces)
     mesh = trimesh.Trimesh(vertices, faces, process=False)
     print(f"hull {args.output}: {time.perf_counter() - start:.2f} s, peak {result.peak_rss_mb:.0f} MB, "

@@ -50,8 +50,8 @@ and after: each would keep at least 4 faces of the budget and add nothing at the
 time by :func:`strata.capture.mi_surface.extract_surface`): the vertices of its border edges are locked (no
 collapse touches them, no loop through them is cut), so the reduced pieces join along their borders, and a
 final ``decimate`` of the joined surface does the rest. Every kernel releases the GIL (numba's
-``nogil``), so that the slabs decimate on several threads at once. ``decimate`` itself does the same with a
-mesh of more than ``PARTS_ABOVE`` × the target's faces: four fixed slices along the longest axis, each reduced
+``nogil``), so that the slabs decimate on several threads at once. ``decimate(…, in_parts=True)`` does the same
+with a mesh of more than ``PARTS_ABOVE`` × the target's faces: four fixed slices along the longest axis, each reduced
 on a thread to ``PART_FACTOR`` × its share with its border locked, then joined and finished (unless a slice's
 border is too large for its share), so its first collapses use every core and its last ones go cheapest first.
 """
@@ -77,8 +77,8 @@ COARSE_RATIO = 8
 # target (cost order after that cost no time on lego's 250k-face slabs and took the final surface's mean distance
 # from 5.67 to 4.95 × 10⁻⁴ of the diagonal; docs/architecture.md, scale).
 PIECE_COARSE_RATIO = 2
-# decimate cuts a mesh of more than PARTS_ABOVE × the target's faces into PARTS slices, decimates them on threads
-# with their borders locked to PART_FACTOR × their share of the target, joins them and decimates the rest.
+# decimate(in_parts=True) cuts a mesh of more than PARTS_ABOVE × the target's faces into PARTS slices, decimates
+# them on threads with their borders locked to PART_FACTOR × their share of the target, joins them and goes on.
 # Not where a slice's share is under BORDER_FACTOR × the border vertices (locked, they would crowd it out).
 PARTS_ABOVE = 8
 PARTS = 4
@@ -662,21 +662,24 @@ def _collapse_pass(V, F, Q, head, nxt, cost, alive, order, threshold, moved, loc
 
 
 def decimate(vertices: np.ndarray, faces: np.ndarray, target_faces: int, max_passes: int = 200,
-             max_loop: float = MAX_LOOP, speck: float = SPECK) -> tuple[np.ndarray, np.ndarray]:
+             max_loop: float = MAX_LOOP, speck: float = SPECK, in_parts: bool = False
+             ) -> tuple[np.ndarray, np.ndarray]:
     """Reduce ``faces`` to about ``target_faces`` triangles (fewer only where no valid collapse is left).
 
     Lengths are in edges of the target resolution (the edge of ``target_faces`` equilateral triangles of the
     input's area). ``max_loop``: the longest loop (perimeter) around a handle or neck that may be cut to let
     a collapse through (0: never cut, keep the genus). ``speck``: connected pieces whose box diagonal is
     below this are dropped, before and after (a speck of a cell or two cannot be kept in fewer than 4 faces,
-    and a hull has hundreds; 0: keep every piece). A mesh of more than ``PARTS_ABOVE`` × the target is first
-    reduced in four slices on threads (the module docstring); the result does not depend on the threads.
+    and a hull has hundreds; 0: keep every piece). ``in_parts``: a mesh of more than ``PARTS_ABOVE`` × the
+    target is first reduced in four slices on threads (the module docstring; the result does not depend on the
+    threads). It brings ``strata hull``'s surface closer to the full one, yet the demo's captured model, built on
+    a hull decimated so, scored lower on novel views (docs/architecture.md, scale), so captures do not use it.
     """
     if target_faces <= 0:
         raise ValueError("target_faces must be positive")
     if len(faces) <= target_faces:
         return vertices, faces
-    if len(faces) > PARTS_ABOVE * target_faces:
+    if in_parts and len(faces) > PARTS_ABOVE * target_faces:
         vertices, faces = _decimated_parts(np.asarray(vertices, dtype=np.float64), np.asarray(faces),
                                            target_faces, max_passes, max_loop)
     v, f, _ = _decimate(vertices, faces, target_faces, max_passes, max_loop, speck, False, COARSE_RATIO)

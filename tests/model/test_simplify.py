@@ -117,9 +117,10 @@ def test_a_hull_decimated_slab_by_slab_is_closed_and_keeps_the_shape(monkeypatch
 
 
 def test_a_large_mesh_is_decimated_in_parts_the_same_on_any_number_of_threads(monkeypatch):
-    """Past 8× the target the mesh is cut into four slices decimated on threads with their borders locked, then
-    joined: closed, manifold, the shape kept, and the slices fixed, so one thread gives the same mesh as two. A
-    target whose slices would be crowded by their locked borders is decimated whole."""
+    """Asked to, past 8× the target the mesh is cut into four slices decimated on threads with their borders
+    locked, then joined: closed, manifold, the shape kept, and the slices fixed, so one thread gives the same mesh
+    as two. A target whose slices would be crowded by their locked borders is decimated whole, and so is every
+    mesh when not asked."""
     cams = turntable_cameras(16, (200, 150))
     hull = visual_hull(cams, [render_view(c)[:, :, 3] >= 128 for c in cams], HullConfig(resolution=96)).mesh
     pieces = []
@@ -129,7 +130,7 @@ def test_a_large_mesh_is_decimated_in_parts_the_same_on_any_number_of_threads(mo
     for n in (1, min(2, numba.config.NUMBA_NUM_THREADS)):
         numba.set_num_threads(n)
         try:
-            results.append(decimate(hull.positions, hull.faces, 5000))
+            results.append(decimate(hull.positions, hull.faces, 5000, in_parts=True))
         finally:
             numba.set_num_threads(threads)
     assert len(pieces) == 8 and sum(pieces) == 2 * len(hull.faces)  # four slices, twice
@@ -140,5 +141,6 @@ def test_a_large_mesh_is_decimated_in_parts_the_same_on_any_number_of_threads(mo
     assert len(f) <= 5000 and mesh.is_watertight and mesh.is_winding_consistent and nonmanifold_edges(f) == 0
     assert volume_iou(v, f, hull.positions, hull.faces) > 0.99
     pieces.clear()
-    decimate(hull.positions, hull.faces, 1000)
+    decimate(hull.positions, hull.faces, 1000, in_parts=True)
+    decimate(hull.positions, hull.faces, 5000)
     assert not pieces
