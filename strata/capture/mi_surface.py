@@ -35,6 +35,7 @@ from numba import njit, prange
 
 from strata.capture.marching_intersections import MIHull
 from strata.core.components import vertex_roots
+from strata.core.mesh import join_pieces
 from strata.core.profile import release_freed_memory
 
 # Corner c of a cube sits at offset (c & 1, c >> 1 & 1, c >> 2 & 1).
@@ -674,21 +675,18 @@ def extract_surface(hull: MIHull, reduce: SlabReducer | None = None) -> HullSurf
             return keys[np.maximum(origin, 0)], origin < 0, v, f, int(np.searchsorted(keys, 0))
 
         # Each slab is emitted and reduced on a worker thread (the kernels and the reducer release the GIL), so
-        # at most ``workers`` slabs exist at full resolution at a time; the reduced ones are joined in order.
-        ids, positions, slab_faces, interpolated, fresh, offset = [], [], [], 0, n_crossings, 0
+        # at most ``workers`` slabs exist at full resolution at a time; the reduced ones are joined in order, the
+        # copies that handle cuts made getting ids after the crossings'.
+        midpoints = []  # per slab; a border midpoint counts once per slab
+
+        def slabs(pool: ThreadPoolExecutor):
+            for key, new, v, f, count in pool.map(lambda run: reduced(*run), runs):
+                midpoints.append(count)
+                yield key, new, v, f
+
         with ThreadPoolExecutor(workers) as pool:
-            for key, new, v, f, midpoints in pool.map(lambda run: reduced(*run), runs):
-                interpolated += midpoints  # a border midpoint counts once per slab
-                key[new] = fresh + np.arange(int(new.sum()))  # copies made by handle cuts: ids of their own
-                fresh += int(new.sum())
-                ids.append(key)
-                positions.append(v)
-                slab_faces.append(f + offset)
-                offset += len(key)
+            vertices, faces = join_pieces(slabs(pool), n_crossings)
         del cells, cell_configs
-        keys, joined = np.unique(np.concatenate(ids), return_inverse=True)
-        vertices = np.empty((len(keys), 3))
-        vertices[joined] = np.concatenate(positions)
-        faces = joined[np.concatenate(slab_faces)]
+        interpolated = sum(midpoints)
     vertices, faces, cavities = _drop_cavities(vertices, faces)
     return HullSurface(vertices, faces, visited, interpolated, cavities)

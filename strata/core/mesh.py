@@ -7,6 +7,7 @@ Texture coordinates follow glTF: (0, 0) is the texture's top-left corner, v grow
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -65,6 +66,29 @@ class TriangleMesh:
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         return self.positions.min(axis=0), self.positions.max(axis=0)
+
+
+def join_pieces(pieces: Iterable[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]], fresh: int
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """(vertices, faces) of pieces that share vertices by id, as decimated slabs share their locked borders.
+
+    Each piece is (ids, new, positions, faces): vertex i of the piece is the one with id ``ids[i]`` in every
+    piece, unless ``new[i]`` (a vertex of its own, such as a copy a handle cut made), which gets an id of its own
+    counted from ``fresh``; faces index the piece's own vertices. Vertices come out in the order of their ids.
+    """
+    ids, positions, faces, offset = [], [], [], 0
+    for key, new, v, f in pieces:
+        key = key.copy()
+        key[new] = fresh + np.arange(int(new.sum()))
+        fresh += int(new.sum())
+        ids.append(key)
+        positions.append(v)
+        faces.append(f + offset)
+        offset += len(key)
+    keys, joined = np.unique(np.concatenate(ids), return_inverse=True)
+    vertices = np.empty((len(keys), 3))
+    vertices[joined] = np.concatenate(positions)
+    return vertices, joined[np.concatenate(faces)]
 
 
 def quad(width: float, height: float) -> TriangleMesh:

@@ -65,6 +65,7 @@ import numpy as np
 from numba import njit
 
 from strata.core.components import vertex_roots
+from strata.core.mesh import join_pieces
 
 # A face may turn by at most this much (cosine) in one collapse.
 MIN_NORMAL_COSINE = 0.2
@@ -709,25 +710,13 @@ def _decimated_parts(vertices: np.ndarray, faces: np.ndarray, target_faces: int,
         if share < BORDER_FACTOR * np.count_nonzero(border & (lowest <= k) & (highest >= k)):
             return vertices, faces
 
-    def reduced(k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def reduced(k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         used, local = np.unique(faces[part == k], return_inverse=True)
         v, f, origin = decimate_piece(vertices[used], local.reshape(-1, 3), share, max_passes, max_loop)
-        return np.where(origin >= 0, used[np.maximum(origin, 0)], -1), v, f
+        return used[np.maximum(origin, 0)], origin < 0, v, f  # origin −1: a copy a handle cut made
 
     with ThreadPoolExecutor(max(1, numba.get_num_threads())) as pool:
-        pieces = list(pool.map(reduced, range(PARTS)))
-    ids, fresh, offset, joined_faces = [], len(vertices), 0, []
-    for key, _, f in pieces:
-        new = key < 0  # the copies that handle cuts make: ids of their own
-        key[new] = fresh + np.arange(int(new.sum()))
-        fresh += int(new.sum())
-        ids.append(key)
-        joined_faces.append(f + offset)
-        offset += len(key)
-    keys, joined = np.unique(np.concatenate(ids), return_inverse=True)
-    positions = np.empty((len(keys), 3))
-    positions[joined] = np.concatenate([v for _, v, _ in pieces])
-    return positions, joined[np.concatenate(joined_faces)]
+        return join_pieces(pool.map(reduced, range(PARTS)), len(vertices))
 
 
 def decimate_piece(vertices: np.ndarray, faces: np.ndarray, target_faces: int, max_passes: int = 200,
