@@ -672,7 +672,7 @@ def extract_surface(hull: MIHull, reduce: SlabReducer | None = None) -> HullSurf
             v, f, origin = reduce(place(keys), local.reshape(-1, 3), (row1 - row0) / total)
             del local
             release_freed_memory()
-            return keys[np.maximum(origin, 0)], origin < 0, v, f, int(np.searchsorted(keys, 0))
+            return keys, origin, v, f, int(np.searchsorted(keys, 0))
 
         # Each slab is emitted and reduced on a worker thread (the kernels and the reducer release the GIL), so
         # at most ``workers`` slabs exist at full resolution at a time; the reduced ones are joined in order, the
@@ -680,9 +680,9 @@ def extract_surface(hull: MIHull, reduce: SlabReducer | None = None) -> HullSurf
         midpoints = []  # per slab; a border midpoint counts once per slab
 
         def slabs(pool: ThreadPoolExecutor):
-            for key, new, v, f, count in pool.map(lambda run: reduced(*run), runs):
+            for keys, origin, v, f, count in pool.map(lambda run: reduced(*run), runs):
                 midpoints.append(count)
-                yield key, new, v, f
+                yield keys, origin, v, f
 
         with ThreadPoolExecutor(workers) as pool:
             vertices, faces = join_pieces(slabs(pool), n_crossings)

@@ -70,17 +70,20 @@ class TriangleMesh:
 
 def join_pieces(pieces: Iterable[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]], fresh: int
                 ) -> tuple[np.ndarray, np.ndarray]:
-    """(vertices, faces) of pieces that share vertices by id, as decimated slabs share their locked borders.
+    """(vertices, faces) of reduced pieces that share vertices by id, as decimated slabs share their locked borders.
 
-    Each piece is (ids, new, positions, faces): vertex i of the piece is the one with id ``ids[i]`` in every
-    piece, unless ``new[i]`` (a vertex of its own, such as a copy a handle cut made), which gets an id of its own
-    counted from ``fresh``; faces index the piece's own vertices. Vertices come out in the order of their ids.
+    Each piece is (ids, origin, positions, faces), as a border-keeping reducer leaves it: ``ids`` of the piece's
+    vertices before reduction, and per vertex after it, ``origin``, its index among those, or −1 for a vertex of
+    its own (such as a copy a handle cut made), which gets an id of its own counted from ``fresh``; faces index
+    the reduced vertices. Vertices come out in the order of their ids.
     """
     ids, positions, faces, offset = [], [], [], 0
-    for key, new, v, f in pieces:
-        key = key.copy()
-        key[new] = fresh + np.arange(int(new.sum()))
-        fresh += int(new.sum())
+    for before, origin, v, f in pieces:
+        key = before[np.maximum(origin, 0)]
+        new = origin < 0
+        count = int(np.count_nonzero(new))
+        key[new] = fresh + np.arange(count)
+        fresh += count
         ids.append(key)
         positions.append(v)
         faces.append(f + offset)

@@ -713,7 +713,7 @@ def _decimated_parts(vertices: np.ndarray, faces: np.ndarray, target_faces: int,
     def reduced(k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         used, local = np.unique(faces[part == k], return_inverse=True)
         v, f, origin = decimate_piece(vertices[used], local.reshape(-1, 3), share, max_passes, max_loop)
-        return used[np.maximum(origin, 0)], origin < 0, v, f  # origin −1: a copy a handle cut made
+        return used, origin, v, f
 
     with ThreadPoolExecutor(max(1, numba.get_num_threads())) as pool:
         return join_pieces(pool.map(reduced, range(PARTS)), len(vertices))
